@@ -1,0 +1,1 @@
+"""Subcommands of the ``reorient`` CLI, one module each (see :mod:`reorient.cli`)."""
