@@ -60,7 +60,9 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO]: 
         raise
 
 
-def atomic_write(path: str | os.PathLike[str], writer: Callable[[IO], None], binary: bool = False) -> Path:  # type: ignore[type-arg]
+def atomic_write(
+    path: str | os.PathLike[str], writer: Callable[[IO], None], binary: bool = False
+) -> Path:  # type: ignore[type-arg]
     """Call ``writer(handle)`` on a temporary file, then rename it to ``path``.
 
     Returns:

@@ -1,0 +1,400 @@
+"""CONNECT: the local planner between two subgoals (paper IV-B, Fig. 9).
+
+``connect(hand, C_A, R_B, x_B)`` runs GENERATE_TRAJ (eq. (13)) and INVERSE_PROBLEM:
+
+1. Kinematic pass. The state ``(theta, eta)`` is integrated over ``[0, dT]`` by
+   classical RK4 at a fixed step, with ``theta_dot = J_A^# G_A^T V_O`` (eq. (6)) and
+   ``eta_dot`` from Montana's equations (eq. (4)). After every step the contacts are
+   re-projected onto the geometric contact and the joint angles are corrected by a
+   minimum-norm step that closes the normal gap, so drift cannot accumulate. Each
+   sample is checked; the pass stops at the first failure (that is where the
+   planner spends its time, so failing early matters).
+2. Dynamic pass (only after the kinematic pass succeeds): object and hand
+   equations of motion (eqs. (9)-(12)), friction-feasible contact forces and joint
+   torques, see :mod:`reorient.dynamics`.
+
+Every failure carries a :class:`FailureReason` and the time at which it happened.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from reorient.configuration import Configuration
+from reorient.contact_kinematics import (
+    ContactFrame,
+    ContactMode,
+    ContactPair,
+    constraint_matrices,
+    contact_frame,
+    eta_from_geometry,
+    montana_rates,
+    rechart_if_needed,
+    relative_velocity,
+)
+from reorient.errors import ReorientError
+from reorient.hand_model import HandModel
+from reorient.trajectory import ObjectTrajectory
+
+FloatArray = NDArray[np.float64]
+
+
+class FailureReason(enum.Enum):
+    """Why a connection failed (the value is the text used in reports and plan files)."""
+
+    CONTACT_LEFT_PLATE = "contact left plate"
+    JOINT_RANGE = "joint range exceeded"
+    SINGULAR = "J_A near singular"
+    UNSOLVABLE = "eq. (6) not solvable"
+    CONTACT_LOST = "contact lost"
+    COLLISION = "collision"
+    WORKSPACE = "object outside workspace"
+    NO_FORCES = "no friction-feasible contact forces"
+    TORQUE_LIMIT = "torque limit"
+
+
+@dataclass(frozen=True)
+class ConnectSettings:
+    """Numerical settings and validity thresholds of CONNECT (documented in docs/connect.md).
+
+    Attributes:
+        segment_time: dT [s].
+        steps: RK4 steps per segment (samples are taken at every step).
+        plate_margin: the contact must stay this far [m] inside the plate's edge.
+        max_condition: largest allowed condition number of J_A.
+        residual_tolerance: largest allowed residual of eq. (6) [m/s].
+        gap_tolerance: largest normal gap/penetration [m] before correction ("contact lost").
+        collision_margin: other geoms closer than this [m] count as a collision.
+        collision_every: check collisions every this many steps (and at the end).
+        workspace_center: centre of the object's positional workspace (ball) [m].
+        workspace_radius: its radius [m].
+        correct_drift: re-project contacts and close gaps after every step.
+        dynamics: run the dynamic pass after a successful kinematic pass.
+    """
+
+    segment_time: float = 1.0
+    steps: int = 50
+    plate_margin: float = 0.002
+    max_condition: float = 200.0
+    residual_tolerance: float = 1e-8
+    gap_tolerance: float = 1e-6
+    collision_margin: float = 0.0
+    collision_every: int = 1
+    workspace_center: tuple[float, float, float] | None = None
+    workspace_radius: float = 0.06
+    correct_drift: bool = True
+    dynamics: bool = True
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.segment_time) and self.segment_time > 0):
+            raise ReorientError(f"segment time must be positive, got {self.segment_time!r}")
+        if self.steps < 1:
+            raise ReorientError(f"steps must be >= 1, got {self.steps}")
+
+
+@dataclass(frozen=True)
+class Failure:
+    """A failed validity condition: reason, time [s] within the segment and detail text."""
+
+    reason: FailureReason
+    time: float
+    detail: str
+
+
+@dataclass(frozen=True)
+class Samples:
+    """The time samples of one segment (N samples, first at t = 0, last at t = dT).
+
+    Attributes:
+        t: (N,) [s]; R_base_object: (N, 3, 3); p_base_object: (N, 3) [m];
+        q, qd, qdd: (N, n_joints) [rad, rad/s, rad/s^2]; eta: (N, n_c, 5);
+        contact_points: (N, n_c, 3) base frame [m]; contact_frames: (N, n_c, 3, 3) {Oi};
+        V_object: (N, 6), Vdot_object: (N, 6);
+        slip: (N, n_c, 2) tangential slip velocity of sliding contacts in {Oi} [m/s];
+        forces_base, forces_contact: (N, n_c, 3) [N] force of finger on object (dynamic pass);
+        torques: (N, n_joints) [N m] (dynamic pass).
+    """
+
+    t: FloatArray
+    R_base_object: FloatArray
+    p_base_object: FloatArray
+    q: FloatArray
+    qd: FloatArray
+    eta: FloatArray
+    contact_points: FloatArray
+    contact_frames: FloatArray
+    V_object: FloatArray
+    slip: FloatArray
+    qdd: FloatArray | None = None
+    Vdot_object: FloatArray | None = None
+    forces_base: FloatArray | None = None
+    forces_contact: FloatArray | None = None
+    torques: FloatArray | None = None
+    contacts: tuple[tuple[ContactPair, ...], ...] = ()
+
+
+@dataclass(frozen=True)
+class ConnectResult:
+    """What a connection attempt returns.
+
+    Attributes:
+        success: True when the whole segment is kinematically (and, when enabled,
+            dynamically) valid.
+        failure: the first failed condition, or None.
+        samples: the samples up to the failure (all of them on success).
+        end: the end configuration C_B (None on failure).
+        worst: worst value of every checked quantity over the samples, by name.
+    """
+
+    success: bool
+    failure: Failure | None
+    samples: Samples
+    end: Configuration | None
+    worst: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class _Evaluation:
+    """One evaluation of the kinematic rates at (t, theta, eta)."""
+
+    qd: FloatArray
+    eta_dot: FloatArray
+    frames: list[ContactFrame]
+    J_A: FloatArray
+    residual: float
+    slip: FloatArray
+
+
+class _KinematicPass:
+    """The kinematic part of INVERSE_PROBLEM for one segment."""
+
+    def __init__(
+        self,
+        hand: HandModel,
+        trajectory: ObjectTrajectory,
+        contacts: tuple[ContactPair, ...],
+        settings: ConnectSettings,
+    ) -> None:
+        self.hand = hand
+        self.trajectory = trajectory
+        self.contacts = contacts
+        self.modes = [c.mode for c in contacts]
+        self.settings = settings
+
+    def evaluate(self, t: float, q: FloatArray, eta: FloatArray) -> _Evaluation:
+        """theta_dot (eq. (6)) and eta_dot (eq. (4)) at one state."""
+        R, x = self.trajectory.pose(t)
+        V = self.trajectory.twist(t)
+        self.hand.set_state(q, R, x)
+        frames = [
+            contact_frame(self.hand, pair, eta[i], R, x) for i, pair in enumerate(self.contacts)
+        ]
+        GT, J = constraint_matrices(frames, self.modes, x)
+        rhs = GT @ V
+        if J.shape[0] == J.shape[1]:
+            try:
+                qd = np.linalg.solve(J, rhs)
+            except np.linalg.LinAlgError:
+                qd = np.linalg.lstsq(J, rhs, rcond=None)[0]
+        else:
+            qd = np.linalg.lstsq(J, rhs, rcond=None)[0]
+        residual = float(np.max(np.abs(J @ qd - rhs))) if rhs.size else 0.0
+        eta_dot = np.empty_like(eta)
+        slip = np.zeros((len(frames), 2))
+        for i, frame in enumerate(frames):
+            v, w = relative_velocity(frame, x, V, qd)
+            eta_dot[i] = montana_rates(frame.forms_object, frame.forms_finger, eta[i, 4], v, w)
+            if self.modes[i] is ContactMode.SLIDING:
+                slip[i] = v[0:2]
+        return _Evaluation(qd, eta_dot, frames, J, residual, slip)
+
+    def correct(
+        self, t: float, q: FloatArray, eta: FloatArray
+    ) -> tuple[FloatArray, FloatArray, float]:
+        """Re-project the contacts and close the normal gaps by a minimum-norm joint step.
+
+        Returns:
+            (corrected q, corrected eta, the largest |gap| [m] before correction).
+        """
+        R, x = self.trajectory.pose(t)
+        self.hand.set_state(q, R, x)
+        eta = eta.copy()
+        gaps = np.empty(len(self.contacts))
+        rows = np.empty((len(self.contacts), q.size))
+        for i, pair in enumerate(self.contacts):
+            eta[i], gaps[i] = eta_from_geometry(self.hand, pair, R, x, eta[i], iterations=1)
+            frame = contact_frame(self.hand, pair, eta[i], R, x)
+            rows[i] = frame.R_base_Fi[:, 2] @ frame.jacp
+        dq = rows.T @ np.linalg.solve(rows @ rows.T, gaps)
+        q = q + dq
+        self.hand.set_state(q, R, x)
+        for i, pair in enumerate(self.contacts):
+            eta[i], _ = eta_from_geometry(self.hand, pair, R, x, eta[i], iterations=1)
+        return q, eta, float(np.max(np.abs(gaps)))
+
+    def check(
+        self,
+        t: float,
+        q: FloatArray,
+        eta: FloatArray,
+        ev: _Evaluation,
+        gap: float,
+        step: int,
+        worst: dict[str, float],
+    ) -> Failure | None:
+        """The kinematic validity conditions at one sample (first failure wins)."""
+        s = self.settings
+        lo, hi = self.hand.joint_range[:, 0], self.hand.joint_range[:, 1]
+        over = np.maximum(lo - q, q - hi)
+        worst["joint_range_excess_rad"] = max(
+            worst.get("joint_range_excess_rad", -math.inf), float(np.max(over))
+        )
+        if np.any(over > 0.0):
+            j = int(np.argmax(over))
+            return Failure(
+                FailureReason.JOINT_RANGE,
+                t,
+                f"joint {self.hand.joint_names[j]} at {math.degrees(q[j]):.2f} deg",
+            )
+        for i, pair in enumerate(self.contacts):
+            edge = pair.finger_surface.edge_distance(eta[i, 2:4])
+            worst["plate_edge_distance_m"] = min(worst.get("plate_edge_distance_m", math.inf), edge)
+            if edge < s.plate_margin:
+                return Failure(
+                    FailureReason.CONTACT_LEFT_PLATE,
+                    t,
+                    f"contact {i} at ({eta[i, 2]:.4f}, {eta[i, 3]:.4f}) m on its plate",
+                )
+        cond = float(np.linalg.cond(ev.J_A))
+        worst["condition_J_A"] = max(worst.get("condition_J_A", 0.0), cond)
+        if not cond < s.max_condition:
+            return Failure(FailureReason.SINGULAR, t, f"cond(J_A) = {cond:.3g}")
+        worst["eq6_residual"] = max(worst.get("eq6_residual", 0.0), ev.residual)
+        if ev.residual > s.residual_tolerance:
+            return Failure(FailureReason.UNSOLVABLE, t, f"residual {ev.residual:.3g}")
+        worst["gap_before_correction_m"] = max(worst.get("gap_before_correction_m", 0.0), gap)
+        if gap > s.gap_tolerance:
+            return Failure(FailureReason.CONTACT_LOST, t, f"normal gap {gap:.3g} m")
+        _, x = self.trajectory.pose(t)
+        center = np.asarray(s.workspace_center if s.workspace_center is not None else x)
+        dist = float(np.linalg.norm(x - center))
+        if dist > s.workspace_radius:
+            return Failure(FailureReason.WORKSPACE, t, f"object {dist:.4f} m from the centre")
+        if step % s.collision_every == 0 or t >= self.trajectory.duration:
+            hits = self.hand.unexpected_contacts(s.collision_margin)
+            if hits:
+                g1, g2, d = hits[0]
+                return Failure(FailureReason.COLLISION, t, f"{g1} and {g2} at distance {d:.4g} m")
+        return None
+
+
+def connect(
+    hand: HandModel,
+    start: Configuration,
+    R_base_goal: FloatArray,
+    p_base_goal: FloatArray,
+    settings: ConnectSettings | None = None,
+) -> ConnectResult:
+    """CONNECT(C_A, (R_B, x_B)): try to move the object from C_A to the pose (R_B, x_B).
+
+    Args:
+        hand: the model (its MjData is used as scratch space).
+        start: C_A.
+        R_base_goal: shape (3, 3), R_B.
+        p_base_goal: shape (3,), x_B [m].
+        settings: thresholds and integrator settings.
+
+    Returns:
+        The connection result; ``result.end`` is C_B on success.
+    """
+    settings = settings or ConnectSettings()
+    trajectory = ObjectTrajectory.between(
+        start.R_base_object, start.p_base_object, R_base_goal, p_base_goal, settings.segment_time
+    )
+    result = kinematic_pass(hand, start, trajectory, settings)
+    if not result.success or not settings.dynamics:
+        return result
+    from reorient.dynamics import dynamic_pass  # the dynamic pass needs the kinematic samples
+
+    return dynamic_pass(hand, result, trajectory, settings)
+
+
+def kinematic_pass(
+    hand: HandModel, start: Configuration, trajectory: ObjectTrajectory, settings: ConnectSettings
+) -> ConnectResult:
+    """Integrate the kinematic inverse problem along ``trajectory`` and check every sample."""
+    contacts = start.contacts
+    kp = _KinematicPass(hand, trajectory, contacts, settings)
+    h = settings.segment_time / settings.steps
+    q = start.q.copy()
+    eta = start.eta.copy()
+    rec: dict[str, list[FloatArray]] = {
+        k: [] for k in ("t", "R", "x", "q", "qd", "eta", "points", "frames", "V", "slip")
+    }
+    worst: dict[str, float] = {}
+    charts: list[tuple[ContactPair, ...]] = []
+
+    def record(t: float, ev: _Evaluation) -> None:
+        R, x = trajectory.pose(t)
+        rec["t"].append(np.array(t))
+        rec["R"].append(R)
+        rec["x"].append(x)
+        rec["q"].append(q.copy())
+        rec["qd"].append(ev.qd)
+        rec["eta"].append(eta.copy())
+        rec["points"].append(np.array([f.p_base_object_point for f in ev.frames]))
+        rec["frames"].append(np.array([f.R_base_Oi for f in ev.frames]))
+        rec["V"].append(trajectory.twist(t))
+        rec["slip"].append(ev.slip)
+        charts.append(contacts)
+
+    def samples() -> Samples:
+        return Samples(
+            t=np.array(rec["t"]),
+            R_base_object=np.array(rec["R"]),
+            p_base_object=np.array(rec["x"]),
+            q=np.array(rec["q"]),
+            qd=np.array(rec["qd"]),
+            eta=np.array(rec["eta"]),
+            contact_points=np.array(rec["points"]),
+            contact_frames=np.array(rec["frames"]),
+            V_object=np.array(rec["V"]),
+            slip=np.array(rec["slip"]),
+            contacts=tuple(charts),
+        )
+
+    ev = kp.evaluate(0.0, q, eta)
+    failure = kp.check(0.0, q, eta, ev, 0.0, 0, worst)
+    record(0.0, ev)
+    for k in range(settings.steps):
+        if failure is not None:
+            break
+        t = k * h
+        k1q, k1e = ev.qd, ev.eta_dot
+        e2 = kp.evaluate(t + 0.5 * h, q + 0.5 * h * k1q, eta + 0.5 * h * k1e)
+        e3 = kp.evaluate(t + 0.5 * h, q + 0.5 * h * e2.qd, eta + 0.5 * h * e2.eta_dot)
+        e4 = kp.evaluate(t + h, q + h * e3.qd, eta + h * e3.eta_dot)
+        q = q + (h / 6.0) * (k1q + 2.0 * e2.qd + 2.0 * e3.qd + e4.qd)
+        eta = eta + (h / 6.0) * (k1e + 2.0 * e2.eta_dot + 2.0 * e3.eta_dot + e4.eta_dot)
+        t_next = (k + 1) * h
+        for i, pair in enumerate(contacts):
+            new_pair, eta[i] = rechart_if_needed(pair, eta[i])
+            if new_pair is not pair:
+                contacts = contacts[:i] + (new_pair,) + contacts[i + 1 :]
+        kp.contacts = contacts
+        gap = 0.0
+        if settings.correct_drift:
+            q, eta, gap = kp.correct(t_next, q, eta)
+        ev = kp.evaluate(t_next, q, eta)
+        failure = kp.check(t_next, q, eta, ev, gap, k + 1, worst)
+        record(t_next, ev)
+    if failure is not None:
+        return ConnectResult(False, failure, samples(), None, worst)
+    R_end, x_end = trajectory.pose(settings.segment_time)
+    end = Configuration(R_end, x_end, q.copy(), eta.copy(), contacts)
+    return ConnectResult(True, None, samples(), end, worst)
