@@ -61,7 +61,7 @@ def plate_contact_pairs(
     R_obj = np.asarray(grasp.R_base_object)
     for i in range(hand.n_fingers):
         sphere = Sphere(hand.object_radius)
-        direction_in_object = R_obj.T @ (grasp.contact_points_base[i] - grasp.p_base_object)
+        direction_in_object = R_obj.T @ (grasp.contact_points_in_base[i] - grasp.p_base_object)
         chart, _ = sphere.rechart(sphere.project(direction_in_object))
         pairs.append(
             ContactPair(

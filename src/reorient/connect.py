@@ -78,11 +78,11 @@ class ConnectSettings:
     """
 
     segment_time: float = 1.0
-    steps: int = 50
+    steps: int = 20
     plate_margin: float = 0.002
     max_condition: float = 200.0
     residual_tolerance: float = 1e-8
-    gap_tolerance: float = 1e-6
+    gap_tolerance: float = 1e-5
     collision_margin: float = 0.0
     collision_every: int = 1
     workspace_center: tuple[float, float, float] | None = None
@@ -185,11 +185,20 @@ class _KinematicPass:
         self.contacts = contacts
         self.modes = [c.mode for c in contacts]
         self.settings = settings
+        self._poses: dict[float, tuple[FloatArray, FloatArray, FloatArray]] = {}
+
+    def pose(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(R, x, V_O) of the object at t; each time is computed once per segment."""
+        cached = self._poses.get(t)
+        if cached is None:
+            R, x = self.trajectory.pose(t)
+            cached = (R, x, self.trajectory.twist(t))
+            self._poses[t] = cached
+        return cached
 
     def evaluate(self, t: float, q: FloatArray, eta: FloatArray) -> _Evaluation:
         """theta_dot (eq. (6)) and eta_dot (eq. (4)) at one state."""
-        R, x = self.trajectory.pose(t)
-        V = self.trajectory.twist(t)
+        R, x, V = self.pose(t)
         self.hand.set_state(q, R, x)
         frames = [
             contact_frame(self.hand, pair, eta[i], R, x) for i, pair in enumerate(self.contacts)
@@ -203,6 +212,7 @@ class _KinematicPass:
                 qd = np.linalg.lstsq(J, rhs, rcond=None)[0]
         else:
             qd = np.linalg.lstsq(J, rhs, rcond=None)[0]
+        qd = np.asarray(qd, dtype=np.float64)
         residual = float(np.max(np.abs(J @ qd - rhs))) if rhs.size else 0.0
         eta_dot = np.empty_like(eta)
         slip = np.zeros((len(frames), 2))
@@ -214,25 +224,24 @@ class _KinematicPass:
         return _Evaluation(qd, eta_dot, frames, J, residual, slip)
 
     def correct(
-        self, t: float, q: FloatArray, eta: FloatArray
+        self, t: float, q: FloatArray, eta: FloatArray, ev: _Evaluation
     ) -> tuple[FloatArray, FloatArray, float]:
-        """Re-project the contacts and close the normal gaps by a minimum-norm joint step.
+        """Close the normal gaps by a minimum-norm joint step, then re-project the contacts.
+
+        ``ev`` is the evaluation at (t, q, eta): its frames give the gaps and the plates'
+        Jacobians. The step is tiny (the integration error of one step), so the rates in
+        ``ev`` stay valid for the corrected state to that order.
 
         Returns:
             (corrected q, corrected eta, the largest |gap| [m] before correction).
         """
-        R, x = self.trajectory.pose(t)
-        self.hand.set_state(q, R, x)
-        eta = eta.copy()
-        gaps = np.empty(len(self.contacts))
-        rows = np.empty((len(self.contacts), q.size))
-        for i, pair in enumerate(self.contacts):
-            eta[i], gaps[i] = eta_from_geometry(self.hand, pair, R, x, eta[i], iterations=1)
-            frame = contact_frame(self.hand, pair, eta[i], R, x)
-            rows[i] = frame.R_base_Fi[:, 2] @ frame.jacp
+        gaps = np.array([f.gap for f in ev.frames])
+        rows = np.array([f.R_base_Fi[:, 2] @ f.jacp for f in ev.frames])
         dq = rows.T @ np.linalg.solve(rows @ rows.T, gaps)
         q = q + dq
+        R, x, _ = self.pose(t)
         self.hand.set_state(q, R, x)
+        eta = eta.copy()
         for i, pair in enumerate(self.contacts):
             eta[i], _ = eta_from_geometry(self.hand, pair, R, x, eta[i], iterations=1)
         return q, eta, float(np.max(np.abs(gaps)))
@@ -280,7 +289,7 @@ class _KinematicPass:
         worst["gap_before_correction_m"] = max(worst.get("gap_before_correction_m", 0.0), gap)
         if gap > s.gap_tolerance:
             return Failure(FailureReason.CONTACT_LOST, t, f"normal gap {gap:.3g} m")
-        _, x = self.trajectory.pose(t)
+        _, x, _ = self.pose(t)
         center = np.asarray(s.workspace_center if s.workspace_center is not None else x)
         dist = float(np.linalg.norm(x - center))
         if dist > s.workspace_radius:
@@ -340,7 +349,7 @@ def kinematic_pass(
     charts: list[tuple[ContactPair, ...]] = []
 
     def record(t: float, ev: _Evaluation) -> None:
-        R, x = trajectory.pose(t)
+        R, x, V = kp.pose(t)
         rec["t"].append(np.array(t))
         rec["R"].append(R)
         rec["x"].append(x)
@@ -349,7 +358,7 @@ def kinematic_pass(
         rec["eta"].append(eta.copy())
         rec["points"].append(np.array([f.p_base_object_point for f in ev.frames]))
         rec["frames"].append(np.array([f.R_base_Oi for f in ev.frames]))
-        rec["V"].append(trajectory.twist(t))
+        rec["V"].append(V)
         rec["slip"].append(ev.slip)
         charts.append(contacts)
 
@@ -387,10 +396,10 @@ def kinematic_pass(
             if new_pair is not pair:
                 contacts = contacts[:i] + (new_pair,) + contacts[i + 1 :]
         kp.contacts = contacts
-        gap = 0.0
-        if settings.correct_drift:
-            q, eta, gap = kp.correct(t_next, q, eta)
         ev = kp.evaluate(t_next, q, eta)
+        gap = max(abs(f.gap) for f in ev.frames)
+        if settings.correct_drift:
+            q, eta, gap = kp.correct(t_next, q, eta, ev)
         failure = kp.check(t_next, q, eta, ev, gap, k + 1, worst)
         record(t_next, ev)
     if failure is not None:

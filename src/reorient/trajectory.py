@@ -58,6 +58,8 @@ class ObjectTrajectory:
     rotvec_in_start: FloatArray = field(init=False, repr=False)
     axis_in_base: FloatArray = field(init=False, repr=False)
     angle: float = field(init=False)
+    _RK: FloatArray = field(init=False, repr=False)
+    _RK2: FloatArray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.duration) and self.duration > 0.0):
@@ -74,6 +76,10 @@ class ObjectTrajectory:
         object.__setattr__(self, "rotvec_in_start", rotvec)
         object.__setattr__(self, "axis_in_base", axis)
         object.__setattr__(self, "angle", angle)
+        # Rodrigues with the axis fixed: R(t) = R_A + sin(a) R_A K + (1 - cos(a)) R_A K^2.
+        K = so3.skew(rotvec / angle) if angle > 0.0 else np.zeros((3, 3))
+        object.__setattr__(self, "_RK", R_A @ K)
+        object.__setattr__(self, "_RK2", R_A @ K @ K)
 
     @classmethod
     def between(
@@ -91,7 +97,8 @@ class ObjectTrajectory:
     def pose(self, t: float) -> tuple[FloatArray, FloatArray]:
         """(R_base_object (3, 3), p_base_object (3,) [m]) at time t [s]."""
         d, _, _ = time_scaling(t, self.duration)
-        R = self.R_base_start @ so3.exp_map(self.rotvec_in_start * d)
+        a = self.angle * d
+        R = self.R_base_start + math.sin(a) * self._RK + (1.0 - math.cos(a)) * self._RK2
         p = self.p_base_start + (self.p_base_end - self.p_base_start) * d
         return R, p
 

@@ -1,0 +1,689 @@
+"""The hand model: the one object that owns MuJoCo's ``MjModel`` / ``MjData`` (paper section V).
+
+Frames used throughout:
+
+* ``base``: the palm frame {U} = MuJoCo's world frame; z up, gravity along -z.
+* ``object``: the object frame {O}, fixed at the object's centre of mass (the body frame of
+  MuJoCo body ``object``; the model must put its inertial frame there).
+* ``plate``: the frame of finger i's third link, the plate box geom ``f{i}_plate``: x along the
+  link (the long side), y across it (the width), z the plate normal; the face that touches the
+  object is the +z face, at ``plate_half_size[2]`` along z.
+
+The 9-vector ``q`` of hand joint angles [rad] is ordered as :attr:`HandModel.joint_names`
+(``f0_j1, f0_j2, f0_j3, f1_j1, ...``) everywhere: in ``set_state``, in the columns of every
+Jacobian, and in the rows/columns of the mass matrix.
+
+:class:`HandModel` runs only the engine calls needed to bring derived quantities up to date:
+``set_state`` runs ``mj_kinematics`` + ``mj_comPos`` (poses and Jacobians), ``update_dynamics``
+adds the mass matrix and bias forces. Nobody else calls ``mj_*`` on the model's data.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, fields
+from importlib import resources
+from pathlib import Path
+
+import mujoco
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from reorient.errors import ModelError
+from reorient.so3 import quat_to_matrix
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+#: Number of fingers and joints per finger of the paper's hand.
+N_FINGERS = 3
+JOINTS_PER_FINGER = 3
+
+OBJECT_BODY_NAME = "object"
+OBJECT_JOINT_NAME = "object_free"
+OBJECT_GEOM_NAME = "object_geom"
+#: Name of the keyframe holding the initial grasp C_init.
+INIT_KEYFRAME_NAME = "init"
+
+#: Bound passed to ``mj_geomDistance`` by :meth:`HandModel.plate_object_distance` [m]: farther
+#: distances are reported as this value.
+PLATE_OBJECT_DISTMAX = 1.0
+
+_OBJ = mujoco.mjtObj
+
+
+def _joint_name(i: int, k: int) -> str:
+    return f"f{i}_j{k}"
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def _names(model: mujoco.MjModel, objtype: mujoco.mjtObj, count: int) -> list[str]:
+    return [mujoco.mj_id2name(model, objtype, j) or f"<unnamed {j}>" for j in range(count)]
+
+
+def _require_id(
+    model: mujoco.MjModel, objtype: mujoco.mjtObj, name: str, count: int, kind: str, source: str
+) -> int:
+    """Id of a named element; a ModelError listing the names that do exist otherwise."""
+    idx = int(mujoco.mj_name2id(model, objtype, name))
+    if idx < 0:
+        present = ", ".join(_names(model, objtype, count)) or "none"
+        raise ModelError(f"model {source}: missing {kind} '{name}' ({kind}s present: {present})")
+    return idx
+
+
+class HandModel:
+    """The three-fingered hand and its object, on one ``MjModel``/``MjData`` pair.
+
+    Build it with :meth:`default`, :meth:`from_xml_path` or :meth:`from_xml_string`.
+
+    Attributes:
+        xml: the complete MJCF text the model was compiled from (embed it in plan files).
+        model: the compiled ``mujoco.MjModel``.
+        data: its ``mujoco.MjData``; state set by :meth:`set_state`.
+        n_fingers: 3.
+        n_joints: 9, the length of ``q``.
+        joint_names: shape (9,), the order of ``q``: ``f0_j1, f0_j2, f0_j3, f1_j1, ...``.
+        finger_joints: per finger, shape (3,) indices into ``q`` of its joints 1, 2, 3.
+        plate_geom_names: ``("f0_plate", "f1_plate", "f2_plate")``.
+        plate_geom_ids: shape (3,), MuJoCo geom ids of the plates.
+        plate_body_ids: shape (3,), MuJoCo body ids of the plates' links (``f{i}_link3``).
+        object_body_name, object_geom_name: ``"object"``, ``"object_geom"``.
+        object_body_id, object_geom_id: their MuJoCo ids.
+        object_radius: sphere radius [m].
+        object_mass: [kg].
+        object_inertia: shape (3, 3), about the centre of mass, in the object frame [kg m^2].
+        plate_half_size: shape (3,), half extents of the plate box in the plate frame [m].
+        friction: Coulomb friction coefficient of the plate-object contacts (MuJoCo combines a
+            pair's sliding friction by max).
+        joint_range: shape (9, 2), [lower, upper] joint limits [rad] (+-inf if unlimited).
+        torque_limit: shape (9,), symmetric actuator torque limits [N m].
+        gravity: shape (3,), gravitational acceleration in the base frame [m/s^2].
+    """
+
+    n_fingers: int = N_FINGERS
+    n_joints: int = N_FINGERS * JOINTS_PER_FINGER
+    object_body_name: str = OBJECT_BODY_NAME
+    object_geom_name: str = OBJECT_GEOM_NAME
+
+    def __init__(self, model: mujoco.MjModel, xml: str, source: str) -> None:
+        """Wrap a compiled model; use the ``from_*`` constructors instead.
+
+        Raises:
+            ModelError: a required name is missing or has the wrong type.
+        """
+        self.xml = xml
+        self.source = source
+        self.model = model
+        self.data = mujoco.MjData(model)
+        m = model
+
+        # --- hand joints, in the order of q -------------------------------------------------
+        names = []
+        joint_ids = []
+        for i in range(N_FINGERS):
+            for k in range(1, JOINTS_PER_FINGER + 1):
+                name = _joint_name(i, k)
+                jid = _require_id(m, _OBJ.mjOBJ_JOINT, name, m.njnt, "joint", source)
+                if m.jnt_type[jid] != mujoco.mjtJoint.mjJNT_HINGE:
+                    raise ModelError(f"model {source}: joint '{name}' must be a hinge")
+                names.append(name)
+                joint_ids.append(jid)
+        self.joint_names: tuple[str, ...] = tuple(names)
+        jids = np.array(joint_ids, dtype=np.intp)
+        self.finger_joints: tuple[IntArray, ...] = tuple(
+            np.arange(JOINTS_PER_FINGER, dtype=np.intp) + JOINTS_PER_FINGER * i
+            for i in range(N_FINGERS)
+        )
+        self._hand_qpos_adr: IntArray = m.jnt_qposadr[jids].astype(np.intp)
+        self._hand_dof_adr: IntArray = m.jnt_dofadr[jids].astype(np.intp)
+        self._hand_dof_ix = np.ix_(self._hand_dof_adr, self._hand_dof_adr)
+        limited = m.jnt_limited[jids].astype(bool)
+        rng = m.jnt_range[jids].astype(np.float64)
+        rng[~limited] = (-np.inf, np.inf)
+        self.joint_range: FloatArray = rng
+
+        for i in range(N_FINGERS):
+            for k in (1, 2, 3):
+                _require_id(m, _OBJ.mjOBJ_BODY, f"f{i}_link{k}", m.nbody, "body", source)
+            for g in ("link1", "link2"):
+                _require_id(m, _OBJ.mjOBJ_GEOM, f"f{i}_{g}", m.ngeom, "geom", source)
+
+        # --- plates ------------------------------------------------------------------------
+        self.plate_geom_names: tuple[str, ...] = tuple(f"f{i}_plate" for i in range(N_FINGERS))
+        plate_ids = [
+            _require_id(m, _OBJ.mjOBJ_GEOM, g, m.ngeom, "geom", source)
+            for g in self.plate_geom_names
+        ]
+        for g, gid in zip(self.plate_geom_names, plate_ids, strict=True):
+            if m.geom_type[gid] != mujoco.mjtGeom.mjGEOM_BOX:
+                raise ModelError(f"model {source}: geom '{g}' must be a box (the plate)")
+        self.plate_geom_ids: IntArray = np.array(plate_ids, dtype=np.intp)
+        self.plate_body_ids: IntArray = m.geom_bodyid[self.plate_geom_ids].astype(np.intp)
+        for i, bid in enumerate(self.plate_body_ids):
+            expected = f"f{i}_link3"
+            if mujoco.mj_id2name(m, _OBJ.mjOBJ_BODY, int(bid)) != expected:
+                raise ModelError(f"model {source}: geom 'f{i}_plate' must belong to '{expected}'")
+        sizes = m.geom_size[self.plate_geom_ids]
+        if not np.allclose(sizes, sizes[0], rtol=0.0, atol=1e-12):
+            raise ModelError(f"model {source}: the three plates differ in size: {sizes.tolist()}")
+        self.plate_half_size: FloatArray = sizes[0].astype(np.float64).copy()
+
+        # --- object ------------------------------------------------------------------------
+        self.object_body_id = _require_id(
+            m, _OBJ.mjOBJ_BODY, OBJECT_BODY_NAME, m.nbody, "body", source
+        )
+        self.object_geom_id = _require_id(
+            m, _OBJ.mjOBJ_GEOM, OBJECT_GEOM_NAME, m.ngeom, "geom", source
+        )
+        ojid = _require_id(m, _OBJ.mjOBJ_JOINT, OBJECT_JOINT_NAME, m.njnt, "joint", source)
+        if m.jnt_type[ojid] != mujoco.mjtJoint.mjJNT_FREE:
+            raise ModelError(f"model {source}: joint '{OBJECT_JOINT_NAME}' must be a free joint")
+        if m.jnt_bodyid[ojid] != self.object_body_id:
+            raise ModelError(f"model {source}: joint '{OBJECT_JOINT_NAME}' must be on 'object'")
+        if m.geom_type[self.object_geom_id] != mujoco.mjtGeom.mjGEOM_SPHERE:
+            raise ModelError(f"model {source}: geom '{OBJECT_GEOM_NAME}' must be a sphere")
+        if m.geom_bodyid[self.object_geom_id] != self.object_body_id:
+            raise ModelError(f"model {source}: geom '{OBJECT_GEOM_NAME}' must be on 'object'")
+        ipos = m.body_ipos[self.object_body_id]
+        iquat = m.body_iquat[self.object_body_id]
+        if np.linalg.norm(ipos) > 1e-12 or abs(abs(iquat[0]) - 1.0) > 1e-12:
+            raise ModelError(
+                f"model {source}: body 'object' must have its centre of mass and principal axes "
+                f"at its body frame (inertial pos {ipos.tolist()}, quat {iquat.tolist()})"
+            )
+        if np.linalg.norm(m.geom_pos[self.object_geom_id]) > 1e-12:
+            raise ModelError(
+                f"model {source}: geom '{OBJECT_GEOM_NAME}' must be centred on 'object'"
+            )
+        qadr = int(m.jnt_qposadr[ojid])
+        dadr = int(m.jnt_dofadr[ojid])
+        self._obj_pos = slice(qadr, qadr + 3)
+        self._obj_quat = slice(qadr + 3, qadr + 7)
+        self._obj_lin = slice(dadr, dadr + 3)
+        self._obj_ang = slice(dadr + 3, dadr + 6)
+        self.object_radius = float(m.geom_size[self.object_geom_id, 0])
+        self.object_mass = float(m.body_mass[self.object_body_id])
+        self.object_inertia: FloatArray = np.diag(m.body_inertia[self.object_body_id]).astype(
+            np.float64
+        )
+
+        # --- friction: MuJoCo's max rule (both priorities equal in our model) ---------------
+        mus = {
+            float(max(m.geom_friction[g, 0], m.geom_friction[self.object_geom_id, 0]))
+            for g in self.plate_geom_ids
+        }
+        if len(mus) != 1:
+            raise ModelError(f"model {source}: plate-object friction differs per plate: {mus}")
+        self.friction = mus.pop()
+
+        # --- actuators: f{i}_m{k} drives f{i}_j{k}, gear 1 ---------------------------------
+        limits = np.empty(self.n_joints)
+        for j, (jname, jid) in enumerate(zip(self.joint_names, joint_ids, strict=True)):
+            aname = "f" + jname[1:].replace("_j", "_m")
+            aid = _require_id(m, _OBJ.mjOBJ_ACTUATOR, aname, m.nu, "actuator", source)
+            if m.actuator_trntype[aid] != mujoco.mjtTrn.mjTRN_JOINT or m.actuator_trnid[
+                aid, 0
+            ] != jid:
+                raise ModelError(f"model {source}: actuator '{aname}' must drive joint '{jname}'")
+            gear = float(m.actuator_gear[aid, 0])
+            if m.actuator_forcelimited[aid]:
+                lo, hi = m.actuator_forcerange[aid]
+            elif m.actuator_ctrllimited[aid]:
+                lo, hi = m.actuator_ctrlrange[aid] * gear
+            else:
+                lo, hi = -np.inf, np.inf
+            limits[j] = min(-float(lo), float(hi))
+        self.torque_limit: FloatArray = limits
+        self.gravity: FloatArray = m.opt.gravity.astype(np.float64).copy()
+
+        # --- geom pairs checked by unexpected_contacts -----------------------------------
+        pairs = self._candidate_pairs()
+        self._geom_names: tuple[str, ...] = tuple(_names(m, _OBJ.mjOBJ_GEOM, m.ngeom))
+        self.checked_geom_pairs: tuple[tuple[str, str], ...] = tuple(
+            (self._geom_names[g1], self._geom_names[g2]) for g1, g2 in pairs
+        )
+        lut = np.zeros(m.ngeom * m.ngeom, dtype=bool)
+        for g1, g2 in pairs:
+            lut[g1 * m.ngeom + g2] = lut[g2 * m.ngeom + g1] = True
+        self._is_checked_pair = lut
+        # A private copy of the model whose geom margins are the requested detection margin,
+        # so that mj_collision reports near contacts without changing self.model.
+        self._collision_model = copy.deepcopy(m)
+        self._collision_margin = -1.0
+
+        # --- preallocated buffers ----------------------------------------------------------
+        self._jacp = np.zeros((3, m.nv))
+        self._jacr = np.zeros((3, m.nv))
+        self._point = np.zeros(3)
+        self._quat = np.zeros(4)
+        self._M_full = np.zeros((m.nv, m.nv))
+        self._dynamics_current = False
+
+        self.set_state(
+            self.data.qpos[self._hand_qpos_adr].copy(),
+            quat_to_matrix(self.data.qpos[self._obj_quat]),
+            self.data.qpos[self._obj_pos].copy(),
+        )
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_xml_string(cls, xml: str, source: str = "<string>") -> HandModel:
+        """Compile an MJCF string.
+
+        The string must be self-contained (no ``<include>``, no external mesh files), so that
+        :attr:`xml` alone rebuilds the same model.
+
+        Args:
+            xml: MJCF text.
+            source: how the model is named in error messages.
+
+        Raises:
+            ModelError: the XML does not compile or lacks a required name.
+        """
+        try:
+            model = mujoco.MjModel.from_xml_string(xml)
+        except ValueError as exc:
+            raise ModelError(f"model {source}: malformed MJCF: {_one_line(str(exc))}") from exc
+        return cls(model, xml, source)
+
+    @classmethod
+    def from_xml_path(cls, path: str | Path) -> HandModel:
+        """Read and compile an MJCF file (self-contained, see :meth:`from_xml_string`).
+
+        Raises:
+            ModelError: missing, unreadable or malformed file, or a required name missing.
+        """
+        p = Path(path)
+        if not p.is_file():
+            raise ModelError(f"model file {p}: not found")
+        try:
+            xml = p.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ModelError(f"model file {p}: cannot read: {_one_line(str(exc))}") from exc
+        return cls.from_xml_string(xml, source=f"file {p}")
+
+    @classmethod
+    def default(cls) -> HandModel:
+        """The paper's hand and sphere: the packaged ``reorient/assets/hand.xml``."""
+        ref = resources.files("reorient").joinpath("assets", "hand.xml")
+        xml = ref.read_text(encoding="utf-8")
+        return cls.from_xml_string(xml, source="reorient/assets/hand.xml")
+
+    def _candidate_pairs(self) -> list[tuple[int, int]]:
+        """Geom pairs MuJoCo's collision filter lets collide, less the plate-object contacts.
+
+        The filter is MuJoCo's: contype/conaffinity, different weld bodies, parent-child pairs
+        (unless the parent is the world or the filter is disabled) and ``<exclude>`` pairs.
+        """
+        m = self.model
+        parent_filter = not (m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_FILTERPARENT)
+        excluded = {int(s) for s in m.exclude_signature}
+        contacts = {
+            (min(int(g), self.object_geom_id), max(int(g), self.object_geom_id))
+            for g in self.plate_geom_ids
+        }
+        pairs = []
+        for g1 in range(m.ngeom):
+            for g2 in range(g1 + 1, m.ngeom):
+                if not (
+                    (m.geom_contype[g1] & m.geom_conaffinity[g2])
+                    or (m.geom_contype[g2] & m.geom_conaffinity[g1])
+                ):
+                    continue
+                b1 = int(m.body_weldid[m.geom_bodyid[g1]])
+                b2 = int(m.body_weldid[m.geom_bodyid[g2]])
+                if b1 == b2:
+                    continue
+                p1 = int(m.body_weldid[m.body_parentid[b1]])
+                p2 = int(m.body_weldid[m.body_parentid[b2]])
+                if parent_filter and b1 != 0 and b2 != 0 and (b1 == p2 or b2 == p1):
+                    continue
+                lo, hi = min(b1, b2), max(b1, b2)
+                if (lo << 16) + hi in excluded:
+                    continue
+                if (g1, g2) in contacts:
+                    continue
+                pairs.append((g1, g2))
+        return pairs
+
+    # ------------------------------------------------------------------ state
+    def set_state(
+        self,
+        q: ArrayLike,
+        R_base_object: ArrayLike,
+        p_base_object: ArrayLike,
+        qd: ArrayLike | None = None,
+        V_object: ArrayLike | None = None,
+    ) -> None:
+        """Write the system's configuration and velocity, then update poses and Jacobians.
+
+        Runs ``mj_kinematics`` + ``mj_comPos`` only; call :meth:`update_dynamics` (or just read
+        :meth:`hand_mass_matrix` / :meth:`hand_bias_forces`, which do it when stale) for
+        dynamics.
+
+        Velocity convention: ``V_object = (v, omega)``, both in the base frame, ``v`` the
+        velocity of the object's centre (= the object frame's origin). MuJoCo's free joint
+        stores ``qvel = (v of the body origin in the world frame, omega in the body frame)``,
+        so the angular part is written as ``R_base_object^T omega``.
+
+        Args:
+            q: shape (9,), hand joint angles [rad], in the order of :attr:`joint_names`.
+            R_base_object: shape (3, 3), object orientation (object -> base coordinates).
+            p_base_object: shape (3,), object centre in the base frame [m].
+            qd: shape (9,), joint velocities [rad/s]; zero if None.
+            V_object: shape (6,), ``(v_base, omega_base)`` [m/s, rad/s]; zero if None.
+
+        ``R_base_object`` is not validated here (this runs ~10^5 times per plan; the
+        validating :func:`reorient.so3.matrix_to_quat` would cost 25 us of it): the quaternion
+        comes from MuJoCo's ``mju_mat2Quat``, which agrees with it for rotation matrices.
+        Validate rotations where they are made (:func:`reorient.so3.validate_rotation`).
+        """
+        d = self.data
+        R = np.asarray(R_base_object, dtype=np.float64)
+        qpos = d.qpos
+        qpos[self._hand_qpos_adr] = q
+        qpos[self._obj_pos] = p_base_object
+        mujoco.mju_mat2Quat(self._quat, R.ravel())
+        qpos[self._obj_quat] = self._quat
+        qvel = d.qvel
+        if qd is None:
+            qvel[self._hand_dof_adr] = 0.0
+        else:
+            qvel[self._hand_dof_adr] = qd
+        if V_object is None:
+            qvel[self._obj_lin] = 0.0
+            qvel[self._obj_ang] = 0.0
+        else:
+            V = np.asarray(V_object, dtype=np.float64)
+            qvel[self._obj_lin] = V[:3]
+            qvel[self._obj_ang] = R.T @ V[3:]
+        mujoco.mj_kinematics(self.model, d)
+        mujoco.mj_comPos(self.model, d)
+        self._dynamics_current = False
+
+    def joint_positions(self) -> FloatArray:
+        """Current hand joint angles, shape (9,) [rad] (a copy)."""
+        return self.data.qpos[self._hand_qpos_adr]
+
+    def joint_velocities(self) -> FloatArray:
+        """Current hand joint velocities, shape (9,) [rad/s] (a copy)."""
+        return self.data.qvel[self._hand_dof_adr]
+
+    # ------------------------------------------------------------------ kinematics
+    def plate_pose(self, i: int) -> tuple[FloatArray, FloatArray]:
+        """Pose of finger i's plate frame (the plate geom frame).
+
+        Returns:
+            ``(R_base_plate, p_base_plate)``: shape (3, 3) and (3,) [m], copies.
+        """
+        g = self.plate_geom_ids[i]
+        return self.data.geom_xmat[g].reshape(3, 3).copy(), self.data.geom_xpos[g].copy()
+
+    def object_pose(self) -> tuple[FloatArray, FloatArray]:
+        """Pose of the object frame: ``(R_base_object (3, 3), p_base_object (3,) [m])``."""
+        b = self.object_body_id
+        return self.data.xmat[b].reshape(3, 3).copy(), self.data.xpos[b].copy()
+
+    def point_jacobian(self, i: int, point_in_base: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """Jacobians of a point fixed to finger i's plate link, from ``mj_jac``.
+
+        Args:
+            i: finger index 0..2.
+            point_in_base: shape (3,), the point's current position in the base frame [m].
+
+        Returns:
+            ``(jacp, jacr)``, each shape (3, 9): the point's linear velocity [m/s] and the
+            link's angular velocity [rad/s], both in the base frame, per unit joint velocity;
+            columns in the order of :attr:`joint_names` (other fingers' columns are zero).
+        """
+        self._point[:] = point_in_base
+        mujoco.mj_jac(
+            self.model, self.data, self._jacp, self._jacr, self._point, int(self.plate_body_ids[i])
+        )
+        return self._jacp[:, self._hand_dof_adr], self._jacr[:, self._hand_dof_adr]
+
+    # ------------------------------------------------------------------ dynamics
+    def update_dynamics(self) -> None:
+        """Bring the mass matrix and bias forces up to date for the current qpos/qvel.
+
+        Runs ``mj_makeM`` (composite rigid body inertia), ``mj_comVel`` and ``mj_rne`` without
+        the acceleration term (the same bias force as ``mj_fwdVelocity``, no passive forces).
+        """
+        m, d = self.model, self.data
+        mujoco.mj_makeM(m, d)
+        mujoco.mj_comVel(m, d)
+        mujoco.mj_rne(m, d, 0, d.qfrc_bias)
+        self._dynamics_current = True
+
+    def hand_mass_matrix(self) -> FloatArray:
+        """Joint-space inertia of the hand, shape (9, 9) [kg m^2], order of ``joint_names``.
+
+        Calls :meth:`update_dynamics` first if the state changed since it last ran.
+        """
+        if not self._dynamics_current:
+            self.update_dynamics()
+        mujoco.mj_fullM(self.model, self.data, self._M_full)
+        return self._M_full[self._hand_dof_ix]
+
+    def hand_bias_forces(self) -> FloatArray:
+        """Coriolis, centrifugal and gravity torques ``c(q, qd)`` of the hand, shape (9,) [N m].
+
+        ``M qdd + c = tau + J^T f_ext``; at ``qd = 0`` this is the gravity torque. Calls
+        :meth:`update_dynamics` first if the state changed since it last ran.
+        """
+        if not self._dynamics_current:
+            self.update_dynamics()
+        return self.data.qfrc_bias[self._hand_dof_adr]
+
+    # ------------------------------------------------------------------ collisions
+    def unexpected_contacts(self, margin: float = 0.0) -> list[tuple[str, str, float]]:
+        """Every contact or near contact other than the three plate-object contacts.
+
+        Runs MuJoCo's collision detection (``mj_collision``, on a private copy of the model
+        whose geom margins equal ``margin``) for the current state and keeps the pairs listed
+        in :attr:`checked_geom_pairs`: links, plates and the object (the palm disc is drawn
+        only). Overwrites ``data.contact``. Costs about 5 us when nothing is near.
+
+        Args:
+            margin: report pairs closer than this [m]; 0 reports touching or penetrating pairs.
+
+        Returns:
+            ``(geom1 name, geom2 name, signed distance [m])``, one per geom pair (its smallest
+            distance), for every pair with distance <= margin (negative = penetration); empty
+            when the state is clear.
+        """
+        detect = max(float(margin), 0.0)
+        if detect != self._collision_margin:
+            self._collision_model.geom_margin[:] = detect
+            self._collision_margin = detect
+        d = self.data
+        mujoco.mj_collision(self._collision_model, d)
+        if d.ncon == 0:
+            return []
+        geom = d.contact.geom
+        hits = np.flatnonzero(self._is_checked_pair[geom[:, 0] * self.model.ngeom + geom[:, 1]])
+        if hits.size == 0:
+            return []
+        dist = d.contact.dist
+        closest: dict[tuple[int, int], float] = {}
+        for k in hits:
+            g1, g2 = sorted((int(geom[k, 0]), int(geom[k, 1])))
+            value = float(dist[k])
+            if value <= margin and value < closest.get((g1, g2), np.inf):
+                closest[(g1, g2)] = value
+        return [
+            (self._geom_names[g1], self._geom_names[g2], value)
+            for (g1, g2), value in sorted(closest.items())
+        ]
+
+    def plate_object_distance(self, i: int) -> float:
+        """Signed distance between plate i and the object from ``mj_geomDistance`` [m].
+
+        Negative means penetration; distances beyond :data:`PLATE_OBJECT_DISTMAX` are clipped.
+        """
+        return float(
+            mujoco.mj_geomDistance(
+                self.model,
+                self.data,
+                int(self.plate_geom_ids[i]),
+                self.object_geom_id,
+                PLATE_OBJECT_DISTMAX,
+                None,
+            )
+        )
+
+    # ------------------------------------------------------------------ initial grasp
+    def initial_grasp(self) -> InitialGrasp:
+        """The initial grasp C_init: keyframe ``init`` if the model has one, else qpos0.
+
+        Leaves the model's state at that grasp (zero velocities). Contact points are the feet
+        of the perpendiculars from the sphere's centre onto each plate's face plane.
+        """
+        m = self.model
+        key = int(mujoco.mj_name2id(m, _OBJ.mjOBJ_KEY, INIT_KEYFRAME_NAME))
+        qpos = m.key_qpos[key] if key >= 0 else m.qpos0
+        q = qpos[self._hand_qpos_adr].astype(np.float64)
+        R_base_object = quat_to_matrix(qpos[self._obj_quat])
+        p_base_object = qpos[self._obj_pos].astype(np.float64)
+        self.set_state(q, R_base_object, p_base_object)
+        points_in_base = np.empty((N_FINGERS, 3))
+        points_in_plate = np.empty((N_FINGERS, 3))
+        normals = np.empty((N_FINGERS, 3))
+        for i in range(N_FINGERS):
+            R_base_plate, p_base_plate = self.plate_pose(i)
+            point = contact_point_on_plate(self, i)
+            points_in_base[i] = point
+            points_in_plate[i] = R_base_plate.T @ (point - p_base_plate)
+            normals[i] = R_base_plate[:, 2]
+        points_in_object = (points_in_base - p_base_object) @ R_base_object
+        return InitialGrasp(
+            R_base_object=R_base_object,
+            p_base_object=p_base_object,
+            q=q,
+            contact_points_in_base=points_in_base,
+            contact_points_in_plate=points_in_plate,
+            contact_points_in_object=points_in_object,
+            contact_normals_in_base=normals,
+        )
+
+
+@dataclass(frozen=True)
+class InitialGrasp:
+    """The initial grasp C_init = (R_init, x_init, theta_init, contact points).
+
+    Row i of each (3, 3) array belongs to finger i. Arrays are read-only copies.
+
+    Attributes:
+        R_base_object: shape (3, 3), object orientation R_init (the identity for our model).
+        p_base_object: shape (3,), object centre x_init in the base frame [m].
+        q: shape (9,), hand joint angles theta_init [rad], order of ``joint_names``.
+        contact_points_in_base: shape (3, 3) [m].
+        contact_points_in_plate: shape (3, 3), in each plate frame [m]; (0, 0, 0.005) at the
+            plate centre's face.
+        contact_points_in_object: shape (3, 3), in the object frame [m].
+        contact_normals_in_base: shape (3, 3), unit normals from each plate into the object
+            (the plate's +z axis).
+    """
+
+    R_base_object: FloatArray
+    p_base_object: FloatArray
+    q: FloatArray
+    contact_points_in_base: FloatArray
+    contact_points_in_plate: FloatArray
+    contact_points_in_object: FloatArray
+    contact_normals_in_base: FloatArray
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            arr = np.array(getattr(self, f.name), dtype=np.float64)
+            arr.setflags(write=False)
+            object.__setattr__(self, f.name, arr)
+
+
+def contact_point_on_plate(hand: HandModel, i: int) -> FloatArray:
+    """Foot of the perpendicular from the sphere's centre onto plate i's face plane.
+
+    Uses the current state of ``hand``. Shape (3,), base frame [m].
+    """
+    R_base_plate, p_base_plate = hand.plate_pose(i)
+    _, centre = hand.object_pose()
+    normal = R_base_plate[:, 2]
+    face = p_base_plate + hand.plate_half_size[2] * normal
+    return centre - float(normal @ (centre - face)) * normal
+
+
+def plate_face_gap(hand: HandModel, i: int) -> float:
+    """Signed distance from the sphere's surface to plate i's face plane, by geometry [m].
+
+    ``(centre - face point) . normal - radius`` for the current state; 0 at tangency.
+    """
+    R_base_plate, p_base_plate = hand.plate_pose(i)
+    _, centre = hand.object_pose()
+    normal = R_base_plate[:, 2]
+    face = p_base_plate + hand.plate_half_size[2] * normal
+    return float(normal @ (centre - face)) - hand.object_radius
+
+
+def contact_jacobian(hand: HandModel, points_in_base: ArrayLike) -> FloatArray:
+    """Block-diagonal contact-point Jacobian for the current state, shape (9, 9).
+
+    Block i is the (3, 3) translational Jacobian of finger i's plate at its contact point
+    (rows: base-frame velocity [m/s]; columns: finger i's joints). For all-rolling contacts
+    the paper's J_A (eq. 6) is this matrix with each block rotated into its contact frame, so
+    it has the same singular values.
+
+    Args:
+        hand: the model, state already set.
+        points_in_base: shape (3, 3), row i the contact point of finger i [m].
+    """
+    pts = np.asarray(points_in_base, dtype=np.float64)
+    J = np.zeros((hand.n_joints, hand.n_joints))
+    for i in range(hand.n_fingers):
+        jacp, _ = hand.point_jacobian(i, pts[i])
+        rows = slice(JOINTS_PER_FINGER * i, JOINTS_PER_FINGER * (i + 1))
+        J[rows] = jacp
+    return J
+
+
+def check_grasp(hand: HandModel, grasp: InitialGrasp, margin: float = 1e-3) -> dict[str, float]:
+    """Validity checks of a grasp (issue 3, section 1), for the hand's model.
+
+    Sets ``hand`` to the grasp's state (zero velocities) and measures:
+
+    * ``gap_mujoco_f{i}``: plate i - sphere signed distance by ``mj_geomDistance`` [m];
+    * ``gap_geometric_f{i}``: the same by geometry (:func:`plate_face_gap`) [m];
+    * ``offset_from_centre_f{i}``: distance of the contact point from the plate face's centre,
+      measured in the face plane [m];
+    * ``max_abs_gap_mujoco``, ``max_abs_gap_geometric``, ``max_offset_from_centre``;
+    * ``n_unexpected_contacts``: pairs other than the three contacts closer than ``margin``;
+    * ``min_unexpected_distance``: the smallest such distance [m] (``margin`` if none);
+    * ``contact_jacobian_cond``: 2-norm condition number of :func:`contact_jacobian`.
+
+    Args:
+        hand: the model.
+        grasp: the grasp to check.
+        margin: clearance [m] below which another pair counts as an unexpected contact.
+    """
+    hand.set_state(grasp.q, grasp.R_base_object, grasp.p_base_object)
+    checks: dict[str, float] = {}
+    points = np.empty((hand.n_fingers, 3))
+    for i in range(hand.n_fingers):
+        checks[f"gap_mujoco_f{i}"] = hand.plate_object_distance(i)
+        checks[f"gap_geometric_f{i}"] = plate_face_gap(hand, i)
+        R_base_plate, p_base_plate = hand.plate_pose(i)
+        points[i] = contact_point_on_plate(hand, i)
+        in_plate = R_base_plate.T @ (points[i] - p_base_plate)
+        checks[f"offset_from_centre_f{i}"] = float(np.hypot(in_plate[0], in_plate[1]))
+    n = range(hand.n_fingers)
+    checks["max_abs_gap_mujoco"] = max(abs(checks[f"gap_mujoco_f{i}"]) for i in n)
+    checks["max_abs_gap_geometric"] = max(abs(checks[f"gap_geometric_f{i}"]) for i in n)
+    checks["max_offset_from_centre"] = max(checks[f"offset_from_centre_f{i}"] for i in n)
+    others = hand.unexpected_contacts(margin)
+    checks["n_unexpected_contacts"] = float(len(others))
+    checks["min_unexpected_distance"] = min((c[2] for c in others), default=margin)
+    checks["contact_jacobian_cond"] = float(np.linalg.cond(contact_jacobian(hand, points)))
+    return checks

@@ -1,0 +1,252 @@
+"""GENERATE_SUBGOAL: the randomized tree of subgoals (paper IV-A, Fig. 7).
+
+Step 1 tries CONNECT(C_init, goal) directly. Otherwise each iteration
+(steps 2-6) picks an existing subgoal C_rand uniformly (RANDOM_SUBGOAL), draws a
+candidate ``R_new = R_rand Delta_R`` with the chosen orientation sampler and, at the
+same time, a positional candidate ``x_new`` uniform in the ball of radius r_max around
+``x_rand`` (section V) (NEW_SUBGOAL). If CONNECT(C_rand, (R_new, x_new)) succeeds the
+new configuration joins the tree (ADD_NEW_SUBGOAL) and CONNECT(C_new, goal) is tried;
+success ends the search. The search also ends when the number of candidates reaches
+the limit.
+
+Each subgoal has one parent and any number of children, so the plan is the unique
+chain of subgoals from C_init to the goal.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from reorient import so3
+from reorient.configuration import Configuration
+from reorient.connect import ConnectResult, ConnectSettings, connect
+from reorient.errors import ReorientError
+from reorient.hand_model import HandModel
+from reorient.sampling import make_rotation_sampler, sample_ball
+
+FloatArray = NDArray[np.float64]
+
+#: Default candidate limit (the paper does not give its own "upper limit of iteration").
+DEFAULT_MAX_CANDIDATES = 2000
+
+
+@dataclass(frozen=True)
+class PlannerParameters:
+    """Parameters of GENERATE_SUBGOAL (defaults: the paper's section V task).
+
+    Attributes:
+        phi_max: largest rotation angle of a candidate relative to its parent [rad].
+        r_max: radius of the positional search ball around the parent's position [m].
+        segment_time: dT of every segment [s].
+        max_candidates: the candidate limit (NEW_SUBGOAL draws).
+        sampler: "paper" (Lambert axis, uniform angle) or "haar".
+        workspace_radius: the object's centre must stay within this distance [m] of x_init.
+        connect: CONNECT's settings (segment time and workspace are set from the above).
+    """
+
+    phi_max: float = math.radians(30.0)
+    r_max: float = 0.03
+    segment_time: float = 1.0
+    max_candidates: int = DEFAULT_MAX_CANDIDATES
+    sampler: str = "paper"
+    workspace_radius: float = 0.06
+    connect: ConnectSettings = field(default_factory=ConnectSettings)
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.phi_max) and 0.0 <= self.phi_max <= math.pi):
+            raise ReorientError(
+                f"phi_max must be within [0, 180] degrees, got {self.phi_max!r} rad"
+            )
+        if not (math.isfinite(self.r_max) and self.r_max >= 0.0):
+            raise ReorientError(f"r_max must be >= 0 m, got {self.r_max!r}")
+        if not (math.isfinite(self.segment_time) and self.segment_time > 0.0):
+            raise ReorientError(f"segment time must be > 0 s, got {self.segment_time!r}")
+        if self.max_candidates < 1:
+            raise ReorientError(f"max candidates must be >= 1, got {self.max_candidates}")
+        make_rotation_sampler(self.sampler, self.phi_max)  # validates the name
+
+
+@dataclass(frozen=True)
+class Task:
+    """A re-orientation task: the model, C_init, the goal pose and the planner's parameters.
+
+    Attributes:
+        hand: the manipulation system.
+        start: C_init.
+        R_base_goal: shape (3, 3), R_goal.
+        p_base_goal: shape (3,), x_goal [m].
+        parameters: GENERATE_SUBGOAL's parameters.
+    """
+
+    hand: HandModel
+    start: Configuration
+    R_base_goal: FloatArray
+    p_base_goal: FloatArray
+    parameters: PlannerParameters = field(default_factory=PlannerParameters)
+
+    def __post_init__(self) -> None:
+        so3.validate_rotation(self.R_base_goal, "goal orientation R_goal")
+        p = np.asarray(self.p_base_goal, dtype=np.float64)
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise ReorientError(f"goal position must be 3 finite numbers, got {self.p_base_goal!r}")
+
+
+@dataclass(frozen=True)
+class TreeNode:
+    """A subgoal: its configuration, its parent's index (-1 for C_init) and the segment
+    that reached it from the parent (None for C_init)."""
+
+    parent: int
+    config: Configuration
+    segment: ConnectResult | None
+
+
+@dataclass(frozen=True)
+class PlanStats:
+    """Counts of one search (the paper's section V quantities and more).
+
+    Attributes:
+        candidates: NEW_SUBGOAL draws (the paper's 111.4 on average).
+        tree_nodes: nodes of the tree, C_init and (on success) the goal included.
+        intermediate_subgoals: subgoals strictly between C_init and the goal on the plan
+            (the paper's 4.5).
+        connect_calls: CONNECT calls, the direct one included.
+        failures: failed CONNECT calls by failure reason.
+        direct_connection: whether step 1 succeeded.
+        wall_time_s: wall-clock time of the search [s].
+    """
+
+    candidates: int
+    tree_nodes: int
+    intermediate_subgoals: int
+    connect_calls: int
+    failures: dict[str, int]
+    direct_connection: bool
+    wall_time_s: float
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The result of GENERATE_SUBGOAL.
+
+    Attributes:
+        success: a chain from C_init to the goal was found.
+        task: the task planned.
+        tree: every node of the search tree (index 0 is C_init).
+        chain: node indices of the plan, C_init first and the goal last (just [0] on failure).
+        stats: the counts.
+        seed: the seed the generator was made from, when known.
+    """
+
+    success: bool
+    task: Task
+    tree: tuple[TreeNode, ...]
+    chain: tuple[int, ...]
+    stats: PlanStats
+    seed: int | None = None
+
+    @property
+    def segments(self) -> list[ConnectResult]:
+        """The connection results along the chain, in order."""
+        return [seg for i in self.chain[1:] if (seg := self.tree[i].segment) is not None]
+
+
+ProgressCallback = Callable[[int, int, int], None]
+
+
+def _chain_to(tree: list[TreeNode], index: int) -> tuple[int, ...]:
+    chain = [index]
+    while tree[chain[-1]].parent >= 0:
+        chain.append(tree[chain[-1]].parent)
+    return tuple(reversed(chain))
+
+
+def generate_subgoal(
+    task: Task,
+    rng: np.random.Generator,
+    progress: ProgressCallback | None = None,
+    seed: int | None = None,
+) -> Plan:
+    """Run GENERATE_SUBGOAL (Fig. 7) on ``task`` with random numbers from ``rng``.
+
+    Args:
+        task: the task.
+        rng: the only source of randomness; the same seed gives the same plan.
+        progress: called as ``progress(candidates, tree_nodes, connect_calls)`` after
+            every candidate.
+        seed: recorded in the plan (informational).
+
+    Returns:
+        The plan (successful or not) with its statistics.
+    """
+    params = task.parameters
+    settings = replace(
+        params.connect,
+        segment_time=params.segment_time,
+        workspace_center=(
+            float(task.start.p_base_object[0]),
+            float(task.start.p_base_object[1]),
+            float(task.start.p_base_object[2]),
+        ),
+        workspace_radius=params.workspace_radius,
+    )
+    sampler = make_rotation_sampler(params.sampler, params.phi_max)
+    hand = task.hand
+    started = time.perf_counter()
+    failures: Counter[str] = Counter()
+    tree: list[TreeNode] = [TreeNode(-1, task.start, None)]
+    calls = 0
+
+    def attempt(start: Configuration, R: FloatArray, x: FloatArray) -> ConnectResult:
+        nonlocal calls
+        calls += 1
+        result = connect(hand, start, R, x, settings)
+        if result.failure is not None:
+            failures[result.failure.reason.value] += 1
+        return result
+
+    def finish(success: bool, candidates: int, direct: bool) -> Plan:
+        chain = _chain_to(tree, len(tree) - 1) if success else (0,)
+        stats = PlanStats(
+            candidates=candidates,
+            tree_nodes=len(tree),
+            intermediate_subgoals=max(len(chain) - 2, 0),
+            connect_calls=calls,
+            failures=dict(sorted(failures.items())),
+            direct_connection=direct,
+            wall_time_s=time.perf_counter() - started,
+        )
+        return Plan(success, task, tuple(tree), chain, stats, seed)
+
+    goal_R = np.asarray(task.R_base_goal, dtype=np.float64)
+    goal_x = np.asarray(task.p_base_goal, dtype=np.float64)
+    direct = attempt(task.start, goal_R, goal_x)
+    if direct.success and direct.end is not None:
+        tree.append(TreeNode(0, direct.end, direct))
+        return finish(True, 0, True)
+    candidates = 0
+    while candidates < params.max_candidates:
+        index = int(rng.integers(len(tree)))
+        rand = tree[index].config
+        R_new = sampler.sample_around(rng, rand.R_base_object)
+        x_new = sample_ball(rng, rand.p_base_object, params.r_max)
+        candidates += 1
+        result = attempt(rand, R_new, x_new)
+        if result.success and result.end is not None:
+            tree.append(TreeNode(index, result.end, result))
+            to_goal = attempt(result.end, goal_R, goal_x)
+            if to_goal.success and to_goal.end is not None:
+                tree.append(TreeNode(len(tree) - 1, to_goal.end, to_goal))
+                if progress is not None:
+                    progress(candidates, len(tree), calls)
+                return finish(True, candidates, False)
+        if progress is not None:
+            progress(candidates, len(tree), calls)
+    return finish(False, candidates, False)
