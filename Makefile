@@ -22,6 +22,7 @@ run: $(VENV)/.installed-run
 	$(VENV)/bin/reorient run --out out
 
 test: $(VENV)/.installed-test
+	@if [ -f tools/ensure_chromium.sh ]; then bash tools/ensure_chromium.sh; fi
 	$(PY) -m ruff check src tests benchmarks
 	$(PY) -m mypy
 	$(PY) -m pytest -q

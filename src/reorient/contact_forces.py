@@ -51,6 +51,7 @@ import numpy as np
 import quadprog
 from numpy.typing import ArrayLike, NDArray
 
+from reorient.contact_kinematics import ContactMode
 from reorient.errors import ReorientError
 
 FloatArray = NDArray[np.float64]
@@ -80,13 +81,6 @@ _ORTHONORMAL_TOLERANCE = 1e-6
 
 _EYE3 = np.eye(3)
 _EYE3.flags.writeable = False
-
-
-class ContactMode(enum.Enum):
-    """Contact mode of eq. (5): which relative velocities vanish at the contact."""
-
-    ROLLING = "rolling"
-    SLIDING = "sliding"
 
 
 class ContactForceStatus(enum.Enum):

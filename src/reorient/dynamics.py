@@ -116,7 +116,6 @@ def dynamic_pass(
     s = kinematic.samples
     contacts = kinematic.end.contacts if kinematic.end is not None else ()
     modes = [c.mode for c in contacts]
-    cf_modes = [cf.ContactMode(m.value) for m in modes]
     kp = _KinematicPass(hand, trajectory, contacts, settings)
     n, n_c, nq = len(s.t), s.eta.shape[1], s.q.shape[1]
     qdd = np.zeros((n, nq))
@@ -142,7 +141,7 @@ def dynamic_pass(
             s.contact_frames[k],
             x,
             wrench,
-            cf_modes,
+            modes,
             hand.friction,
             slip_velocity_in_contact=s.slip[k] if ContactMode.SLIDING in modes else None,
         )
