@@ -158,6 +158,16 @@ class ConnectResult:
     worst: dict[str, float] = field(default_factory=dict)
 
 
+def solve_eq6(J_A: FloatArray, rhs: FloatArray) -> FloatArray:
+    """theta_dot = J_A^# (G_A^T V_O): the exact solution when J_A is square, else min-norm LSQ."""
+    if J_A.shape[0] == J_A.shape[1]:
+        try:
+            return np.asarray(np.linalg.solve(J_A, rhs), dtype=np.float64)
+        except np.linalg.LinAlgError:
+            pass
+    return np.asarray(np.linalg.lstsq(J_A, rhs, rcond=None)[0], dtype=np.float64)
+
+
 @dataclass
 class _Evaluation:
     """One evaluation of the kinematic rates at (t, theta, eta)."""
@@ -205,14 +215,7 @@ class _KinematicPass:
         ]
         GT, J = constraint_matrices(frames, self.modes, x)
         rhs = GT @ V
-        if J.shape[0] == J.shape[1]:
-            try:
-                qd = np.linalg.solve(J, rhs)
-            except np.linalg.LinAlgError:
-                qd = np.linalg.lstsq(J, rhs, rcond=None)[0]
-        else:
-            qd = np.linalg.lstsq(J, rhs, rcond=None)[0]
-        qd = np.asarray(qd, dtype=np.float64)
+        qd = solve_eq6(J, rhs)
         residual = float(np.max(np.abs(J @ qd - rhs))) if rhs.size else 0.0
         eta_dot = np.empty_like(eta)
         slip = np.zeros((len(frames), 2))

@@ -32,6 +32,7 @@ from reorient.connect import (
     ConnectSettings,
     Failure,
     FailureReason,
+    _Evaluation,
     _KinematicPass,
 )
 from reorient.contact_kinematics import ContactMode
@@ -82,9 +83,10 @@ def joint_torques(
     return tau
 
 
-def _qdd_along_flow(kp: _KinematicPass, t: float, q: FloatArray, eta: FloatArray) -> FloatArray:
-    """theta_ddot at a sample: d/dt of eq. (6)'s theta_dot along the flow."""
-    ev = kp.evaluate(t, q, eta)
+def _qdd_along_flow(
+    kp: _KinematicPass, t: float, q: FloatArray, eta: FloatArray, ev: _Evaluation
+) -> FloatArray:
+    """theta_ddot at a sample: d/dt of eq. (6)'s theta_dot along the flow; ``ev`` at (t, q, eta)."""
     h = DIFFERENCE_STEP
     T = kp.trajectory.duration
     if t - h < 0.0:
@@ -98,6 +100,21 @@ def _qdd_along_flow(kp: _KinematicPass, t: float, q: FloatArray, eta: FloatArray
     fp = kp.evaluate(t + h, q + h * ev.qd, eta + h * ev.eta_dot).qd
     fm = kp.evaluate(t - h, q - h * ev.qd, eta - h * ev.eta_dot).qd
     return (fp - fm) / (2 * h)
+
+
+#: Below this slip speed [m/s] a sliding contact is treated as sticking (eq. (8) needs a
+#: slip direction; the object is at rest at both ends of every segment).
+MIN_SLIP_SPEED = 1e-9
+
+
+def _force_modes(modes: list[ContactMode], slip: FloatArray) -> list[ContactMode]:
+    """Contact modes for the force problem: a sliding contact that does not slip sticks."""
+    return [
+        ContactMode.ROLLING
+        if m is ContactMode.SLIDING and float(np.hypot(*slip[i])) < MIN_SLIP_SPEED
+        else m
+        for i, m in enumerate(modes)
+    ]
 
 
 def dynamic_pass(
@@ -119,6 +136,9 @@ def dynamic_pass(
     kp = _KinematicPass(hand, trajectory, contacts, settings)
     n, n_c, nq = len(s.t), s.eta.shape[1], s.q.shape[1]
     qdd = np.zeros((n, nq))
+    qd = s.qd.copy()
+    points = s.contact_points.copy()
+    frames = s.contact_frames.copy()
     Vdot = np.zeros((n, 6))
     f_base = np.zeros((n, n_c, 3))
     f_contact = np.zeros((n, n_c, 3))
@@ -132,30 +152,30 @@ def dynamic_pass(
         # The contact pairs' charts may have changed within the segment; eta was recorded
         # in the chart valid at that sample, so use the geometry recorded with it.
         kp.contacts = s.contacts[k] if s.contacts else contacts
-        qdd[k] = _qdd_along_flow(kp, t, s.q[k], s.eta[k])
+        # The evaluation at the recorded (corrected) state gives the exact theta_dot, contact
+        # points and frames of this sample; the kinematic pass recorded them one drift
+        # correction earlier.
+        ev = kp.evaluate(t, s.q[k], s.eta[k])
+        qd[k] = ev.qd
+        points[k] = [f.p_base_object_point for f in ev.frames]
+        frames[k] = [f.R_base_Oi for f in ev.frames]
+        qdd[k] = _qdd_along_flow(kp, t, s.q[k], s.eta[k], ev)
         Vdot[k] = trajectory.acceleration(t)
         R, x = s.R_base_object[k], s.p_base_object[k]
         wrench = required_wrench(hand, R, s.V_object[k], Vdot[k])
         problem = cf.build_contact_force_problem(
-            s.contact_points[k],
-            s.contact_frames[k],
-            x,
-            wrench,
-            modes,
-            hand.friction,
-            slip_velocity_in_contact=s.slip[k] if ContactMode.SLIDING in modes else None,
-        )
+            points[k], frames[k], x, wrench, _force_modes(modes, ev.slip), hand.friction,
+            slip_velocity_in_contact=ev.slip if ContactMode.SLIDING in modes else None,
+        )  # fmt: skip
         sol = cf.solve_contact_forces(problem)
         if not sol.feasible:
             failure = Failure(FailureReason.NO_FORCES, t, sol.message)
             last = k + 1
             break
         f_base[k], f_contact[k] = sol.forces_in_base, sol.forces_in_contact
-        hand.set_state(s.q[k], R, x, qd=s.qd[k], V_object=s.V_object[k])
+        hand.set_state(s.q[k], R, x, qd=qd[k], V_object=s.V_object[k])
         hand.update_dynamics()
-        jacs = [
-            hand.point_jacobian(c.finger, s.contact_points[k, i])[0] for i, c in enumerate(contacts)
-        ]
+        jacs = [hand.point_jacobian(c.finger, points[k, i])[0] for i, c in enumerate(contacts)]
         tau[k] = joint_torques(hand, qdd[k], jacs, f_base[k])
         ratio = np.abs(tau[k]) / limit
         worst["torque_ratio"] = max(worst.get("torque_ratio", 0.0), float(np.max(ratio)))
@@ -173,6 +193,9 @@ def dynamic_pass(
             break
     samples = replace(
         s,
+        qd=qd[:last],
+        contact_points=points[:last],
+        contact_frames=frames[:last],
         qdd=qdd[:last],
         Vdot_object=Vdot[:last],
         forces_base=f_base[:last],

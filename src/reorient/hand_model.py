@@ -536,6 +536,54 @@ class HandModel:
             )
         )
 
+    def inverse_dynamics(
+        self,
+        q: ArrayLike,
+        qd: ArrayLike,
+        qdd: ArrayLike,
+        points_in_base: ArrayLike,
+        forces_on_object: ArrayLike,
+    ) -> FloatArray:
+        """Joint torques from MuJoCo's inverse dynamics (``mj_inverse``), a second path to eq. (12).
+
+        Each plate i feels the reaction ``-f_i`` of the force ``f_i`` it applies ON the object
+        at ``points_in_base[i]``; it is applied as an external wrench on the plate body
+        (``xfrc_applied``: force and moment about the body's centre of mass). Runs on a
+        private MjData, so the main state is untouched.
+
+        Args:
+            q, qd, qdd: shape (9,), hand joint angles, velocities, accelerations.
+            points_in_base: shape (n_fingers, 3), contact points [m].
+            forces_on_object: shape (n_fingers, 3), forces of the plates on the object [N].
+
+        Returns:
+            Shape (9,), the actuator torques [N m] that produce ``qdd``.
+        """
+        if not hasattr(self, "_inverse_model"):
+            # A private copy without constraints: the contacts are represented by the given
+            # forces, not by MuJoCo's soft contact model; joint limits are checked elsewhere.
+            self._inverse_model = copy.deepcopy(self.model)
+            self._inverse_model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+            self._inverse_data = mujoco.MjData(self._inverse_model)
+        m, d = self._inverse_model, self._inverse_data
+        d.qpos[:] = m.qpos0
+        d.qvel[:] = 0.0
+        d.qacc[:] = 0.0
+        d.qpos[self._hand_qpos_adr] = q
+        d.qvel[self._hand_dof_adr] = qd
+        d.qacc[self._hand_dof_adr] = qdd
+        mujoco.mj_inverse(m, d)
+        # qfrc_inverse is the total generalized force needed; the plates' reactions supply
+        # J^T (-f_i) of it (mapped by mj_applyFT), the actuators the rest.
+        external = np.zeros(m.nv)
+        points = np.asarray(points_in_base, dtype=np.float64)
+        forces = np.asarray(forces_on_object, dtype=np.float64)
+        for i in range(self.n_fingers):
+            mujoco.mj_applyFT(
+                m, d, -forces[i], np.zeros(3), points[i], int(self.plate_body_ids[i]), external
+            )
+        return (d.qfrc_inverse - external)[self._hand_dof_adr].copy()
+
     # ------------------------------------------------------------------ initial grasp
     def initial_grasp(self) -> InitialGrasp:
         """The initial grasp C_init: keyframe ``init`` if the model has one, else qpos0.

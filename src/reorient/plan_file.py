@@ -231,11 +231,16 @@ def read_plan(path: str | os.PathLike[str]) -> PlanFile:
         raise PlanFileError(
             f"plan file {str(p)!r} is not valid JSON (truncated?): {exc.msg} at line {exc.lineno}"
         ) from None
+    return plan_from_dict(data, str(p))
+
+
+def plan_from_dict(data: Any, name: str = "plan") -> PlanFile:
+    """Check a plan's JSON dict against the schema and wrap it as a :class:`PlanFile`."""
     if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise PlanFileError(f"{str(p)!r} is not a {FORMAT} file")
+        raise PlanFileError(f"{name!r} is not a {FORMAT} file")
     if data.get("version") != VERSION:
         raise PlanFileError(
-            f"{str(p)!r} has {FORMAT} version {data.get('version')!r}; expected {VERSION}"
+            f"{name!r} has {FORMAT} version {data.get('version')!r}; expected {VERSION}"
         )
     _require(data, ("success", "model", "task", "stats", "subgoals", "tree", "trajectory"), "plan")
     _require(data["model"], ("xml", "object_body", "object_geom", "hand_joints", "contact_geoms"),

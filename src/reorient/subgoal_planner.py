@@ -33,6 +33,10 @@ from reorient.sampling import make_rotation_sampler, sample_ball
 
 FloatArray = NDArray[np.float64]
 
+#: The paper's goal (section V): 30 degrees about [-0.5, 0.5, sqrt(0.5)] from the initial grasp.
+PAPER_GOAL_AXIS = (-0.5, 0.5, math.sqrt(0.5))
+PAPER_GOAL_ANGLE = math.radians(30.0)
+
 #: Default candidate limit (the paper does not give its own "upper limit of iteration").
 DEFAULT_MAX_CANDIDATES = 2000
 
@@ -250,3 +254,30 @@ def generate_subgoal(
         if progress is not None:
             progress(candidates, len(tree), calls)
     return finish(False, candidates, False)
+
+
+def paper_task(
+    hand: HandModel,
+    goal_axis: tuple[float, float, float] | FloatArray = PAPER_GOAL_AXIS,
+    goal_angle: float = PAPER_GOAL_ANGLE,
+    parameters: PlannerParameters | None = None,
+    p_base_goal: FloatArray | None = None,
+) -> Task:
+    """The paper's section V task on ``hand``: R_goal = exp(angle * axis) R_init, x_goal = x_init.
+
+    Args:
+        hand: the model; C_init is its initial grasp.
+        goal_axis: equivalent axis of the goal rotation (any non-zero length).
+        goal_angle: its angle [rad], within [0, pi].
+        parameters: the planner's parameters (the paper's by default).
+        p_base_goal: x_goal [m]; x_init by default.
+    """
+    from reorient.configuration import initial_configuration
+
+    if not (math.isfinite(goal_angle) and 0.0 <= goal_angle <= math.pi):
+        raise ReorientError(f"goal angle must be within [0, 180] degrees, got {goal_angle!r} rad")
+    start = initial_configuration(hand)
+    delta = so3.equivalent_axis_matrix(so3.unit_axis(goal_axis, "goal axis"), goal_angle)
+    R_goal = start.R_base_object @ delta
+    x_goal = start.p_base_object.copy() if p_base_goal is None else np.asarray(p_base_goal)
+    return Task(hand, start, R_goal, x_goal, parameters or PlannerParameters())

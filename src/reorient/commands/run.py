@@ -24,10 +24,14 @@ SEED = 0
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """Add ``run`` to the ``reorient`` parser."""
-    parser = subparsers.add_parser("run", help="make the paper's figures into a folder",
-                                   description=__doc__.splitlines()[0] if __doc__ else None)
-    parser.add_argument("--out", type=Path, required=True,
-                        help="output folder; created when missing")
+    parser = subparsers.add_parser(
+        "run",
+        help="make the paper's figures into a folder",
+        description=__doc__.splitlines()[0] if __doc__ else None,
+    )
+    parser.add_argument(
+        "--out", type=Path, required=True, help="output folder; created when missing"
+    )
     parser.set_defaults(func=run)
 
 
@@ -50,6 +54,8 @@ def run(args: argparse.Namespace) -> int:
     for path, (_, method) in zip(paths, FIGURES, strict=True):
         points = sampling.sample_axes(method, np.random.default_rng(SEED), N_POINTS)
         save_bytes(path, render_axes_png(points, method))
-    print(f"wrote Fig. 5 and Fig. 6 ({N_POINTS} points, seed {SEED}): "
-          + ", ".join(str(p) for p in paths))
+    print(
+        f"wrote Fig. 5 and Fig. 6 ({N_POINTS} points, seed {SEED}): "
+        + ", ".join(str(p) for p in paths)
+    )
     return 0

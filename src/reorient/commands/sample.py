@@ -34,36 +34,59 @@ FIGURE_NUMBER = {"latlong": 5, "lambert": 6}
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """Add ``sample axes`` and ``sample rotations`` to the ``reorient`` parser."""
     parser = subparsers.add_parser(
-        "sample", help="draw random axes or rotations (paper section III)",
+        "sample",
+        help="draw random axes or rotations (paper section III)",
         description=__doc__.splitlines()[0] if __doc__ else None,
     )
     kinds = parser.add_subparsers(dest="kind", metavar="KIND")
     kinds.required = True
 
     axes = kinds.add_parser("axes", help="unit vectors on the sphere (Figs. 5-6)")
-    axes.add_argument("--method", choices=sampling.AXIS_METHODS, default="lambert",
-                      help="latlong: naive latitude/longitude (Fig. 5); "
-                           "lambert: eq. (1) (Fig. 6). Default: lambert")
+    axes.add_argument(
+        "--method",
+        choices=sampling.AXIS_METHODS,
+        default="lambert",
+        help="latlong: naive latitude/longitude (Fig. 5); "
+        "lambert: eq. (1) (Fig. 6). Default: lambert",
+    )
     _add_common(axes, default_n=3000, out_help="output .npy file, shape (n, 3)")
-    axes.add_argument("--plot", type=Path, default=None,
-                      help="also draw the points seen from +z into this PNG file")
+    axes.add_argument(
+        "--plot",
+        type=Path,
+        default=None,
+        help="also draw the points seen from +z into this PNG file",
+    )
     axes.set_defaults(func=run_axes)
 
     rotations = kinds.add_parser("rotations", help="rotation matrices around the identity")
-    rotations.add_argument("--method", choices=sampling.ROTATION_METHODS, default="paper",
-                           help="paper: uniform angle through eq. (2); haar: uniform on "
-                                "SO(3) restricted to the ball. Default: paper")
-    rotations.add_argument("--phi-max", type=_args.angle_deg, default=180.0, metavar="DEG",
-                           help="largest rotation angle, degrees in [0, 180]. Default: 180")
+    rotations.add_argument(
+        "--method",
+        choices=sampling.ROTATION_METHODS,
+        default="paper",
+        help="paper: uniform angle through eq. (2); haar: uniform on "
+        "SO(3) restricted to the ball. Default: paper",
+    )
+    rotations.add_argument(
+        "--phi-max",
+        type=_args.angle_deg,
+        default=180.0,
+        metavar="DEG",
+        help="largest rotation angle, degrees in [0, 180]. Default: 180",
+    )
     _add_common(rotations, default_n=1000, out_help="output .npy file, shape (n, 3, 3)")
     rotations.set_defaults(func=run_rotations)
 
 
 def _add_common(parser: argparse.ArgumentParser, default_n: int, out_help: str) -> None:
-    parser.add_argument("--n", type=_args.positive_int, default=default_n,
-                        help=f"number of samples, >= 1. Default: {default_n}")
-    parser.add_argument("--seed", type=_args.seed, default=0,
-                        help="seed of numpy.random.default_rng. Default: 0")
+    parser.add_argument(
+        "--n",
+        type=_args.positive_int,
+        default=default_n,
+        help=f"number of samples, >= 1. Default: {default_n}",
+    )
+    parser.add_argument(
+        "--seed", type=_args.seed, default=0, help="seed of numpy.random.default_rng. Default: 0"
+    )
     parser.add_argument("--out", type=Path, required=True, help=out_help)
 
 
@@ -89,8 +112,10 @@ def run_rotations(args: argparse.Namespace) -> int:
     sampler = sampling.make_rotation_sampler(args.method, math.radians(args.phi_max))
     rotations = sampler.sample(np.random.default_rng(args.seed), args.n)
     save_npy(out, rotations)
-    print(f"wrote {args.n} {args.method} rotations (phi_max {args.phi_max:g} deg, "
-          f"seed {args.seed}) to {out}")
+    print(
+        f"wrote {args.n} {args.method} rotations (phi_max {args.phi_max:g} deg, "
+        f"seed {args.seed}) to {out}"
+    )
     return 0
 
 
@@ -139,8 +164,11 @@ def render_axes_png(points: NDArray[np.float64], method: str) -> bytes:
     ax.set_ylabel("y")
     figure = FIGURE_NUMBER.get(method)
     label = f"Fig. {figure}: " if figure is not None else ""
-    ax.set_title(f"{label}{method} axes, n = {len(points)}\n"
-                 f"seen from +z: the {len(visible)} points with z >= 0", fontsize=10)
+    ax.set_title(
+        f"{label}{method} axes, n = {len(points)}\n"
+        f"seen from +z: the {len(visible)} points with z >= 0",
+        fontsize=10,
+    )
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png")
     return buffer.getvalue()

@@ -1,0 +1,41 @@
+"""``reorient validate``: re-check a plan file against the model embedded in it."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from reorient.plan_file import read_plan
+from reorient.validation import format_checks, validate_plan_file
+
+
+def run(args: argparse.Namespace) -> int:
+    """Print every check with its worst value; exit 0 only if all pass."""
+    plan = read_plan(args.plan)
+    results = validate_plan_file(plan)
+    ok = all(r.passed for r in results)
+    if args.json:
+        print(json.dumps({"valid": ok, "checks": [r.__dict__ for r in results]}))
+    else:
+        print(format_checks(results))
+        print(
+            f"{args.plan}: {'VALID' if ok else 'INVALID'} "
+            f"({sum(r.passed for r in results)}/{len(results)} checks passed)"
+        )
+    return 0 if ok else 1
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Add ``reorient validate``."""
+    parser = subparsers.add_parser(
+        "validate",
+        help="re-check a plan file against its embedded model",
+        description="Re-check a plan independently of how it was made: poses, tangency, "
+        "contacts on the plates, rolling, force balance, friction cones, torques from "
+        "MuJoCo's inverse dynamics and their limits, joint ranges, collisions. Exit 0 when "
+        "every check passes, 1 when one fails, 2 on a bad file.",
+    )
+    parser.add_argument("plan", type=Path, help="plan file (reorient-plan v1 JSON)")
+    parser.add_argument("--json", action="store_true", help="print the checks as JSON")
+    parser.set_defaults(func=run)
