@@ -27,15 +27,10 @@ from numpy.typing import NDArray
 
 from reorient.configuration import Configuration
 from reorient.contact_kinematics import (
-    ContactFrame,
-    ContactMode,
     ContactPair,
-    constraint_matrices,
-    contact_frame,
-    eta_from_geometry,
-    montana_rates,
+    ContactSystem,
+    KinematicRates,
     rechart_if_needed,
-    relative_velocity,
 )
 from reorient.errors import ReorientError
 from reorient.hand_model import HandModel
@@ -74,6 +69,8 @@ class ConnectSettings:
         workspace_center: centre of the object's positional workspace (ball) [m].
         workspace_radius: its radius [m].
         correct_drift: re-project contacts and close gaps after every step.
+        max_halvings: a step that drifts off the contact by more than ``gap_tolerance`` is
+            redone in halves, at most this many times (down to dT / steps / 2^max_halvings).
         dynamics: run the dynamic pass after a successful kinematic pass.
     """
 
@@ -89,6 +86,7 @@ class ConnectSettings:
     workspace_radius: float = 0.06
     correct_drift: bool = True
     dynamics: bool = True
+    max_halvings: int = 4
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.segment_time) and self.segment_time > 0):
@@ -168,18 +166,6 @@ def solve_eq6(J_A: FloatArray, rhs: FloatArray) -> FloatArray:
     return np.asarray(np.linalg.lstsq(J_A, rhs, rcond=None)[0], dtype=np.float64)
 
 
-@dataclass
-class _Evaluation:
-    """One evaluation of the kinematic rates at (t, theta, eta)."""
-
-    qd: FloatArray
-    eta_dot: FloatArray
-    frames: list[ContactFrame]
-    J_A: FloatArray
-    residual: float
-    slip: FloatArray
-
-
 class _KinematicPass:
     """The kinematic part of INVERSE_PROBLEM for one segment."""
 
@@ -192,10 +178,15 @@ class _KinematicPass:
     ) -> None:
         self.hand = hand
         self.trajectory = trajectory
-        self.contacts = contacts
-        self.modes = [c.mode for c in contacts]
         self.settings = settings
         self._poses: dict[float, tuple[FloatArray, FloatArray, FloatArray]] = {}
+        self.set_contacts(contacts)
+
+    def set_contacts(self, contacts: tuple[ContactPair, ...]) -> None:
+        """Use these contact pairs (e.g. after a chart change)."""
+        self.contacts = contacts
+        self.modes = [c.mode for c in contacts]
+        self.system = ContactSystem(contacts, self.hand.n_joints)
 
     def pose(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(R, x, V_O) of the object at t; each time is computed once per segment."""
@@ -206,47 +197,63 @@ class _KinematicPass:
             self._poses[t] = cached
         return cached
 
-    def evaluate(self, t: float, q: FloatArray, eta: FloatArray) -> _Evaluation:
+    def evaluate(
+        self, t: float, q: FloatArray, eta: FloatArray, want_condition: bool = False
+    ) -> KinematicRates:
         """theta_dot (eq. (6)) and eta_dot (eq. (4)) at one state."""
         R, x, V = self.pose(t)
-        self.hand.set_state(q, R, x)
-        frames = [
-            contact_frame(self.hand, pair, eta[i], R, x) for i, pair in enumerate(self.contacts)
-        ]
-        GT, J = constraint_matrices(frames, self.modes, x)
-        rhs = GT @ V
-        qd = solve_eq6(J, rhs)
-        residual = float(np.max(np.abs(J @ qd - rhs))) if rhs.size else 0.0
-        eta_dot = np.empty_like(eta)
-        slip = np.zeros((len(frames), 2))
-        for i, frame in enumerate(frames):
-            v, w = relative_velocity(frame, x, V, qd)
-            eta_dot[i] = montana_rates(frame.forms_object, frame.forms_finger, eta[i, 4], v, w)
-            if self.modes[i] is ContactMode.SLIDING:
-                slip[i] = v[0:2]
-        return _Evaluation(qd, eta_dot, frames, J, residual, slip)
+        return self.system.rates(self.hand, R, x, V, q, eta, want_condition)
+
+    def rk4_step(
+        self, t: float, h: float, q: FloatArray, eta: FloatArray, k1: KinematicRates
+    ) -> tuple[FloatArray, FloatArray]:
+        """One classical RK4 step of (theta, eta) from t to t + h; ``k1`` at (t, q, eta)."""
+        e2 = self.evaluate(t + 0.5 * h, q + 0.5 * h * k1.qd, eta + 0.5 * h * k1.eta_dot)
+        e3 = self.evaluate(t + 0.5 * h, q + 0.5 * h * e2.qd, eta + 0.5 * h * e2.eta_dot)
+        e4 = self.evaluate(t + h, q + h * e3.qd, eta + h * e3.eta_dot)
+        q_new = q + (h / 6.0) * (k1.qd + 2.0 * e2.qd + 2.0 * e3.qd + e4.qd)
+        eta_new = eta + (h / 6.0) * (k1.eta_dot + 2.0 * e2.eta_dot + 2.0 * e3.eta_dot + e4.eta_dot)
+        return q_new, eta_new
+
+    def advance(
+        self, t: float, h: float, q: FloatArray, eta: FloatArray, k1: KinematicRates, depth: int = 0
+    ) -> tuple[FloatArray, FloatArray, KinematicRates]:
+        """Integrate from t to t + h; halve the step where one step drifts off the contact.
+
+        A step whose end is farther than ``gap_tolerance`` from tangency is redone as two
+        half steps, down to ``max_halvings`` levels (fast rolling near a singular finger
+        pose). Returns (q, eta, the rates at the end, before drift correction).
+        """
+        q1, eta1 = self.rk4_step(t, h, q, eta, k1)
+        end = self.evaluate(t + h, q1, eta1, want_condition=depth == 0)
+        if depth < self.settings.max_halvings and float(np.max(np.abs(end.gaps))) > (
+            self.settings.gap_tolerance
+        ):
+            qm, etam, mid = self.advance(t, 0.5 * h, q, eta, k1, depth + 1)
+            if self.settings.correct_drift:
+                qm, etam, _ = self.correct(t + 0.5 * h, qm, etam, mid)
+                mid = self.evaluate(t + 0.5 * h, qm, etam)
+            return self.advance(t + 0.5 * h, 0.5 * h, qm, etam, mid, depth + 1)
+        return q1, eta1, end
 
     def correct(
-        self, t: float, q: FloatArray, eta: FloatArray, ev: _Evaluation
+        self, t: float, q: FloatArray, eta: FloatArray, ev: KinematicRates
     ) -> tuple[FloatArray, FloatArray, float]:
         """Close the normal gaps by a minimum-norm joint step, then re-project the contacts.
 
-        ``ev`` is the evaluation at (t, q, eta): its frames give the gaps and the plates'
-        Jacobians. The step is tiny (the integration error of one step), so the rates in
+        ``ev`` is the evaluation at (t, q, eta): its gaps and plate Jacobians give the
+        step. The step is of the size of one step's integration error, so the rates in
         ``ev`` stay valid for the corrected state to that order.
 
         Returns:
             (corrected q, corrected eta, the largest |gap| [m] before correction).
         """
-        gaps = np.array([f.gap for f in ev.frames])
-        rows = np.array([f.R_base_Fi[:, 2] @ f.jacp for f in ev.frames])
+        gaps = ev.gaps
+        rows = np.einsum("ij,ijk->ik", ev.R_base_Fi[:, :, 2], ev.jacp)
         dq = rows.T @ np.linalg.solve(rows @ rows.T, gaps)
         q = q + dq
         R, x, _ = self.pose(t)
-        self.hand.set_state(q, R, x)
-        eta = eta.copy()
-        for i, pair in enumerate(self.contacts):
-            eta[i], _ = eta_from_geometry(self.hand, pair, R, x, eta[i], iterations=1)
+        eta, _ = self.system.project(self.hand, R, x, q, eta)
         return q, eta, float(np.max(np.abs(gaps)))
 
     def check(
@@ -254,7 +261,7 @@ class _KinematicPass:
         t: float,
         q: FloatArray,
         eta: FloatArray,
-        ev: _Evaluation,
+        ev: KinematicRates,
         gap: float,
         step: int,
         worst: dict[str, float],
@@ -282,7 +289,7 @@ class _KinematicPass:
                     t,
                     f"contact {i} at ({eta[i, 2]:.4f}, {eta[i, 3]:.4f}) m on its plate",
                 )
-        cond = float(np.linalg.cond(ev.J_A))
+        cond = ev.condition if ev.condition > 0.0 else float(np.linalg.cond(ev.J_A))
         worst["condition_J_A"] = max(worst.get("condition_J_A", 0.0), cond)
         if not cond < s.max_condition:
             return Failure(FailureReason.SINGULAR, t, f"cond(J_A) = {cond:.3g}")
@@ -351,7 +358,7 @@ def kinematic_pass(
     worst: dict[str, float] = {}
     charts: list[tuple[ContactPair, ...]] = []
 
-    def record(t: float, ev: _Evaluation) -> None:
+    def record(t: float, ev: KinematicRates) -> None:
         R, x, V = kp.pose(t)
         rec["t"].append(np.array(t))
         rec["R"].append(R)
@@ -359,8 +366,8 @@ def kinematic_pass(
         rec["q"].append(q.copy())
         rec["qd"].append(ev.qd)
         rec["eta"].append(eta.copy())
-        rec["points"].append(np.array([f.p_base_object_point for f in ev.frames]))
-        rec["frames"].append(np.array([f.R_base_Oi for f in ev.frames]))
+        rec["points"].append(ev.points)
+        rec["frames"].append(ev.R_base_Oi)
         rec["V"].append(V)
         rec["slip"].append(ev.slip)
         charts.append(contacts)
@@ -380,27 +387,24 @@ def kinematic_pass(
             contacts=tuple(charts),
         )
 
-    ev = kp.evaluate(0.0, q, eta)
+    ev = kp.evaluate(0.0, q, eta, want_condition=True)
     failure = kp.check(0.0, q, eta, ev, 0.0, 0, worst)
     record(0.0, ev)
     for k in range(settings.steps):
         if failure is not None:
             break
-        t = k * h
-        k1q, k1e = ev.qd, ev.eta_dot
-        e2 = kp.evaluate(t + 0.5 * h, q + 0.5 * h * k1q, eta + 0.5 * h * k1e)
-        e3 = kp.evaluate(t + 0.5 * h, q + 0.5 * h * e2.qd, eta + 0.5 * h * e2.eta_dot)
-        e4 = kp.evaluate(t + h, q + h * e3.qd, eta + h * e3.eta_dot)
-        q = q + (h / 6.0) * (k1q + 2.0 * e2.qd + 2.0 * e3.qd + e4.qd)
-        eta = eta + (h / 6.0) * (k1e + 2.0 * e2.eta_dot + 2.0 * e3.eta_dot + e4.eta_dot)
         t_next = (k + 1) * h
+        q, eta, ev = kp.advance(k * h, h, q, eta, ev)
+        changed = False
         for i, pair in enumerate(contacts):
             new_pair, eta[i] = rechart_if_needed(pair, eta[i])
             if new_pair is not pair:
                 contacts = contacts[:i] + (new_pair,) + contacts[i + 1 :]
-        kp.contacts = contacts
-        ev = kp.evaluate(t_next, q, eta)
-        gap = max(abs(f.gap) for f in ev.frames)
+                changed = True
+        if changed:
+            kp.set_contacts(contacts)
+            ev = kp.evaluate(t_next, q, eta, want_condition=True)
+        gap = float(np.max(np.abs(ev.gaps)))
         if settings.correct_drift:
             q, eta, gap = kp.correct(t_next, q, eta, ev)
         failure = kp.check(t_next, q, eta, ev, gap, k + 1, worst)

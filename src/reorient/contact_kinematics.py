@@ -34,9 +34,16 @@ from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
-from reorient.surfaces import Surface, SurfaceForms
+from reorient.surfaces import (
+    Surface,
+    SurfaceForms,
+    align_kernel,
+    forms_kernel,
+    project_kernel,
+)
 
 if TYPE_CHECKING:
     from reorient.hand_model import HandModel
@@ -221,20 +228,54 @@ def montana_rates(
         psi: contact angle [rad].
         v, w: relative velocity of {LOi} w.r.t. {LFi} in {LOi} (eq. (3)), shape (3,).
     """
-    R_psi = psi_rotation(psi)
-    K_O = forms_object.curvature
-    K_F_tilde = R_psi @ forms_finger.curvature @ R_psi
-    rhs = np.array([-w[1], w[0]])
-    v_t = v[0:2]
-    K = K_O + K_F_tilde
-    a = np.linalg.solve(K, rhs - K_F_tilde @ v_t)  # M_O xi_O_dot
-    b = R_psi @ (v_t + a)  # M_F xi_F_dot
-    M_O = forms_object.metric
-    M_F = forms_finger.metric
-    xi_O_dot = np.array([a[0] / M_O[0, 0], a[1] / M_O[1, 1]])
-    xi_F_dot = np.array([b[0] / M_F[0, 0], b[1] / M_F[1, 1]])
-    psi_dot = w[2] + float(forms_object.torsion @ a) + float(forms_finger.torsion @ b)
-    return np.concatenate((xi_O_dot, xi_F_dot, [psi_dot]))
+    out = np.empty(5)
+    montana_kernel(
+        forms_object.metric, forms_object.curvature, forms_object.torsion,
+        forms_finger.metric, forms_finger.curvature, forms_finger.torsion,
+        float(psi), np.asarray(v, dtype=np.float64), np.asarray(w, dtype=np.float64), out,
+    )  # fmt: skip
+    return out
+
+
+@njit(cache=True)
+def montana_kernel(
+    M_O: FloatArray, K_O: FloatArray, T_O: FloatArray,
+    M_F: FloatArray, K_F: FloatArray, T_F: FloatArray,
+    psi: float, v: FloatArray, w: FloatArray, out: FloatArray,
+) -> None:  # pragma: no cover - compiled  # fmt: skip
+    """Eq. (4) for one contact; writes (xi_O_dot, xi_F_dot, psi_dot) into ``out`` (5,).
+
+    With ``a = M_O xi_O_dot`` and ``b = M_F xi_F_dot``:
+    ``(K_O + K~_F) a = (-w_y, w_x) - K~_F v_t``, ``b = R_psi (v_t + a)``,
+    ``psi_dot = w_z + T_O a + T_F b``, where ``K~_F = R_psi K_F R_psi``.
+    """
+    c, s = math.cos(psi), math.sin(psi)
+    # R_psi = [[c, -s], [-s, -c]] (symmetric, its own inverse)
+    r00, r01, r11 = c, -s, -c
+    # K~_F = R_psi K_F R_psi
+    t00 = r00 * K_F[0, 0] + r01 * K_F[1, 0]
+    t01 = r00 * K_F[0, 1] + r01 * K_F[1, 1]
+    t10 = r01 * K_F[0, 0] + r11 * K_F[1, 0]
+    t11 = r01 * K_F[0, 1] + r11 * K_F[1, 1]
+    kt00 = t00 * r00 + t01 * r01
+    kt01 = t00 * r01 + t01 * r11
+    kt10 = t10 * r00 + t11 * r01
+    kt11 = t10 * r01 + t11 * r11
+    k00, k01 = K_O[0, 0] + kt00, K_O[0, 1] + kt01
+    k10, k11 = K_O[1, 0] + kt10, K_O[1, 1] + kt11
+    rhs0 = -w[1] - (kt00 * v[0] + kt01 * v[1])
+    rhs1 = w[0] - (kt10 * v[0] + kt11 * v[1])
+    det = k00 * k11 - k01 * k10
+    a0 = (k11 * rhs0 - k01 * rhs1) / det
+    a1 = (k00 * rhs1 - k10 * rhs0) / det
+    u0, u1 = v[0] + a0, v[1] + a1
+    b0 = r00 * u0 + r01 * u1
+    b1 = r01 * u0 + r11 * u1
+    out[0] = a0 / M_O[0, 0]
+    out[1] = a1 / M_O[1, 1]
+    out[2] = b0 / M_F[0, 0]
+    out[3] = b1 / M_F[1, 1]
+    out[4] = w[2] + T_O[0] * a0 + T_O[1] * a1 + T_F[0] * b0 + T_F[1] * b1
 
 
 def eta_from_geometry(
@@ -296,3 +337,296 @@ def rechart_if_needed(pair: ContactPair, eta: FloatArray) -> tuple[ContactPair, 
     psi_new = psi_from_frames(new_frame, R_S_Fi)
     eta_new = np.array([xi_new[0], xi_new[1], eta[2], eta[3], psi_new])
     return replace(pair, object_surface=new_surface), eta_new
+
+
+# ---------------------------------------------------------------------------------------
+# The compiled inner loop of CONNECT: all contacts at once, from MuJoCo's plate frames and
+# plate-body Jacobians. It implements the same equations as the functions above (which
+# remain the readable, per-contact reference and are tested against it).
+
+
+@njit(cache=True)
+def _surface_pose(
+    R_base_body: FloatArray, p_base_body: FloatArray, R_body_S: FloatArray, p_body_S: FloatArray,
+    R_out: FloatArray, p_out: FloatArray,
+) -> None:  # pragma: no cover - compiled  # fmt: skip
+    R_out[:, :] = R_base_body @ R_body_S
+    p_out[:] = p_base_body + R_base_body @ np.ascontiguousarray(p_body_S)
+
+
+@njit(cache=True)
+def rates_kernel(
+    kinds: NDArray[np.int64], static: FloatArray, R: FloatArray, x: FloatArray, V: FloatArray,
+    plate_R: FloatArray, plate_p: FloatArray, body_o: FloatArray,
+    jacp_body: FloatArray, jacr_body: FloatArray, dofs: NDArray[np.int64], eta: FloatArray,
+    out: FloatArray, J: FloatArray, jacp: FloatArray, want_condition: bool,
+) -> tuple[float, float]:  # pragma: no cover - compiled  # fmt: skip
+    """Eqs. (3)-(6) for all contacts.
+
+    ``kinds`` (n, 3): object surface kind, finger surface kind, rolling flag; ``static``
+    (n, 44): the two surfaces' parameters and placements (see :class:`ContactSystem`).
+    Fills ``out`` (n_joints + n * 32) with theta_dot, then per contact eta_dot (5),
+    point (3), R_Oi (9), R_Fi (9), gap, slip (2); ``J`` = J_A; ``jacp`` the plate point
+    Jacobians. Returns (residual of eq. (6), cond(J_A) or 0 when not wanted).
+    """
+    kinds_O = kinds[:, 0]
+    kinds_F = kinds[:, 1]
+    params_O = static[:, 0:10]
+    R_OS = static[:, 10:19].copy().reshape(-1, 3, 3)
+    p_OS = static[:, 19:22]
+    params_F = static[:, 22:32]
+    R_PS = static[:, 32:41].copy().reshape(-1, 3, 3)
+    p_PS = static[:, 41:44]
+    nq0 = dofs.shape[0]
+    qd = out[0:nq0]
+    body = out[nq0:].reshape(-1, 29)
+    eta_dot = body[:, 0:5]
+    points_O = body[:, 5:8]
+    R_Oi = np.empty((eta.shape[0], 3, 3))
+    R_Fi = np.empty((eta.shape[0], 3, 3))
+    gaps = body[:, 26]
+    slip = body[:, 27:29]
+    n = eta.shape[0]
+    nq = dofs.shape[0]
+    m = J.shape[0]
+    rhs = np.empty(m)
+    pF = np.empty(3)
+    frO = np.empty((3, 3))
+    frF = np.empty((3, 3))
+    MO = np.empty((2, 2))
+    KO = np.empty((2, 2))
+    TO = np.empty(2)
+    MF = np.empty((2, 2))
+    KF = np.empty((2, 2))
+    TF = np.empty(2)
+    R_SO = np.empty((3, 3))
+    p_SO = np.empty(3)
+    R_SF = np.empty((3, 3))
+    p_SF = np.empty(3)
+    cO = np.empty(3)
+    cF = np.empty(3)
+    jr = np.empty((n, 3, nq))
+    GTV = np.empty((n, 3))
+    JO = np.empty((n, 3, nq))
+    forms_store = np.empty((n, 2, 10))  # MO(4), KO(4), TO(2) and the same for F
+    v = V[0:3]
+    w = V[3:6]
+    row = 0
+    for i in range(n):
+        _surface_pose(R, x, R_OS[i], p_OS[i], R_SO, p_SO)
+        _surface_pose(plate_R[i], plate_p[i], R_PS[i], p_PS[i], R_SF, p_SF)
+        forms_kernel(kinds_O[i], params_O[i], eta[i, 0:2], cO, frO, MO, KO, TO)
+        forms_kernel(kinds_F[i], params_F[i], eta[i, 2:4], cF, frF, MF, KF, TF)
+        points_O[i] = p_SO + R_SO @ cO
+        pF[:] = p_SF + R_SF @ cF
+        R_Oi[i] = R_SO @ frO
+        R_Fi[i] = R_SF @ frF
+        d = points_O[i] - pF
+        gaps[i] = d[0] * R_Fi[i, 0, 2] + d[1] * R_Fi[i, 1, 2] + d[2] * R_Fi[i, 2, 2]
+        rb = points_O[i] - body_o[i]
+        for k in range(nq):
+            col = dofs[k]
+            a0, a1, a2 = jacr_body[i, 0, col], jacr_body[i, 1, col], jacr_body[i, 2, col]
+            jr[i, 0, k], jr[i, 1, k], jr[i, 2, k] = a0, a1, a2
+            jacp[i, 0, k] = jacp_body[i, 0, col] + a1 * rb[2] - a2 * rb[1]
+            jacp[i, 1, k] = jacp_body[i, 1, col] + a2 * rb[0] - a0 * rb[2]
+            jacp[i, 2, k] = jacp_body[i, 2, col] + a0 * rb[1] - a1 * rb[0]
+        r = points_O[i] - x
+        vpt = np.array([v[0] + w[1] * r[2] - w[2] * r[1],
+                        v[1] + w[2] * r[0] - w[0] * r[2],
+                        v[2] + w[0] * r[1] - w[1] * r[0]])  # fmt: skip
+        GTV[i] = R_Oi[i].T @ vpt
+        JO[i] = R_Oi[i].T @ jacp[i]
+        forms_store[i, 0, 0:4] = MO.ravel()
+        forms_store[i, 0, 4:8] = KO.ravel()
+        forms_store[i, 0, 8:10] = TO
+        forms_store[i, 1, 0:4] = MF.ravel()
+        forms_store[i, 1, 4:8] = KF.ravel()
+        forms_store[i, 1, 8:10] = TF
+        if kinds[i, 2]:
+            for a in range(3):
+                rhs[row] = GTV[i, a]
+                J[row] = JO[i, a]
+                row += 1
+        else:
+            rhs[row] = GTV[i, 2]
+            J[row] = JO[i, 2]
+            row += 1
+    if m == nq:
+        qd[:] = np.linalg.solve(J, rhs)
+    else:
+        qd[:] = np.linalg.lstsq(J, rhs)[0]
+    residual = np.max(np.abs(J @ qd - rhs)) if m > 0 else 0.0
+    condition = 0.0
+    if want_condition:
+        sv = np.linalg.svd(J)[1]
+        condition = sv[0] / sv[-1] if sv[-1] > 0.0 else np.inf
+    vrel = np.empty(3)
+    wrel = np.empty(3)
+    for i in range(n):
+        vrel[:] = GTV[i] - JO[i] @ qd
+        wrel[:] = R_Oi[i].T @ (w - jr[i] @ qd)
+        slip[i, 0] = 0.0 if kinds[i, 2] else vrel[0]
+        slip[i, 1] = 0.0 if kinds[i, 2] else vrel[1]
+        fs = forms_store[i]
+        montana_kernel(
+            fs[0, 0:4].reshape(2, 2), fs[0, 4:8].reshape(2, 2), fs[0, 8:10],
+            fs[1, 0:4].reshape(2, 2), fs[1, 4:8].reshape(2, 2), fs[1, 8:10],
+            eta[i, 4], vrel, wrel, eta_dot[i],
+        )  # fmt: skip
+        body[i, 8:17] = R_Oi[i].ravel()
+        body[i, 17:26] = R_Fi[i].ravel()
+    return residual, condition
+
+
+@njit(cache=True)
+def geometry_kernel(
+    kinds: NDArray[np.int64], static: FloatArray, R: FloatArray, x: FloatArray,
+    plate_R: FloatArray, plate_p: FloatArray, eta: FloatArray, gaps: FloatArray, iterations: int,
+) -> None:  # pragma: no cover - compiled  # fmt: skip
+    """Move eta (in place) to the geometric contact near it; gaps := normal gaps [m].
+
+    The object's point is the one whose normal opposes the plate's (inverse Gauss map),
+    the plate's point the foot of the perpendicular from it; psi from the two frames.
+    """
+    kinds_O = kinds[:, 0]
+    kinds_F = kinds[:, 1]
+    params_O = static[:, 0:10]
+    R_OS = static[:, 10:19].copy().reshape(-1, 3, 3)
+    p_OS = static[:, 19:22]
+    params_F = static[:, 22:32]
+    R_PS = static[:, 32:41].copy().reshape(-1, 3, 3)
+    p_PS = static[:, 41:44]
+    n = eta.shape[0]
+    R_SO = np.empty((3, 3))
+    p_SO = np.empty(3)
+    R_SF = np.empty((3, 3))
+    p_SF = np.empty(3)
+    c = np.empty(3)
+    frO = np.empty((3, 3))
+    frF = np.empty((3, 3))
+    M = np.empty((2, 2))
+    K = np.empty((2, 2))
+    T = np.empty(2)
+    u = np.empty(2)
+    for i in range(n):
+        _surface_pose(R, x, R_OS[i], p_OS[i], R_SO, p_SO)
+        _surface_pose(plate_R[i], plate_p[i], R_PS[i], p_PS[i], R_SF, p_SF)
+        for _ in range(iterations):
+            forms_kernel(kinds_F[i], params_F[i], eta[i, 2:4], c, frF, M, K, T)
+            nF = R_SF @ np.ascontiguousarray(frF[:, 2])
+            nO = -(R_SO.T @ nF)
+            u[:] = eta[i, 0:2]
+            align_kernel(kinds_O[i], params_O[i], nO, u)
+            eta[i, 0:2] = u
+            forms_kernel(kinds_O[i], params_O[i], u, c, frO, M, K, T)
+            pO = p_SO + R_SO @ c
+            project_kernel(kinds_F[i], params_F[i], R_SF.T @ (pO - p_SF), u)
+            eta[i, 2:4] = u
+        forms_kernel(kinds_O[i], params_O[i], eta[i, 0:2], c, frO, M, K, T)
+        pO = p_SO + R_SO @ c
+        xO = R_SO @ np.ascontiguousarray(frO[:, 0])
+        yO = R_SO @ np.ascontiguousarray(frO[:, 1])
+        forms_kernel(kinds_F[i], params_F[i], eta[i, 2:4], c, frF, M, K, T)
+        pF = p_SF + R_SF @ c
+        xF = R_SF @ np.ascontiguousarray(frF[:, 0])
+        zF = R_SF @ np.ascontiguousarray(frF[:, 2])
+        eta[i, 4] = math.atan2(-(xF @ yO), xF @ xO)
+        gaps[i] = (pO - pF) @ zF
+
+
+@dataclass
+class KinematicRates:
+    """One evaluation of eqs. (3)-(6) for all contacts at (t, theta, eta).
+
+    Attributes:
+        qd: (n_joints,) theta_dot [rad/s]; eta_dot: (n_c, 5);
+        J_A: (m, n_joints); residual: eq. (6) residual [m/s]; condition: cond(J_A) (0 if
+        not computed);
+        points: (n_c, 3) contact points on the object, base frame [m];
+        R_base_Oi, R_base_Fi: (n_c, 3, 3) contact frames;
+        gaps: (n_c,) normal gaps [m]; slip: (n_c, 2) slip of sliding contacts in {Oi} [m/s];
+        jacp: (n_c, 3, n_joints) plate point Jacobians at the contact points.
+    """
+
+    qd: FloatArray
+    eta_dot: FloatArray
+    J_A: FloatArray
+    residual: float
+    condition: float
+    points: FloatArray
+    R_base_Oi: FloatArray
+    R_base_Fi: FloatArray
+    gaps: FloatArray
+    slip: FloatArray
+    jacp: FloatArray
+
+
+class ContactSystem:
+    """The contact pairs of a configuration, packed for the compiled kernels.
+
+    Evaluates eqs. (3)-(6) for all contacts at once (:meth:`rates`) and moves contact
+    coordinates to the geometric contact (:meth:`project`). Per contact, ``kinds`` holds
+    (object surface kind, finger surface kind, rolling) and ``static`` the object
+    surface's parameters (10), its placement in {O} (R 9, p 3), the finger surface's
+    parameters (10) and its placement in the plate frame (R 9, p 3).
+    """
+
+    def __init__(self, contacts: tuple[ContactPair, ...], n_joints: int) -> None:
+        self.contacts = contacts
+        self.n_joints = n_joints
+        self.kinds = np.array(
+            [[c.object_surface.kind, c.finger_surface.kind, int(c.mode is ContactMode.ROLLING)]
+             for c in contacts], dtype=np.int64,
+        )  # fmt: skip
+        self.static = np.array([
+            np.concatenate((
+                c.object_surface.params(), np.ravel(c.R_object_surface), c.p_object_surface,
+                c.finger_surface.params(), np.ravel(c.R_plate_surface), c.p_plate_surface,
+            )) for c in contacts
+        ], dtype=np.float64)  # fmt: skip
+        self.fingers = [c.finger for c in contacts]
+        self._identity_order = self.fingers == list(range(len(self.fingers)))
+        self.n_rows = sum(c.n_constraints for c in contacts)
+
+    def _plates(self, hand: HandModel) -> tuple[FloatArray, ...]:
+        R_p, p_p, o, jp, jr = hand.plate_kinematics()
+        if not self._identity_order:
+            idx = np.array(self.fingers)
+            return R_p[idx], p_p[idx], o[idx], jp[idx], jr[idx]
+        return R_p, p_p, o, jp, jr
+
+    def rates(
+        self, hand: HandModel, R: FloatArray, x: FloatArray, V: FloatArray, q: FloatArray,
+        eta: FloatArray, want_condition: bool = False,
+    ) -> KinematicRates:  # fmt: skip
+        """theta_dot (eq. (6)) and eta_dot (eq. (4)) at one state (sets the hand's state)."""
+        hand.set_state(q, R, x)
+        R_p, p_p, o, jp, jr = self._plates(hand)
+        n, nq = len(self.contacts), self.n_joints
+        out = np.empty(nq + 29 * n)
+        J = np.empty((self.n_rows, nq))
+        jacp = np.empty((n, 3, nq))
+        residual, condition = rates_kernel(
+            self.kinds, self.static, R, x, V, R_p, p_p, o, jp, jr, hand.hand_dof_indices,
+            eta, out, J, jacp, want_condition,
+        )  # fmt: skip
+        body = out[nq:].reshape(n, 29)
+        return KinematicRates(
+            qd=out[0:nq], eta_dot=body[:, 0:5], J_A=J, residual=float(residual),
+            condition=float(condition), points=body[:, 5:8],
+            R_base_Oi=body[:, 8:17].reshape(n, 3, 3), R_base_Fi=body[:, 17:26].reshape(n, 3, 3),
+            gaps=body[:, 26], slip=body[:, 27:29], jacp=jacp,
+        )  # fmt: skip
+
+    def project(
+        self, hand: HandModel, R: FloatArray, x: FloatArray, q: FloatArray, eta: FloatArray,
+        iterations: int = 1,
+    ) -> tuple[FloatArray, FloatArray]:  # fmt: skip
+        """(eta at the geometric contact near ``eta``, normal gaps [m]); sets the hand's state."""
+        hand.set_state(q, R, x)
+        R_p, p_p, _, _, _ = self._plates(hand)
+        eta = np.array(eta, dtype=np.float64)
+        gaps = np.empty(len(self.contacts))
+        geometry_kernel(self.kinds, self.static, R, x, R_p, p_p, eta, gaps, iterations)
+        return eta, gaps

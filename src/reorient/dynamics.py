@@ -32,10 +32,9 @@ from reorient.connect import (
     ConnectSettings,
     Failure,
     FailureReason,
-    _Evaluation,
     _KinematicPass,
 )
-from reorient.contact_kinematics import ContactMode
+from reorient.contact_kinematics import ContactMode, KinematicRates
 from reorient.hand_model import HandModel
 from reorient.trajectory import ObjectTrajectory
 
@@ -84,7 +83,7 @@ def joint_torques(
 
 
 def _qdd_along_flow(
-    kp: _KinematicPass, t: float, q: FloatArray, eta: FloatArray, ev: _Evaluation
+    kp: _KinematicPass, t: float, q: FloatArray, eta: FloatArray, ev: KinematicRates
 ) -> FloatArray:
     """theta_ddot at a sample: d/dt of eq. (6)'s theta_dot along the flow; ``ev`` at (t, q, eta)."""
     h = DIFFERENCE_STEP
@@ -151,14 +150,15 @@ def dynamic_pass(
         t = float(s.t[k])
         # The contact pairs' charts may have changed within the segment; eta was recorded
         # in the chart valid at that sample, so use the geometry recorded with it.
-        kp.contacts = s.contacts[k] if s.contacts else contacts
+        if s.contacts and s.contacts[k] is not kp.contacts:
+            kp.set_contacts(s.contacts[k])
         # The evaluation at the recorded (corrected) state gives the exact theta_dot, contact
         # points and frames of this sample; the kinematic pass recorded them one drift
         # correction earlier.
         ev = kp.evaluate(t, s.q[k], s.eta[k])
         qd[k] = ev.qd
-        points[k] = [f.p_base_object_point for f in ev.frames]
-        frames[k] = [f.R_base_Oi for f in ev.frames]
+        points[k] = ev.points
+        frames[k] = ev.R_base_Oi
         qdd[k] = _qdd_along_flow(kp, t, s.q[k], s.eta[k], ev)
         Vdot[k] = trajectory.acceleration(t)
         R, x = s.R_base_object[k], s.p_base_object[k]
@@ -175,7 +175,7 @@ def dynamic_pass(
         f_base[k], f_contact[k] = sol.forces_in_base, sol.forces_in_contact
         hand.set_state(s.q[k], R, x, qd=qd[k], V_object=s.V_object[k])
         hand.update_dynamics()
-        jacs = [hand.point_jacobian(c.finger, points[k, i])[0] for i, c in enumerate(contacts)]
+        jacs = list(ev.jacp)
         tau[k] = joint_torques(hand, qdd[k], jacs, f_base[k])
         ratio = np.abs(tau[k]) / limit
         worst["torque_ratio"] = max(worst.get("torque_ratio", 0.0), float(np.max(ratio)))

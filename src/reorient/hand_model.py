@@ -446,6 +446,37 @@ class HandModel:
         )
         return self._jacp[:, self._hand_dof_adr], self._jacr[:, self._hand_dof_adr]
 
+    @property
+    def hand_dof_indices(self) -> NDArray[np.int64]:
+        """Indices of the 9 hand dofs among MuJoCo's nv velocity coordinates (order of q)."""
+        return self._hand_dof_adr  # type: ignore[no-any-return]
+
+    def plate_kinematics(
+        self,
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Plate frames and plate-body Jacobians of all fingers, for CONNECT's kernels.
+
+        Returns views of buffers that the next call overwrites:
+        ``(R_base_plate (n, 3, 3), p_base_plate (n, 3), p_base_body (n, 3),
+        jacp_body (n, 3, nv), jacr_body (n, 3, nv))``: the plate geom frames, the plate
+        bodies' origins, and ``mj_jacBody`` at those origins (all nv columns; select
+        :attr:`hand_dof_indices`).
+        """
+        if not hasattr(self, "_pk_R"):
+            n, nv = self.n_fingers, self.model.nv
+            self._pk_R = np.empty((n, 3, 3))
+            self._pk_p = np.empty((n, 3))
+            self._pk_o = np.empty((n, 3))
+            self._pk_jp = np.empty((n, 3, nv))
+            self._pk_jr = np.empty((n, 3, nv))
+        d = self.data
+        self._pk_R[:] = d.geom_xmat[self.plate_geom_ids].reshape(-1, 3, 3)
+        self._pk_p[:] = d.geom_xpos[self.plate_geom_ids]
+        self._pk_o[:] = d.xpos[self.plate_body_ids]
+        for i, body in enumerate(self.plate_body_ids):
+            mujoco.mj_jacBody(self.model, d, self._pk_jp[i], self._pk_jr[i], int(body))
+        return self._pk_R, self._pk_p, self._pk_o, self._pk_jp, self._pk_jr
+
     # ------------------------------------------------------------------ dynamics
     def update_dynamics(self) -> None:
         """Bring the mass matrix and bias forces up to date for the current qpos/qvel.

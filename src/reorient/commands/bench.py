@@ -1,0 +1,109 @@
+"""``reorient bench``: the paper's experiment, trials side by side with the paper's table."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+from reorient.atomic_io import atomic_open, check_writable
+from reorient.bench import (
+    PAPER_RESULTS,
+    SCENARIOS,
+    Scenario,
+    format_table,
+    run_trials,
+    scenario_to_dict,
+    summarize,
+)
+from reorient.commands import _args
+from reorient.commands._progress import ProgressLine, bar
+from reorient.errors import ReorientError
+from reorient.sampling import ROTATION_METHODS
+
+
+def _scenarios(args: argparse.Namespace) -> list[Scenario]:
+    if args.all_scenarios:
+        return [
+            Scenario(s.name, s.r_max, s.sampler, s.phi_max_deg, args.max_candidates)
+            for s in SCENARIOS.values()
+        ]
+    name = "paper"
+    if args.r_max != 0.03 or args.sampler != "paper":
+        name = f"r_max={args.r_max:g},{args.sampler}"
+    return [Scenario(name, args.r_max, args.sampler, 30.0, args.max_candidates)]
+
+
+def run(args: argparse.Namespace) -> int:
+    """Entry point of ``reorient bench``."""
+    json_path = check_writable(args.json) if args.json else None
+    report_dir = Path(args.report) if args.report else None
+    if report_dir is not None and report_dir.exists() and not report_dir.is_dir():
+        raise ReorientError(f"--report {report_dir} is not a folder")
+    progress = ProgressLine()
+    rows: list[dict[str, Any]] = []
+    summaries: dict[str, dict[str, Any]] = {}
+    elapsed: dict[str, float] = {}
+    for scenario in _scenarios(args):
+        started = time.perf_counter()
+        label = scenario.name
+
+        def show(done: int, total: int, label: str = label) -> None:
+            progress.update(f"bench {label}: {bar(done, total)} trials", force=True)
+
+        try:
+            result = run_trials(scenario, args.trials, args.jobs, args.simulate, show)
+        finally:
+            progress.close()
+        elapsed[scenario.name] = time.perf_counter() - started
+        rows.extend(result)
+        summaries[scenario.name] = summarize(result)
+    print(format_table(summaries, elapsed))
+    print(
+        f"(jobs = {args.jobs}; wall times are per plan in one process, elapsed is for all trials)"
+    )
+    if json_path is not None:
+        data = {
+            "paper": PAPER_RESULTS,
+            "scenarios": {s.name: scenario_to_dict(s) for s in _scenarios(args)},
+            "summaries": summaries,
+            "elapsed_s": elapsed,
+            "jobs": args.jobs,
+            "trials": rows,
+        }
+        with atomic_open(json_path) as handle:
+            json.dump(data, handle, indent=1, allow_nan=True)
+        print(f"trials written to {json_path}")
+    if report_dir is not None:
+        from reorient.report import bench_report
+
+        report_dir.mkdir(parents=True, exist_ok=True)
+        print(f"report: {bench_report(rows, report_dir)}")
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Add ``reorient bench``."""
+    parser = subparsers.add_parser(
+        "bench",
+        help="the paper's experiment: trials beside the paper's table",
+        description="Trials of the paper's section V task with seeds 0..N-1; prints a table "
+        "beside the paper's numbers (success rate, wall time, candidates, intermediate "
+        "subgoals, direct connection).",
+    )
+    parser.add_argument("--trials", type=_args.positive_int, default=20, help="default 20")
+    parser.add_argument("--r-max", type=_args.nonnegative_float, default=0.03, metavar="M")
+    parser.add_argument("--sampler", choices=ROTATION_METHODS, default="paper")
+    parser.add_argument("--max-candidates", type=_args.positive_int, default=2000, metavar="N")
+    parser.add_argument(
+        "--all-scenarios",
+        action="store_true",
+        help="run the paper's task, the paper's r_max = 0.005 m scenario and the haar sampler",
+    )
+    parser.add_argument("--jobs", type=_args.positive_int, default=1, help="processes")
+    parser.add_argument("--simulate", action="store_true", help="execute found plans in MuJoCo")
+    parser.add_argument("--json", type=Path, default=None, metavar="OUT.json")
+    parser.add_argument("--report", type=Path, default=None, metavar="DIR")
+    parser.set_defaults(func=run)
