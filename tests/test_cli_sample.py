@@ -159,12 +159,13 @@ def test_subprocess_success_and_bad_argument(tmp_path: Path) -> None:
 
 def test_run_writes_fig5_and_fig6(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     folder = tmp_path / "out" / "nested"  # created when missing
-    code, stdout, err = _run(["run", "--out", str(folder)], capsys)
+    code, stdout, err = _run(["run", "--out", str(folder), "--seed", "2"], capsys)
     assert code == 0, err
-    assert _files(folder) == {"fig5_latlong.png", "fig6_lambert.png"}
+    assert {"fig5_latlong.png", "fig6_lambert.png", "plan.json", "report"} <= _files(folder)
     for name in ("fig5_latlong.png", "fig6_lambert.png"):
         _assert_not_blank_png(folder / name)
         assert name in stdout
+    assert (folder / "report" / "index.html").is_file()
 
 
 def test_run_refuses_a_file_as_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -196,18 +196,30 @@ def test_singular_threshold(hand: HandModel, c_init: Configuration) -> None:
 
 
 def test_contact_lost_threshold(hand: HandModel, c_init: Configuration) -> None:
-    """The normal gap before the drift correction (RK4 error, ~1e-10 m per step) against
-    gap_tolerance: 1e-12 m fails at the first step, the default 1e-5 m does not."""
+    """The normal gap before the drift correction (RK4 error, ~3e-10 m per step of 0.05 s
+    here) against gap_tolerance. Without step halving, 1e-12 m fails at the first step;
+    with halving (default 4 levels: error / 2^20) the steps that drift are redone and the
+    same segment stays within 1e-12 m; the default 1e-5 m is never approached."""
     R_B = rotvec([0.0, 0.3, 0.0])
     result = connect(
         hand,
         c_init,
         R_B,
         c_init.p_base_object,
-        ConnectSettings(gap_tolerance=1e-12, dynamics=False),
+        ConnectSettings(gap_tolerance=1e-12, max_halvings=0, dynamics=False),
     )
     t_fail = assert_stopped_at_failure(result, FailureReason.CONTACT_LOST)
     assert t_fail == pytest.approx(1.0 / STEPS)
+    assert result.failure is not None and "gap" in result.failure.detail
+    halved = connect(
+        hand,
+        c_init,
+        R_B,
+        c_init.p_base_object,
+        ConnectSettings(gap_tolerance=1e-12, dynamics=False),
+    )
+    assert halved.success, halved.failure
+    assert halved.worst["gap_before_correction_m"] <= 1e-12
     ok = connect(hand, c_init, R_B, c_init.p_base_object, ConnectSettings(dynamics=False))
     assert ok.success and ok.worst["gap_before_correction_m"] < 1e-5
 

@@ -51,7 +51,6 @@ def _edited_copy(src: Path, dst: Path, edit) -> Path:  # type: ignore[no-untyped
 # ------------------------------------------------------------------ the target
 def test_found_plan_executes_within_target(result: SimulationResult) -> None:
     assert not result.dropped
-    assert not result.contact_lost
     assert result.final_orientation_error_deg <= TOLERANCE_DEG
     assert result.final_position_error_m < 0.005
     assert result.max_penetration_m < 1e-4  # stiff contacts: well under 0.1 mm

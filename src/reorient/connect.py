@@ -186,7 +186,7 @@ class _KinematicPass:
         """Use these contact pairs (e.g. after a chart change)."""
         self.contacts = contacts
         self.modes = [c.mode for c in contacts]
-        self.system = ContactSystem(contacts, self.hand.n_joints)
+        self.system = ContactSystem(self.hand, contacts)
 
     def pose(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(R, x, V_O) of the object at t; each time is computed once per segment."""

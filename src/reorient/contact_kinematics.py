@@ -346,193 +346,266 @@ def rechart_if_needed(pair: ContactPair, eta: FloatArray) -> tuple[ContactPair, 
 
 
 @njit(cache=True)
-def _surface_pose(
-    R_base_body: FloatArray, p_base_body: FloatArray, R_body_S: FloatArray, p_body_S: FloatArray,
+def _placement(
+    static: FloatArray, i: int, offset: int, R_base_body: FloatArray, p_base_body: FloatArray,
     R_out: FloatArray, p_out: FloatArray,
 ) -> None:  # pragma: no cover - compiled  # fmt: skip
-    R_out[:, :] = R_base_body @ R_body_S
-    p_out[:] = p_base_body + R_base_body @ np.ascontiguousarray(p_body_S)
+    """R_out, p_out := pose of a surface frame whose placement in its body is stored in
+    ``static[i, offset:offset + 12]`` (R row-major, then p), given the body's pose."""
+    for a in range(3):
+        p_out[a] = p_base_body[a]
+        for b in range(3):
+            acc = 0.0
+            for c in range(3):
+                acc += R_base_body[a, c] * static[i, offset + 3 * c + b]
+            R_out[a, b] = acc
+            p_out[a] += R_base_body[a, b] * static[i, offset + 9 + b]
+
+
+@njit(cache=True)
+def _frame_point(
+    R: FloatArray, p: FloatArray, frame: FloatArray, c: FloatArray, frame_out: FloatArray,
+    point_out: FloatArray,
+) -> None:  # pragma: no cover - compiled  # fmt: skip
+    """frame_out := R frame, point_out := p + R c."""
+    for a in range(3):
+        acc = p[a]
+        for b in range(3):
+            acc += R[a, b] * c[b]
+            f = 0.0
+            for k in range(3):
+                f += R[a, k] * frame[k, b]
+            frame_out[a, b] = f
+        point_out[a] = acc
+
+
+@njit(cache=True)
+def _solve_square(A: FloatArray, b: FloatArray, x: FloatArray) -> bool:  # pragma: no cover
+    """x := A^-1 b by Gaussian elimination with partial pivoting; False if A is singular."""
+    n = A.shape[0]
+    M = A.copy()
+    y = b.copy()
+    for col in range(n):
+        piv = col
+        big = abs(M[col, col])
+        for r in range(col + 1, n):
+            if abs(M[r, col]) > big:
+                big = abs(M[r, col])
+                piv = r
+        if big < 1e-300:
+            return False
+        if piv != col:
+            for k in range(n):
+                M[col, k], M[piv, k] = M[piv, k], M[col, k]
+            y[col], y[piv] = y[piv], y[col]
+        inv = 1.0 / M[col, col]
+        for r in range(col + 1, n):
+            f = M[r, col] * inv
+            if f != 0.0:
+                for k in range(col, n):
+                    M[r, k] -= f * M[col, k]
+                y[r] -= f * y[col]
+    for r in range(n - 1, -1, -1):
+        acc = y[r]
+        for k in range(r + 1, n):
+            acc -= M[r, k] * x[k]
+        x[r] = acc / M[r, r]
+    return True
 
 
 @njit(cache=True)
 def rates_kernel(
     kinds: NDArray[np.int64], static: FloatArray, R: FloatArray, x: FloatArray, V: FloatArray,
-    plate_R: FloatArray, plate_p: FloatArray, body_o: FloatArray,
+    geom_xmat: FloatArray, geom_xpos: FloatArray, body_xpos: FloatArray,
+    plate_geoms: NDArray[np.int64], plate_bodies: NDArray[np.int64],
     jacp_body: FloatArray, jacr_body: FloatArray, dofs: NDArray[np.int64], eta: FloatArray,
     out: FloatArray, J: FloatArray, jacp: FloatArray, want_condition: bool,
 ) -> tuple[float, float]:  # pragma: no cover - compiled  # fmt: skip
     """Eqs. (3)-(6) for all contacts.
 
     ``kinds`` (n, 3): object surface kind, finger surface kind, rolling flag; ``static``
-    (n, 44): the two surfaces' parameters and placements (see :class:`ContactSystem`).
-    Fills ``out`` (n_joints + n * 32) with theta_dot, then per contact eta_dot (5),
-    point (3), R_Oi (9), R_Fi (9), gap, slip (2); ``J`` = J_A; ``jacp`` the plate point
-    Jacobians. Returns (residual of eq. (6), cond(J_A) or 0 when not wanted).
+    (n, 44): the two surfaces' parameters and placements (see :class:`ContactSystem`);
+    MuJoCo's ``geom_xmat``, ``geom_xpos``, ``xpos`` with the plate geom / body ids, and
+    ``mj_jacBody`` of each plate body. Fills ``out`` (n_joints + 29 n) with theta_dot,
+    then per contact eta_dot (5), point (3), R_Oi (9), R_Fi (9), gap, slip (2); ``J`` =
+    J_A; ``jacp`` the plate point Jacobians. Returns (residual of eq. (6), cond(J_A) or 0
+    when not wanted).
     """
-    kinds_O = kinds[:, 0]
-    kinds_F = kinds[:, 1]
-    params_O = static[:, 0:10]
-    R_OS = static[:, 10:19].copy().reshape(-1, 3, 3)
-    p_OS = static[:, 19:22]
-    params_F = static[:, 22:32]
-    R_PS = static[:, 32:41].copy().reshape(-1, 3, 3)
-    p_PS = static[:, 41:44]
-    nq0 = dofs.shape[0]
-    qd = out[0:nq0]
-    body = out[nq0:].reshape(-1, 29)
-    eta_dot = body[:, 0:5]
-    points_O = body[:, 5:8]
-    R_Oi = np.empty((eta.shape[0], 3, 3))
-    R_Fi = np.empty((eta.shape[0], 3, 3))
-    gaps = body[:, 26]
-    slip = body[:, 27:29]
     n = eta.shape[0]
     nq = dofs.shape[0]
     m = J.shape[0]
+    qd = out[0:nq]
+    body = out[nq:].reshape(n, 29)
     rhs = np.empty(m)
-    pF = np.empty(3)
-    frO = np.empty((3, 3))
-    frF = np.empty((3, 3))
-    MO = np.empty((2, 2))
-    KO = np.empty((2, 2))
-    TO = np.empty(2)
-    MF = np.empty((2, 2))
-    KF = np.empty((2, 2))
-    TF = np.empty(2)
     R_SO = np.empty((3, 3))
     p_SO = np.empty(3)
     R_SF = np.empty((3, 3))
     p_SF = np.empty(3)
+    R_plate = np.empty((3, 3))
     cO = np.empty(3)
     cF = np.empty(3)
-    jr = np.empty((n, 3, nq))
+    frO = np.empty((3, 3))
+    frF = np.empty((3, 3))
+    R_Oi = np.empty((n, 3, 3))
+    R_Fi = np.empty((3, 3))
+    pO = np.empty(3)
+    pF = np.empty(3)
+    forms = np.empty((n, 2, 3, 2, 2))  # (object, finger) x (M, K, T-as-row) per contact
     GTV = np.empty((n, 3))
     JO = np.empty((n, 3, nq))
-    forms_store = np.empty((n, 2, 10))  # MO(4), KO(4), TO(2) and the same for F
-    v = V[0:3]
-    w = V[3:6]
+    jr = np.empty((n, 3, nq))
+    TO = np.empty(2)
+    TF = np.empty(2)
     row = 0
     for i in range(n):
-        _surface_pose(R, x, R_OS[i], p_OS[i], R_SO, p_SO)
-        _surface_pose(plate_R[i], plate_p[i], R_PS[i], p_PS[i], R_SF, p_SF)
-        forms_kernel(kinds_O[i], params_O[i], eta[i, 0:2], cO, frO, MO, KO, TO)
-        forms_kernel(kinds_F[i], params_F[i], eta[i, 2:4], cF, frF, MF, KF, TF)
-        points_O[i] = p_SO + R_SO @ cO
-        pF[:] = p_SF + R_SF @ cF
-        R_Oi[i] = R_SO @ frO
-        R_Fi[i] = R_SF @ frF
-        d = points_O[i] - pF
-        gaps[i] = d[0] * R_Fi[i, 0, 2] + d[1] * R_Fi[i, 1, 2] + d[2] * R_Fi[i, 2, 2]
-        rb = points_O[i] - body_o[i]
+        _placement(static, i, 10, R, x, R_SO, p_SO)
+        g = plate_geoms[i]
+        for a in range(3):
+            for b in range(3):
+                R_plate[a, b] = geom_xmat[g, 3 * a + b]
+        _placement(static, i, 32, R_plate, geom_xpos[g], R_SF, p_SF)
+        forms_kernel(kinds[i, 0], static[i, 0:10], eta[i, 0:2], cO, frO,
+                     forms[i, 0, 0], forms[i, 0, 1], TO)  # fmt: skip
+        forms_kernel(kinds[i, 1], static[i, 22:32], eta[i, 2:4], cF, frF,
+                     forms[i, 1, 0], forms[i, 1, 1], TF)  # fmt: skip
+        forms[i, 0, 2, 0, 0], forms[i, 0, 2, 0, 1] = TO[0], TO[1]
+        forms[i, 1, 2, 0, 0], forms[i, 1, 2, 0, 1] = TF[0], TF[1]
+        _frame_point(R_SO, p_SO, frO, cO, R_Oi[i], pO)
+        _frame_point(R_SF, p_SF, frF, cF, R_Fi, pF)
+        gap = 0.0
+        for a in range(3):
+            gap += (pO[a] - pF[a]) * R_Fi[a, 2]
+            body[i, 5 + a] = pO[a]
+            for b in range(3):
+                body[i, 8 + 3 * a + b] = R_Oi[i, a, b]
+                body[i, 17 + 3 * a + b] = R_Fi[a, b]
+        body[i, 26] = gap
+        bo = body_xpos[plate_bodies[i]]
+        r0, r1, r2 = pO[0] - bo[0], pO[1] - bo[1], pO[2] - bo[2]
         for k in range(nq):
             col = dofs[k]
             a0, a1, a2 = jacr_body[i, 0, col], jacr_body[i, 1, col], jacr_body[i, 2, col]
             jr[i, 0, k], jr[i, 1, k], jr[i, 2, k] = a0, a1, a2
-            jacp[i, 0, k] = jacp_body[i, 0, col] + a1 * rb[2] - a2 * rb[1]
-            jacp[i, 1, k] = jacp_body[i, 1, col] + a2 * rb[0] - a0 * rb[2]
-            jacp[i, 2, k] = jacp_body[i, 2, col] + a0 * rb[1] - a1 * rb[0]
-        r = points_O[i] - x
-        vpt = np.array([v[0] + w[1] * r[2] - w[2] * r[1],
-                        v[1] + w[2] * r[0] - w[0] * r[2],
-                        v[2] + w[0] * r[1] - w[1] * r[0]])  # fmt: skip
-        GTV[i] = R_Oi[i].T @ vpt
-        JO[i] = R_Oi[i].T @ jacp[i]
-        forms_store[i, 0, 0:4] = MO.ravel()
-        forms_store[i, 0, 4:8] = KO.ravel()
-        forms_store[i, 0, 8:10] = TO
-        forms_store[i, 1, 0:4] = MF.ravel()
-        forms_store[i, 1, 4:8] = KF.ravel()
-        forms_store[i, 1, 8:10] = TF
-        if kinds[i, 2]:
-            for a in range(3):
-                rhs[row] = GTV[i, a]
-                J[row] = JO[i, a]
-                row += 1
-        else:
-            rhs[row] = GTV[i, 2]
-            J[row] = JO[i, 2]
+            jacp[i, 0, k] = jacp_body[i, 0, col] + a1 * r2 - a2 * r1
+            jacp[i, 1, k] = jacp_body[i, 1, col] + a2 * r0 - a0 * r2
+            jacp[i, 2, k] = jacp_body[i, 2, col] + a0 * r1 - a1 * r0
+        d0, d1, d2 = pO[0] - x[0], pO[1] - x[1], pO[2] - x[2]
+        v0 = V[0] + V[4] * d2 - V[5] * d1
+        v1 = V[1] + V[5] * d0 - V[3] * d2
+        v2 = V[2] + V[3] * d1 - V[4] * d0
+        for a in range(3):
+            GTV[i, a] = R_Oi[i, 0, a] * v0 + R_Oi[i, 1, a] * v1 + R_Oi[i, 2, a] * v2
+            for k in range(nq):
+                JO[i, a, k] = (R_Oi[i, 0, a] * jacp[i, 0, k] + R_Oi[i, 1, a] * jacp[i, 1, k]
+                               + R_Oi[i, 2, a] * jacp[i, 2, k])  # fmt: skip
+        first = 0 if kinds[i, 2] else 2
+        for a in range(first, 3):
+            rhs[row] = GTV[i, a]
+            for k in range(nq):
+                J[row, k] = JO[i, a, k]
             row += 1
     if m == nq:
-        qd[:] = np.linalg.solve(J, rhs)
+        if not _solve_square(J, rhs, qd):
+            qd[:] = np.nan
     else:
         qd[:] = np.linalg.lstsq(J, rhs)[0]
-    residual = np.max(np.abs(J @ qd - rhs)) if m > 0 else 0.0
+    residual = 0.0
+    for r in range(m):
+        acc = -rhs[r]
+        for k in range(nq):
+            acc += J[r, k] * qd[k]
+        residual = max(residual, abs(acc))
+    if not np.isfinite(residual):
+        residual = np.inf
     condition = 0.0
     if want_condition:
         sv = np.linalg.svd(J)[1]
         condition = sv[0] / sv[-1] if sv[-1] > 0.0 else np.inf
     vrel = np.empty(3)
     wrel = np.empty(3)
+    wb = np.empty(3)
     for i in range(n):
-        vrel[:] = GTV[i] - JO[i] @ qd
-        wrel[:] = R_Oi[i].T @ (w - jr[i] @ qd)
-        slip[i, 0] = 0.0 if kinds[i, 2] else vrel[0]
-        slip[i, 1] = 0.0 if kinds[i, 2] else vrel[1]
-        fs = forms_store[i]
-        montana_kernel(
-            fs[0, 0:4].reshape(2, 2), fs[0, 4:8].reshape(2, 2), fs[0, 8:10],
-            fs[1, 0:4].reshape(2, 2), fs[1, 4:8].reshape(2, 2), fs[1, 8:10],
-            eta[i, 4], vrel, wrel, eta_dot[i],
-        )  # fmt: skip
-        body[i, 8:17] = R_Oi[i].ravel()
-        body[i, 17:26] = R_Fi[i].ravel()
+        for a in range(3):
+            acc = GTV[i, a]
+            accw = V[3 + a]
+            for k in range(nq):
+                acc -= JO[i, a, k] * qd[k]
+                accw -= jr[i, a, k] * qd[k]
+            vrel[a] = acc
+            wb[a] = accw
+        for a in range(3):
+            wrel[a] = R_Oi[i, 0, a] * wb[0] + R_Oi[i, 1, a] * wb[1] + R_Oi[i, 2, a] * wb[2]
+        body[i, 27] = 0.0 if kinds[i, 2] else vrel[0]
+        body[i, 28] = 0.0 if kinds[i, 2] else vrel[1]
+        TO[0], TO[1] = forms[i, 0, 2, 0, 0], forms[i, 0, 2, 0, 1]
+        TF[0], TF[1] = forms[i, 1, 2, 0, 0], forms[i, 1, 2, 0, 1]
+        montana_kernel(forms[i, 0, 0], forms[i, 0, 1], TO, forms[i, 1, 0], forms[i, 1, 1], TF,
+                       eta[i, 4], vrel, wrel, body[i, 0:5])  # fmt: skip
     return residual, condition
 
 
 @njit(cache=True)
 def geometry_kernel(
     kinds: NDArray[np.int64], static: FloatArray, R: FloatArray, x: FloatArray,
-    plate_R: FloatArray, plate_p: FloatArray, eta: FloatArray, gaps: FloatArray, iterations: int,
+    geom_xmat: FloatArray, geom_xpos: FloatArray, plate_geoms: NDArray[np.int64],
+    eta: FloatArray, gaps: FloatArray, iterations: int,
 ) -> None:  # pragma: no cover - compiled  # fmt: skip
     """Move eta (in place) to the geometric contact near it; gaps := normal gaps [m].
 
     The object's point is the one whose normal opposes the plate's (inverse Gauss map),
     the plate's point the foot of the perpendicular from it; psi from the two frames.
     """
-    kinds_O = kinds[:, 0]
-    kinds_F = kinds[:, 1]
-    params_O = static[:, 0:10]
-    R_OS = static[:, 10:19].copy().reshape(-1, 3, 3)
-    p_OS = static[:, 19:22]
-    params_F = static[:, 22:32]
-    R_PS = static[:, 32:41].copy().reshape(-1, 3, 3)
-    p_PS = static[:, 41:44]
     n = eta.shape[0]
     R_SO = np.empty((3, 3))
     p_SO = np.empty(3)
     R_SF = np.empty((3, 3))
     p_SF = np.empty(3)
+    R_plate = np.empty((3, 3))
     c = np.empty(3)
     frO = np.empty((3, 3))
     frF = np.empty((3, 3))
+    FO = np.empty((3, 3))
+    FF = np.empty((3, 3))
+    pO = np.empty(3)
+    pF = np.empty(3)
     M = np.empty((2, 2))
     K = np.empty((2, 2))
     T = np.empty(2)
     u = np.empty(2)
+    nO = np.empty(3)
+    local = np.empty(3)
     for i in range(n):
-        _surface_pose(R, x, R_OS[i], p_OS[i], R_SO, p_SO)
-        _surface_pose(plate_R[i], plate_p[i], R_PS[i], p_PS[i], R_SF, p_SF)
+        _placement(static, i, 10, R, x, R_SO, p_SO)
+        g = plate_geoms[i]
+        for a in range(3):
+            for b in range(3):
+                R_plate[a, b] = geom_xmat[g, 3 * a + b]
+        _placement(static, i, 32, R_plate, geom_xpos[g], R_SF, p_SF)
         for _ in range(iterations):
-            forms_kernel(kinds_F[i], params_F[i], eta[i, 2:4], c, frF, M, K, T)
-            nF = R_SF @ np.ascontiguousarray(frF[:, 2])
-            nO = -(R_SO.T @ nF)
-            u[:] = eta[i, 0:2]
-            align_kernel(kinds_O[i], params_O[i], nO, u)
-            eta[i, 0:2] = u
-            forms_kernel(kinds_O[i], params_O[i], u, c, frO, M, K, T)
-            pO = p_SO + R_SO @ c
-            project_kernel(kinds_F[i], params_F[i], R_SF.T @ (pO - p_SF), u)
-            eta[i, 2:4] = u
-        forms_kernel(kinds_O[i], params_O[i], eta[i, 0:2], c, frO, M, K, T)
-        pO = p_SO + R_SO @ c
-        xO = R_SO @ np.ascontiguousarray(frO[:, 0])
-        yO = R_SO @ np.ascontiguousarray(frO[:, 1])
-        forms_kernel(kinds_F[i], params_F[i], eta[i, 2:4], c, frF, M, K, T)
-        pF = p_SF + R_SF @ c
-        xF = R_SF @ np.ascontiguousarray(frF[:, 0])
-        zF = R_SF @ np.ascontiguousarray(frF[:, 2])
-        eta[i, 4] = math.atan2(-(xF @ yO), xF @ xO)
-        gaps[i] = (pO - pF) @ zF
+            forms_kernel(kinds[i, 1], static[i, 22:32], eta[i, 2:4], c, frF, M, K, T)
+            _frame_point(R_SF, p_SF, frF, c, FF, pF)
+            for a in range(3):  # the object's normal in {S_O}: -(R_SO^T z_F)
+                nO[a] = -(R_SO[0, a] * FF[0, 2] + R_SO[1, a] * FF[1, 2] + R_SO[2, a] * FF[2, 2])
+            u[0], u[1] = eta[i, 0], eta[i, 1]
+            align_kernel(kinds[i, 0], static[i, 0:10], nO, u)
+            eta[i, 0], eta[i, 1] = u[0], u[1]
+            forms_kernel(kinds[i, 0], static[i, 0:10], u, c, frO, M, K, T)
+            _frame_point(R_SO, p_SO, frO, c, FO, pO)
+            for a in range(3):  # the object's point in {S_F}
+                local[a] = (R_SF[0, a] * (pO[0] - p_SF[0]) + R_SF[1, a] * (pO[1] - p_SF[1])
+                            + R_SF[2, a] * (pO[2] - p_SF[2]))  # fmt: skip
+            project_kernel(kinds[i, 1], static[i, 22:32], local, u)
+            eta[i, 2], eta[i, 3] = u[0], u[1]
+        forms_kernel(kinds[i, 0], static[i, 0:10], eta[i, 0:2], c, frO, M, K, T)
+        _frame_point(R_SO, p_SO, frO, c, FO, pO)
+        forms_kernel(kinds[i, 1], static[i, 22:32], eta[i, 2:4], c, frF, M, K, T)
+        _frame_point(R_SF, p_SF, frF, c, FF, pF)
+        xy = FF[0, 0] * FO[0, 1] + FF[1, 0] * FO[1, 1] + FF[2, 0] * FO[2, 1]
+        xx = FF[0, 0] * FO[0, 0] + FF[1, 0] * FO[1, 0] + FF[2, 0] * FO[2, 0]
+        eta[i, 4] = math.atan2(-xy, xx)
+        gaps[i] = (
+            (pO[0] - pF[0]) * FF[0, 2] + (pO[1] - pF[1]) * FF[1, 2] + (pO[2] - pF[2]) * FF[2, 2]
+        )
 
 
 @dataclass
@@ -572,9 +645,12 @@ class ContactSystem:
     parameters (10) and its placement in the plate frame (R 9, p 3).
     """
 
-    def __init__(self, contacts: tuple[ContactPair, ...], n_joints: int) -> None:
+    def __init__(self, hand: HandModel, contacts: tuple[ContactPair, ...]) -> None:
         self.contacts = contacts
-        self.n_joints = n_joints
+        self.n_joints = hand.n_joints
+        self.fingers_index = np.array([c.finger for c in contacts], dtype=np.int64)
+        self.plate_geoms = np.asarray(hand.plate_geom_ids, dtype=np.int64)[self.fingers_index]
+        self.plate_bodies = np.asarray(hand.plate_body_ids, dtype=np.int64)[self.fingers_index]
         self.kinds = np.array(
             [[c.object_surface.kind, c.finger_surface.kind, int(c.mode is ContactMode.ROLLING)]
              for c in contacts], dtype=np.int64,
@@ -585,16 +661,7 @@ class ContactSystem:
                 c.finger_surface.params(), np.ravel(c.R_plate_surface), c.p_plate_surface,
             )) for c in contacts
         ], dtype=np.float64)  # fmt: skip
-        self.fingers = [c.finger for c in contacts]
-        self._identity_order = self.fingers == list(range(len(self.fingers)))
         self.n_rows = sum(c.n_constraints for c in contacts)
-
-    def _plates(self, hand: HandModel) -> tuple[FloatArray, ...]:
-        R_p, p_p, o, jp, jr = hand.plate_kinematics()
-        if not self._identity_order:
-            idx = np.array(self.fingers)
-            return R_p[idx], p_p[idx], o[idx], jp[idx], jr[idx]
-        return R_p, p_p, o, jp, jr
 
     def rates(
         self, hand: HandModel, R: FloatArray, x: FloatArray, V: FloatArray, q: FloatArray,
@@ -602,14 +669,15 @@ class ContactSystem:
     ) -> KinematicRates:  # fmt: skip
         """theta_dot (eq. (6)) and eta_dot (eq. (4)) at one state (sets the hand's state)."""
         hand.set_state(q, R, x)
-        R_p, p_p, o, jp, jr = self._plates(hand)
+        geom_xmat, geom_xpos, body_xpos, jp, jr = hand.plate_kinematics()
         n, nq = len(self.contacts), self.n_joints
         out = np.empty(nq + 29 * n)
         J = np.empty((self.n_rows, nq))
         jacp = np.empty((n, 3, nq))
         residual, condition = rates_kernel(
-            self.kinds, self.static, R, x, V, R_p, p_p, o, jp, jr, hand.hand_dof_indices,
-            eta, out, J, jacp, want_condition,
+            self.kinds, self.static, R, x, V, geom_xmat, geom_xpos, body_xpos,
+            self.plate_geoms, self.plate_bodies, jp[self.fingers_index], jr[self.fingers_index],
+            hand.hand_dof_indices, eta, out, J, jacp, want_condition,
         )  # fmt: skip
         body = out[nq:].reshape(n, 29)
         return KinematicRates(
@@ -625,8 +693,19 @@ class ContactSystem:
     ) -> tuple[FloatArray, FloatArray]:  # fmt: skip
         """(eta at the geometric contact near ``eta``, normal gaps [m]); sets the hand's state."""
         hand.set_state(q, R, x)
-        R_p, p_p, _, _, _ = self._plates(hand)
+        geom_xmat, geom_xpos, _, _, _ = hand.plate_kinematics(jacobians=False)
         eta = np.array(eta, dtype=np.float64)
         gaps = np.empty(len(self.contacts))
-        geometry_kernel(self.kinds, self.static, R, x, R_p, p_p, eta, gaps, iterations)
+        geometry_kernel(
+            self.kinds,
+            self.static,
+            R,
+            x,
+            geom_xmat,
+            geom_xpos,
+            self.plate_geoms,
+            eta,
+            gaps,
+            iterations,
+        )
         return eta, gaps

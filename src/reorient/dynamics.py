@@ -193,6 +193,14 @@ def dynamic_pass(
             break
     samples = replace(
         s,
+        t=s.t[:last],
+        R_base_object=s.R_base_object[:last],
+        p_base_object=s.p_base_object[:last],
+        q=s.q[:last],
+        eta=s.eta[:last],
+        V_object=s.V_object[:last],
+        slip=s.slip[:last],
+        contacts=s.contacts[:last],
         qd=qd[:last],
         contact_points=points[:last],
         contact_frames=frames[:last],

@@ -225,9 +225,10 @@ class HandModel:
         for j, (jname, jid) in enumerate(zip(self.joint_names, joint_ids, strict=True)):
             aname = "f" + jname[1:].replace("_j", "_m")
             aid = _require_id(m, _OBJ.mjOBJ_ACTUATOR, aname, m.nu, "actuator", source)
-            if m.actuator_trntype[aid] != mujoco.mjtTrn.mjTRN_JOINT or m.actuator_trnid[
-                aid, 0
-            ] != jid:
+            if (
+                m.actuator_trntype[aid] != mujoco.mjtTrn.mjTRN_JOINT
+                or m.actuator_trnid[aid, 0] != jid
+            ):
                 raise ModelError(f"model {source}: actuator '{aname}' must drive joint '{jname}'")
             gear = float(m.actuator_gear[aid, 0])
             if m.actuator_forcelimited[aid]:
@@ -452,30 +453,26 @@ class HandModel:
         return self._hand_dof_adr  # type: ignore[no-any-return]
 
     def plate_kinematics(
-        self,
+        self, jacobians: bool = True
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
-        """Plate frames and plate-body Jacobians of all fingers, for CONNECT's kernels.
+        """What CONNECT's kernels read of the current state, without copies.
 
-        Returns views of buffers that the next call overwrites:
-        ``(R_base_plate (n, 3, 3), p_base_plate (n, 3), p_base_body (n, 3),
-        jacp_body (n, 3, nv), jacr_body (n, 3, nv))``: the plate geom frames, the plate
-        bodies' origins, and ``mj_jacBody`` at those origins (all nv columns; select
-        :attr:`hand_dof_indices`).
+        Returns ``(geom_xmat (ngeom, 9), geom_xpos (ngeom, 3), xpos (nbody, 3),
+        jacp_body (n_fingers, 3, nv), jacr_body (n_fingers, 3, nv))``: MuJoCo's own arrays
+        (index them with :attr:`plate_geom_ids` / :attr:`plate_body_ids`) and ``mj_jacBody``
+        of each finger's plate body at its origin, in buffers the next call overwrites
+        (not updated when ``jacobians`` is False).
         """
-        if not hasattr(self, "_pk_R"):
+        if not hasattr(self, "_pk_jp"):
             n, nv = self.n_fingers, self.model.nv
-            self._pk_R = np.empty((n, 3, 3))
-            self._pk_p = np.empty((n, 3))
-            self._pk_o = np.empty((n, 3))
-            self._pk_jp = np.empty((n, 3, nv))
-            self._pk_jr = np.empty((n, 3, nv))
+            self._pk_jp = np.zeros((n, 3, nv))
+            self._pk_jr = np.zeros((n, 3, nv))
+            self._pk_bodies = [int(b) for b in self.plate_body_ids]
         d = self.data
-        self._pk_R[:] = d.geom_xmat[self.plate_geom_ids].reshape(-1, 3, 3)
-        self._pk_p[:] = d.geom_xpos[self.plate_geom_ids]
-        self._pk_o[:] = d.xpos[self.plate_body_ids]
-        for i, body in enumerate(self.plate_body_ids):
-            mujoco.mj_jacBody(self.model, d, self._pk_jp[i], self._pk_jr[i], int(body))
-        return self._pk_R, self._pk_p, self._pk_o, self._pk_jp, self._pk_jr
+        if jacobians:
+            for i, body in enumerate(self._pk_bodies):
+                mujoco.mj_jacBody(self.model, d, self._pk_jp[i], self._pk_jr[i], body)
+        return d.geom_xmat, d.geom_xpos, d.xpos, self._pk_jp, self._pk_jr
 
     # ------------------------------------------------------------------ dynamics
     def update_dynamics(self) -> None:

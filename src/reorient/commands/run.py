@@ -1,7 +1,9 @@
-"""``reorient run --out DIR``: the README's run command.
+"""``reorient run --out DIR``: the README's run command, the paper's task end to end.
 
-Until the planner exists, it draws the paper's Fig. 5 (``latlong``) and Fig. 6
-(``lambert``) pictures, 3000 points each from seed 0, into ``DIR``.
+Plans the paper's section V task (seed 0, default parameters), writes ``DIR/plan.json``,
+re-checks it with ``validate``, writes its report to ``DIR/report/index.html``, and draws
+the paper's Fig. 5 (``latlong``) and Fig. 6 (``lambert``) pictures (3000 points, seed 0)
+into ``DIR``.
 """
 
 from __future__ import annotations
@@ -13,10 +15,12 @@ import numpy as np
 
 from reorient import sampling
 from reorient.atomic_io import check_writable
+from reorient.commands import _args
+from reorient.commands.plan import EXIT_NOT_FOUND, add_planner_arguments, plan_once, summary
 from reorient.commands.sample import render_axes_png, save_bytes
 from reorient.errors import ReorientError
 
-#: (file name, axis method) of each picture written into DIR.
+#: (file name, axis method) of each sampling picture written into DIR.
 FIGURES = (("fig5_latlong.png", "latlong"), ("fig6_lambert.png", "lambert"))
 N_POINTS = 3000
 SEED = 0
@@ -26,12 +30,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     """Add ``run`` to the ``reorient`` parser."""
     parser = subparsers.add_parser(
         "run",
-        help="make the paper's figures into a folder",
+        help="plan the paper's task and write its plan, report and figures into a folder",
         description=__doc__.splitlines()[0] if __doc__ else None,
     )
     parser.add_argument(
         "--out", type=Path, required=True, help="output folder; created when missing"
     )
+    parser.add_argument("--seed", type=_args.seed, default=0, help="planner seed (default 0)")
+    add_planner_arguments(parser)
     parser.set_defaults(func=run)
 
 
@@ -51,11 +57,23 @@ def run(args: argparse.Namespace) -> int:
     folder: Path = args.out
     _make_folder(folder)
     paths = [check_writable(folder / name) for name, _ in FIGURES]
+    plan_path = check_writable(folder / "plan.json")
     for path, (_, method) in zip(paths, FIGURES, strict=True):
         points = sampling.sample_axes(method, np.random.default_rng(SEED), N_POINTS)
         save_bytes(path, render_axes_png(points, method))
-    print(
-        f"wrote Fig. 5 and Fig. 6 ({N_POINTS} points, seed {SEED}): "
-        + ", ".join(str(p) for p in paths)
-    )
-    return 0
+    print(f"wrote Fig. 5 and Fig. 6 ({N_POINTS} points, seed {SEED}): "
+          + ", ".join(str(p) for p in paths))  # fmt: skip
+    plan = plan_once(args, plan_path)
+    print(summary(plan, plan_path))
+    from reorient.plan_file import read_plan
+    from reorient.validation import format_checks, validate_plan_file
+
+    if plan.success:
+        checks = validate_plan_file(read_plan(plan_path))
+        print(format_checks(checks))
+        print(f"validate: {sum(c.passed for c in checks)}/{len(checks)} checks passed")
+    from reorient.report import write_report
+
+    page = write_report(plan_path, folder / "report")
+    print(f"report: open file://{page.resolve()}")
+    return 0 if plan.success else EXIT_NOT_FOUND
