@@ -72,7 +72,10 @@ def assert_stopped_at_failure(result: ConnectResult, reason: FailureReason) -> f
     assert result.end is None
     t = result.samples.t
     assert result.failure.time == pytest.approx(float(t[-1]), abs=1e-12)
-    np.testing.assert_allclose(np.diff(t), ConnectSettings().segment_time / STEPS, atol=1e-12)
+    # Samples every dT / steps, or closer where a step was halved (max_halvings).
+    assert t[0] == 0.0
+    assert np.all(np.diff(t) > 0.0)
+    assert np.all(np.diff(t) <= ConnectSettings().segment_time / STEPS + 1e-12)
     return result.failure.time
 
 
@@ -170,15 +173,29 @@ def test_workspace_failure(hand: HandModel, c_init: Configuration) -> None:
         k * h for k in range(settings.steps + 1) if 0.02 * time_scaling(k * h, 1)[0] > 0.01
     )
     assert t_fail == pytest.approx(first_out, abs=1e-12)
-    # The same segment in the default workspace (centred on the start) succeeds kinematically.
+    # A ball of 0.03 m about the same centre contains the whole segment.
     ok = connect(
         hand,
         c_init,
         c_init.R_base_object,
         x0 + [0.02, 0, 0],
-        ConnectSettings(workspace_radius=0.03, dynamics=False),
+        ConnectSettings(workspace_center=tuple(x0), workspace_radius=0.03, dynamics=False),
     )
     assert ok.success, ok.failure
+
+
+def test_default_workspace_is_a_ball_about_the_start(
+    hand: HandModel, c_init: Configuration
+) -> None:
+    x0 = c_init.p_base_object
+    result = connect(
+        hand,
+        c_init,
+        c_init.R_base_object,
+        x0 + [0.02, 0, 0],
+        ConnectSettings(workspace_radius=0.01, dynamics=False),
+    )
+    assert result.failure is not None and result.failure.reason is FailureReason.WORKSPACE
 
 
 def test_singular_threshold(hand: HandModel, c_init: Configuration) -> None:
@@ -291,7 +308,7 @@ def test_too_fast_segment_fails_with_torque_limit(hand: HandModel, c_init: Confi
     assert result.failure.reason is FailureReason.TORQUE_LIMIT
     s = result.samples
     assert s.torques is not None
-    # The torques stop at the failing sample (see the xfail test below for the other arrays).
+    # The samples stop at the failing sample (all arrays: see the next test).
     k_fail = len(s.torques) - 1
     assert result.failure.time == pytest.approx(float(s.t[k_fail]))
     over = np.abs(s.torques[-1]) > hand.torque_limit
@@ -302,16 +319,13 @@ def test_too_fast_segment_fails_with_torque_limit(hand: HandModel, c_init: Confi
     assert np.all(np.abs(s.torques[:-1]) <= hand.torque_limit)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="dynamic_pass truncates only qd, contact_points, contact_frames, qdd, Vdot_object,"
-    " forces and torques at a dynamic failure; t, R, p, q, eta, V_object, slip and contacts"
-    " keep every kinematic sample, so Samples holds arrays of different lengths",
-)
 def test_samples_of_a_dynamic_failure_stop_at_the_failure(
     hand: HandModel, c_init: Configuration
 ) -> None:
-    """ConnectResult.samples are "the samples up to the failure": every array alike."""
+    """ConnectResult.samples are "the samples up to the failure": every array alike.
+
+    Regression: the dynamic pass used to truncate only the arrays it computed (qd, points,
+    frames, qdd, Vdot, forces, torques) and keep all kinematic samples of t, q, eta, ..."""
     result = connect(
         hand,
         c_init,

@@ -247,11 +247,10 @@ def test_object_equation_of_motion_at_every_sample(
         )
         got = total_wrench(s.contact_points[k], x, s.forces_base[k])
         np.testing.assert_allclose(got, expected, rtol=0, atol=TOL)
-    # Vdot_O = dV_O/dt (central differences over the 40 samples, error h^2/6 |V'''| with
-    # |V'''| = 12 phi / T^3 ~ 4: 3e-4).
-    dt = float(s.t[1] - s.t[0])
-    fd = (s.V_object[2:] - s.V_object[:-2]) / (2 * dt)
-    np.testing.assert_allclose(s.Vdot_object[1:-1], fd, rtol=0, atol=1e-3)
+    # Vdot_O = dV_O/dt (second-order differences over the 41 samples, h = 0.025 s: error
+    # ~h^2/6 |V'''| with |V'''| = 12 phi / T^3 ~ 4: 4e-4).
+    fd = np.gradient(s.V_object, s.t, axis=0)  # second order, also on uneven samples
+    np.testing.assert_allclose(s.Vdot_object[1:-1], fd[1:-1], rtol=0, atol=1e-3)
 
 
 # --------------------------------------------------------------- hand, eqs. (10), (12)
@@ -394,12 +393,11 @@ def test_connect_torques_equal_mujoco_inverse_dynamics(
 
 
 def test_theta_ddot_is_the_rate_of_theta_dot(rolling_success: ConnectResult) -> None:
-    """qdd (differentiated eq. (6)) = d(qd)/dt along the samples: central differences at
-    h = 0.025 s, error h^2/6 |qd'''| ~ 1e-4 |qd'''|; |qd'''| is O(10) rad/s^4 here."""
+    """qdd (differentiated eq. (6)) = d(qd)/dt along the samples: second-order differences
+    (np.gradient) at h = 0.025 s, error ~h^2/6 |qd'''|, and |qd'''| = O(10) rad/s^4 here."""
     s = rolling_success.samples
     assert s.qdd is not None
-    dt = float(s.t[1] - s.t[0])
-    fd = (s.qd[2:] - s.qd[:-2]) / (2 * dt)
+    fd = np.gradient(s.qd, s.t, axis=0)[1:-1]
     scale = float(np.abs(s.qdd).max())
     assert scale > 0.1
     np.testing.assert_allclose(s.qdd[1:-1], fd, rtol=0, atol=5e-3 * scale)

@@ -59,18 +59,23 @@ class ConnectSettings:
 
     Attributes:
         segment_time: dT [s].
-        steps: RK4 steps per segment (samples are taken at every step).
+        steps: RK4 steps per segment (samples are taken at every step, and at the
+            half steps where a step is refined).
         plate_margin: the contact must stay this far [m] inside the plate's edge.
         max_condition: largest allowed condition number of J_A.
         residual_tolerance: largest allowed residual of eq. (6) [m/s].
         gap_tolerance: largest normal gap/penetration [m] before correction ("contact lost").
         collision_margin: other geoms closer than this [m] count as a collision.
         collision_every: check collisions every this many steps (and at the end).
-        workspace_center: centre of the object's positional workspace (ball) [m].
+        workspace_center: centre of the object's positional workspace (ball) [m]; None:
+            the segment's start position (the planner passes x_init).
         workspace_radius: its radius [m].
         correct_drift: re-project contacts and close gaps after every step.
-        max_halvings: a step that drifts off the contact by more than ``gap_tolerance`` is
-            redone in halves, at most this many times (down to dT / steps / 2^max_halvings).
+        max_halvings: a step that drifts off the contact by more than ``gap_tolerance``, or
+            over which theta_dot changes by more than ``max_qd_change`` [rad/s], is redone
+            in halves, at most this many times (down to dT / steps / 2^max_halvings); the
+            samples then follow the finer steps.
+        max_qd_change: see ``max_halvings``.
         dynamics: run the dynamic pass after a successful kinematic pass.
     """
 
@@ -87,6 +92,7 @@ class ConnectSettings:
     correct_drift: bool = True
     dynamics: bool = True
     max_halvings: int = 4
+    max_qd_change: float = 0.5
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.segment_time) and self.segment_time > 0):
@@ -215,27 +221,6 @@ class _KinematicPass:
         eta_new = eta + (h / 6.0) * (k1.eta_dot + 2.0 * e2.eta_dot + 2.0 * e3.eta_dot + e4.eta_dot)
         return q_new, eta_new
 
-    def advance(
-        self, t: float, h: float, q: FloatArray, eta: FloatArray, k1: KinematicRates, depth: int = 0
-    ) -> tuple[FloatArray, FloatArray, KinematicRates]:
-        """Integrate from t to t + h; halve the step where one step drifts off the contact.
-
-        A step whose end is farther than ``gap_tolerance`` from tangency is redone as two
-        half steps, down to ``max_halvings`` levels (fast rolling near a singular finger
-        pose). Returns (q, eta, the rates at the end, before drift correction).
-        """
-        q1, eta1 = self.rk4_step(t, h, q, eta, k1)
-        end = self.evaluate(t + h, q1, eta1, want_condition=depth == 0)
-        if depth < self.settings.max_halvings and float(np.max(np.abs(end.gaps))) > (
-            self.settings.gap_tolerance
-        ):
-            qm, etam, mid = self.advance(t, 0.5 * h, q, eta, k1, depth + 1)
-            if self.settings.correct_drift:
-                qm, etam, _ = self.correct(t + 0.5 * h, qm, etam, mid)
-                mid = self.evaluate(t + 0.5 * h, qm, etam)
-            return self.advance(t + 0.5 * h, 0.5 * h, qm, etam, mid, depth + 1)
-        return q1, eta1, end
-
     def correct(
         self, t: float, q: FloatArray, eta: FloatArray, ev: KinematicRates
     ) -> tuple[FloatArray, FloatArray, float]:
@@ -300,7 +285,9 @@ class _KinematicPass:
         if gap > s.gap_tolerance:
             return Failure(FailureReason.CONTACT_LOST, t, f"normal gap {gap:.3g} m")
         _, x, _ = self.pose(t)
-        center = np.asarray(s.workspace_center if s.workspace_center is not None else x)
+        center = np.asarray(
+            s.workspace_center if s.workspace_center is not None else self.trajectory.p_base_start
+        )
         dist = float(np.linalg.norm(x - center))
         if dist > s.workspace_radius:
             return Failure(FailureReason.WORKSPACE, t, f"object {dist:.4f} m from the centre")
@@ -390,11 +377,26 @@ def kinematic_pass(
     ev = kp.evaluate(0.0, q, eta, want_condition=True)
     failure = kp.check(0.0, q, eta, ev, 0.0, 0, worst)
     record(0.0, ev)
-    for k in range(settings.steps):
-        if failure is not None:
-            break
-        t_next = (k + 1) * h
-        q, eta, ev = kp.advance(k * h, h, q, eta, ev)
+
+    def integrate(t: float, dt: float, depth: int) -> Failure | None:
+        """RK4 from t to t + dt, in halves where one step is not accurate enough.
+
+        A step is redone as two half steps (at most ``max_halvings`` levels) when its end
+        is farther than ``gap_tolerance`` from tangency (fast rolling near a singular
+        finger pose) or theta_dot changes by more than ``max_qd_change`` over it, so that
+        the recorded samples resolve the motion. Every accepted step end is re-charted,
+        corrected, checked and recorded.
+        """
+        nonlocal q, eta, ev, contacts
+        q1, eta1 = kp.rk4_step(t, dt, q, eta, ev)
+        end = kp.evaluate(t + dt, q1, eta1, want_condition=True)
+        if depth < settings.max_halvings and (
+            float(np.max(np.abs(end.gaps))) > settings.gap_tolerance
+            or float(np.max(np.abs(end.qd - ev.qd))) > settings.max_qd_change
+        ):
+            return integrate(t, 0.5 * dt, depth + 1) or integrate(t + 0.5 * dt, 0.5 * dt, depth + 1)
+        q, eta, ev = q1, eta1, end
+        t_end = t + dt
         changed = False
         for i, pair in enumerate(contacts):
             new_pair, eta[i] = rechart_if_needed(pair, eta[i])
@@ -403,12 +405,18 @@ def kinematic_pass(
                 changed = True
         if changed:
             kp.set_contacts(contacts)
-            ev = kp.evaluate(t_next, q, eta, want_condition=True)
+            ev = kp.evaluate(t_end, q, eta, want_condition=True)
         gap = float(np.max(np.abs(ev.gaps)))
         if settings.correct_drift:
-            q, eta, gap = kp.correct(t_next, q, eta, ev)
-        failure = kp.check(t_next, q, eta, ev, gap, k + 1, worst)
-        record(t_next, ev)
+            q, eta, gap = kp.correct(t_end, q, eta, ev)
+        found = kp.check(t_end, q, eta, ev, gap, len(rec["t"]), worst)
+        record(t_end, ev)
+        return found
+
+    for k in range(settings.steps):
+        if failure is not None:
+            break
+        failure = integrate(k * h, h, 0)
     if failure is not None:
         return ConnectResult(False, failure, samples(), None, worst)
     R_end, x_end = trajectory.pose(settings.segment_time)
