@@ -412,11 +412,6 @@ def test_malformed_trajectory_arrays(data: dict[str, Any], tmp_path: Path, chang
     _assert_one_line(exc, "trajectory")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="plan_file._array skips every shape check when trajectory.t is empty, so a file "
-    "whose t is [] but whose other arrays hold samples is accepted",
-)
 def test_empty_t_with_nonempty_arrays_is_rejected(data: dict[str, Any], tmp_path: Path) -> None:
     copy = json.loads(json.dumps(data))
     copy["trajectory"]["t"] = []
@@ -424,15 +419,7 @@ def test_empty_t_with_nonempty_arrays_is_rejected(data: dict[str, Any], tmp_path
         read_plan(_write_json(tmp_path / "plan.json", copy))
 
 
-STATS_MISSING_REASON = (
-    "plan_from_dict checks the keys of model, task and trajectory but not those of stats, "
-    "so a file without e.g. stats.candidates is accepted although read_plan's docstring "
-    "says a missing schema field raises PlanFileError"
-)
-
-
 @pytest.mark.parametrize("key", sorted(STATS_KEYS))
-@pytest.mark.xfail(strict=True, reason=STATS_MISSING_REASON)
 def test_missing_stats_key(data: dict[str, Any], tmp_path: Path, key: str) -> None:
     copy = json.loads(json.dumps(data))
     del copy["stats"][key]
@@ -441,11 +428,6 @@ def test_missing_stats_key(data: dict[str, Any], tmp_path: Path, key: str) -> No
     _assert_one_line(exc, key)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason='plan_from_dict takes bool(data["success"]), so "success": "false" (a string) '
-    "reads as a successful plan instead of raising PlanFileError",
-)
 def test_success_must_be_a_boolean(data: dict[str, Any], tmp_path: Path) -> None:
     copy = json.loads(json.dumps(data))
     copy["success"] = "false"

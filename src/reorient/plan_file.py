@@ -211,6 +211,16 @@ def _array(traj: dict[str, Any], name: str, shape_tail: tuple[int, ...], n: int)
     return arr
 
 
+def _field_array(value: Any, shape: tuple[int, ...], name: str) -> FloatArray:
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise PlanFileError(f"{name} is not a numeric array") from None
+    if arr.shape != shape or not np.all(np.isfinite(arr)):
+        raise PlanFileError(f"{name} must be finite with shape {shape}, got shape {arr.shape}")
+    return arr
+
+
 def read_plan(path: str | os.PathLike[str]) -> PlanFile:
     """Read and check a plan file.
 
@@ -248,16 +258,46 @@ def plan_from_dict(data: Any, name: str = "plan") -> PlanFile:
     task_keys = ("R_init", "x_init", "q_init", "R_goal", "x_goal", "phi_max_deg", "r_max",
                  "segment_time", "sampler", "max_candidates", "seed")  # fmt: skip
     _require(data["task"], task_keys, "task")
+    stats_keys = ("candidates", "tree_nodes", "intermediate_subgoals", "connect_calls",
+                  "failures", "direct_connection", "wall_time_s")  # fmt: skip
+    _require(data["stats"], stats_keys, "stats")
     _require(data["trajectory"], TRAJECTORY_FIELDS, "trajectory")
+    if not isinstance(data["success"], bool):
+        raise PlanFileError(f"success must be true or false, got {data['success']!r}")
+    model = data["model"]
+    if not isinstance(model["xml"], str):
+        raise PlanFileError("model.xml must be a string of MJCF")
+    for key in ("hand_joints", "contact_geoms"):
+        if not isinstance(model[key], list) or not all(isinstance(v, str) for v in model[key]):
+            raise PlanFileError(f"model.{key} must be a list of names")
+    nq = len(model["hand_joints"])
+    nc = len(model["contact_geoms"])
+    task = data["task"]
+    for key, shape in (("R_init", (3, 3)), ("x_init", (3,)), ("q_init", (nq,)),
+                       ("R_goal", (3, 3)), ("x_goal", (3,))):  # fmt: skip
+        _field_array(task[key], shape, f"task.{key}")
+    for key in ("phi_max_deg", "r_max", "segment_time"):
+        if isinstance(task[key], bool) or not isinstance(task[key], (int, float)):
+            raise PlanFileError(f"task.{key} must be a number, got {task[key]!r}")
+    if not task["segment_time"] > 0:
+        raise PlanFileError(f"task.segment_time must be > 0, got {task['segment_time']!r}")
+    for key, entries in (("subgoals", data["subgoals"]), ("tree", data["tree"])):
+        if not isinstance(entries, list) or not entries:
+            raise PlanFileError(f"{key} must be a non-empty list")
+        for i, node in enumerate(entries):
+            _require(node, ("R", "x", "q") + (("parent",) if key == "tree" else ()), f"{key}[{i}]")
+            _field_array(node["R"], (3, 3), f"{key}[{i}].R")
+            _field_array(node["x"], (3,), f"{key}[{i}].x")
+            _field_array(node["q"], (nq,), f"{key}[{i}].q")
     traj = data["trajectory"]
     n = len(traj["t"]) if isinstance(traj["t"], list) else -1
     if n < 0:
         raise PlanFileError("trajectory.t must be a list")
-    nq = len(data["model"]["hand_joints"])
-    nc = len(data["model"]["contact_geoms"])
+    if n == 0 and any(len(traj[k]) for k in TRAJECTORY_FIELDS if isinstance(traj[k], list)):
+        raise PlanFileError("trajectory.t is empty but other trajectory arrays are not")
     return PlanFile(
         data=data,
-        success=bool(data["success"]),
+        success=data["success"],
         t=_array(traj, "t", (), n),
         segment=_array(traj, "segment", (), n).astype(np.int64),
         object_quat=_array(traj, "object_quat", (4,), n),

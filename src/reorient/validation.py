@@ -15,6 +15,8 @@ rolling                   relative velocity of the two material points: <= 1e-6 
 force balance (eq. 11)    sum of contact wrenches = M_O Vdot + h_O: <= 1e-6 (N, N m)
 friction cones (eq. 7)    |f_t| <= mu f_n, f_n >= 0 along the plate normal: 1e-8 N
 torques (eq. 12)          file torques = MuJoCo's mj_inverse with the contact forces: 1e-6
+sample grid               every multiple of the regular step dT/N present in each segment
+q = integral of qd        cubic Hermite rule between samples: 1e-4 rad
 torque limits             |tau| <= the actuators' force range
 joint ranges              q within the joints' ranges
 collisions                no contact other than the plate-object ones (MuJoCo)
@@ -44,6 +46,7 @@ ROLLING_TOLERANCE = 1e-6
 BALANCE_TOLERANCE = 1e-6
 CONE_TOLERANCE = 1e-8
 TORQUE_TOLERANCE = 1e-6
+HERMITE_TOLERANCE = 1e-4
 
 
 @dataclass(frozen=True)
@@ -98,7 +101,7 @@ def validate_plan_file(plan: PlanFile) -> list[CheckResult]:
             f"the trajectory has {int(plan.segment.max()) + 1} segments "
             f"but the chain of subgoals has {len(segments)}"
         )
-    results = [*_pose_checks(plan, segments)]
+    results = [*_pose_checks(plan, segments), *_time_checks(plan)]
     results.extend(_sample_checks(plan, hand, segments))
     return results
 
@@ -127,6 +130,52 @@ def _pose_checks(plan: PlanFile, segments: list[ObjectTrajectory]) -> list[Check
         _check("start pose = C_init", start, POSE_TOLERANCE, "rad|m"),
         _check("goal pose reached", goal, POSE_TOLERANCE, "rad|m"),
         _check("object follows eq. (13)", traj_err, POSE_TOLERANCE, "rad|m"),
+    ]
+
+
+def _time_checks(plan: PlanFile) -> list[CheckResult]:
+    """The samples' times and the joint trajectory between them.
+
+    * Regular grid: within each segment the local times must increase strictly, start at 0,
+      end at dT and contain every multiple of the regular step dT / N (N from the median
+      spacing; refined steps add samples between them). A dropped sample leaves a hole.
+    * q is the integral of qd: over every interval, the cubic Hermite rule
+      ``q1 - q0 = h (qd0 + qd1) / 2 + h^2 (qdd0 - qdd1) / 12`` holds to ``HERMITE_TOLERANCE``
+      (its own error is h^5 q^(5) / 720, ~1e-6 rad at the planner's steps).
+    """
+    dT = float(plan.task["segment_time"])
+    grid_error = 0.0
+    where = ""
+    spacing = np.diff(plan.t)[plan.segment[1:] == plan.segment[:-1]]
+    base = float(np.median(spacing)) if spacing.size else dT
+    n_regular = max(1, round(dT / base))
+    for seg in np.unique(plan.segment):
+        local = plan.t[plan.segment == seg] - seg * dT
+        error = max(abs(float(local[0])), abs(float(local[-1]) - dT))
+        if local.size > 1 and float(np.min(np.diff(local))) <= 0.0:
+            error = max(error, dT)
+        missing = [k for k in range(n_regular + 1)
+                   if np.min(np.abs(local - k * dT / n_regular)) > 1e-9]  # fmt: skip
+        if missing:
+            error = max(error, dT / n_regular)
+        if error > grid_error:
+            grid_error = error
+            where = f"segment {int(seg)}" + (f", no sample at {missing[0] * dT / n_regular:.3f} s"
+                                             if missing else "")  # fmt: skip
+    hermite = 0.0
+    where_h = ""
+    for k in range(plan.n_samples - 1):
+        if plan.segment[k] != plan.segment[k + 1]:
+            continue
+        h = float(plan.t[k + 1] - plan.t[k])
+        r = plan.q[k + 1] - plan.q[k] - 0.5 * h * (plan.qd[k] + plan.qd[k + 1])
+        r -= h * h / 12.0 * (plan.qdd[k] - plan.qdd[k + 1])
+        value = float(np.max(np.abs(r)))
+        if value > hermite:
+            hermite, where_h = value, f"t = {plan.t[k]:.3f} s"
+    return [
+        _check("sample times on the segment grid", grid_error, 1e-9, "s", where),
+        _check("q = integral of qd (Hermite)", hermite, HERMITE_TOLERANCE, "rad", where_h),
     ]
 
 
