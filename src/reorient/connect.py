@@ -34,6 +34,7 @@ from reorient.contact_kinematics import (
 )
 from reorient.errors import ReorientError
 from reorient.hand_model import HandModel
+from reorient.surfaces import edge_kernel
 from reorient.trajectory import ObjectTrajectory
 
 FloatArray = NDArray[np.float64]
@@ -186,6 +187,12 @@ class _KinematicPass:
         self.trajectory = trajectory
         self.settings = settings
         self._poses: dict[float, tuple[FloatArray, FloatArray, FloatArray]] = {}
+        self._lo = np.ascontiguousarray(hand.joint_range[:, 0])
+        self._hi = np.ascontiguousarray(hand.joint_range[:, 1])
+        center = settings.workspace_center
+        self._workspace_center = tuple(
+            float(v) for v in (center if center is not None else trajectory.p_base_start)
+        )
         self.set_contacts(contacts)
 
     def set_contacts(self, contacts: tuple[ContactPair, ...]) -> None:
@@ -213,13 +220,20 @@ class _KinematicPass:
     def rk4_step(
         self, t: float, h: float, q: FloatArray, eta: FloatArray, k1: KinematicRates
     ) -> tuple[FloatArray, FloatArray]:
-        """One classical RK4 step of (theta, eta) from t to t + h; ``k1`` at (t, q, eta)."""
-        e2 = self.evaluate(t + 0.5 * h, q + 0.5 * h * k1.qd, eta + 0.5 * h * k1.eta_dot)
-        e3 = self.evaluate(t + 0.5 * h, q + 0.5 * h * e2.qd, eta + 0.5 * h * e2.eta_dot)
-        e4 = self.evaluate(t + h, q + h * e3.qd, eta + h * e3.eta_dot)
-        q_new = q + (h / 6.0) * (k1.qd + 2.0 * e2.qd + 2.0 * e3.qd + e4.qd)
-        eta_new = eta + (h / 6.0) * (k1.eta_dot + 2.0 * e2.eta_dot + 2.0 * e3.eta_dot + e4.eta_dot)
-        return q_new, eta_new
+        """One classical RK4 step of y = (theta, eta) from t to t + h; ``k1`` at (t, q, eta)."""
+        nq = q.size
+        shape = eta.shape
+        y = np.concatenate((q, eta.ravel()))
+
+        def rates(tt: float, yy: FloatArray) -> FloatArray:
+            return self.evaluate(tt, yy[:nq], yy[nq:].reshape(shape)).ydot
+
+        d1 = k1.ydot
+        d2 = rates(t + 0.5 * h, y + (0.5 * h) * d1)
+        d3 = rates(t + 0.5 * h, y + (0.5 * h) * d2)
+        d4 = rates(t + h, y + h * d3)
+        y = y + (h / 6.0) * (d1 + 2.0 * (d2 + d3) + d4)
+        return y[:nq].copy(), y[nq:].reshape(shape).copy()
 
     def correct(
         self, t: float, q: FloatArray, eta: FloatArray, ev: KinematicRates
@@ -253,20 +267,21 @@ class _KinematicPass:
     ) -> Failure | None:
         """The kinematic validity conditions at one sample (first failure wins)."""
         s = self.settings
-        lo, hi = self.hand.joint_range[:, 0], self.hand.joint_range[:, 1]
-        over = np.maximum(lo - q, q - hi)
+        over = np.maximum(self._lo - q, q - self._hi)
+        j = int(np.argmax(over))
         worst["joint_range_excess_rad"] = max(
-            worst.get("joint_range_excess_rad", -math.inf), float(np.max(over))
+            worst.get("joint_range_excess_rad", -math.inf), float(over[j])
         )
-        if np.any(over > 0.0):
-            j = int(np.argmax(over))
+        if over[j] > 0.0:
             return Failure(
                 FailureReason.JOINT_RANGE,
                 t,
                 f"joint {self.hand.joint_names[j]} at {math.degrees(q[j]):.2f} deg",
             )
         for i, pair in enumerate(self.contacts):
-            edge = pair.finger_surface.edge_distance(eta[i, 2:4])
+            edge = float(
+                edge_kernel(pair.finger_surface.kind, pair.finger_surface.params(), eta[i, 2:4])
+            )
             worst["plate_edge_distance_m"] = min(worst.get("plate_edge_distance_m", math.inf), edge)
             if edge < s.plate_margin:
                 return Failure(
@@ -285,10 +300,7 @@ class _KinematicPass:
         if gap > s.gap_tolerance:
             return Failure(FailureReason.CONTACT_LOST, t, f"normal gap {gap:.3g} m")
         _, x, _ = self.pose(t)
-        center = np.asarray(
-            s.workspace_center if s.workspace_center is not None else self.trajectory.p_base_start
-        )
-        dist = float(np.linalg.norm(x - center))
+        dist = math.dist(x, self._workspace_center)
         if dist > s.workspace_radius:
             return Failure(FailureReason.WORKSPACE, t, f"object {dist:.4f} m from the centre")
         if step % s.collision_every == 0 or t >= self.trajectory.duration:

@@ -427,7 +427,7 @@ def rates_kernel(
     (n, 44): the two surfaces' parameters and placements (see :class:`ContactSystem`);
     MuJoCo's ``geom_xmat``, ``geom_xpos``, ``xpos`` with the plate geom / body ids, and
     ``mj_jacBody`` of each plate body. Fills ``out`` (n_joints + 29 n) with theta_dot,
-    then per contact eta_dot (5), point (3), R_Oi (9), R_Fi (9), gap, slip (2); ``J`` =
+    eta_dot (n, 5), then per contact point (3), R_Oi (9), R_Fi (9), gap, slip (2); ``J`` =
     J_A; ``jacp`` the plate point Jacobians. Returns (residual of eq. (6), cond(J_A) or 0
     when not wanted).
     """
@@ -435,7 +435,8 @@ def rates_kernel(
     nq = dofs.shape[0]
     m = J.shape[0]
     qd = out[0:nq]
-    body = out[nq:].reshape(n, 29)
+    ed = out[nq : nq + 5 * n].reshape(n, 5)
+    geo = out[nq + 5 * n :].reshape(n, 24)
     rhs = np.empty(m)
     R_SO = np.empty((3, 3))
     p_SO = np.empty(3)
@@ -475,11 +476,11 @@ def rates_kernel(
         gap = 0.0
         for a in range(3):
             gap += (pO[a] - pF[a]) * R_Fi[a, 2]
-            body[i, 5 + a] = pO[a]
+            geo[i, a] = pO[a]
             for b in range(3):
-                body[i, 8 + 3 * a + b] = R_Oi[i, a, b]
-                body[i, 17 + 3 * a + b] = R_Fi[a, b]
-        body[i, 26] = gap
+                geo[i, 3 + 3 * a + b] = R_Oi[i, a, b]
+                geo[i, 12 + 3 * a + b] = R_Fi[a, b]
+        geo[i, 21] = gap
         bo = body_xpos[plate_bodies[i]]
         r0, r1, r2 = pO[0] - bo[0], pO[1] - bo[1], pO[2] - bo[2]
         for k in range(nq):
@@ -535,12 +536,12 @@ def rates_kernel(
             wb[a] = accw
         for a in range(3):
             wrel[a] = R_Oi[i, 0, a] * wb[0] + R_Oi[i, 1, a] * wb[1] + R_Oi[i, 2, a] * wb[2]
-        body[i, 27] = 0.0 if kinds[i, 2] else vrel[0]
-        body[i, 28] = 0.0 if kinds[i, 2] else vrel[1]
+        geo[i, 22] = 0.0 if kinds[i, 2] else vrel[0]
+        geo[i, 23] = 0.0 if kinds[i, 2] else vrel[1]
         TO[0], TO[1] = forms[i, 0, 2, 0, 0], forms[i, 0, 2, 0, 1]
         TF[0], TF[1] = forms[i, 1, 2, 0, 0], forms[i, 1, 2, 0, 1]
         montana_kernel(forms[i, 0, 0], forms[i, 0, 1], TO, forms[i, 1, 0], forms[i, 1, 1], TF,
-                       eta[i, 4], vrel, wrel, body[i, 0:5])  # fmt: skip
+                       eta[i, 4], vrel, wrel, ed[i])  # fmt: skip
     return residual, condition
 
 
@@ -608,31 +609,63 @@ def geometry_kernel(
         )
 
 
-@dataclass
 class KinematicRates:
     """One evaluation of eqs. (3)-(6) for all contacts at (t, theta, eta).
 
-    Attributes:
-        qd: (n_joints,) theta_dot [rad/s]; eta_dot: (n_c, 5);
-        J_A: (m, n_joints); residual: eq. (6) residual [m/s]; condition: cond(J_A) (0 if
-        not computed);
+    Views of the kernel's flat output, made on access:
+        qd: (n_joints,) theta_dot [rad/s]; eta_dot: (n_c, 5); ydot: both, flat, the
+        derivative of the integrated state (theta, eta);
         points: (n_c, 3) contact points on the object, base frame [m];
         R_base_Oi, R_base_Fi: (n_c, 3, 3) contact frames;
-        gaps: (n_c,) normal gaps [m]; slip: (n_c, 2) slip of sliding contacts in {Oi} [m/s];
-        jacp: (n_c, 3, n_joints) plate point Jacobians at the contact points.
+        gaps: (n_c,) normal gaps [m]; slip: (n_c, 2) slip of sliding contacts in {Oi} [m/s].
+    Attributes:
+        J_A: (m, n_joints); residual: eq. (6) residual [m/s]; condition: cond(J_A) (0 if
+        not computed); jacp: (n_c, 3, n_joints) plate point Jacobians at the contacts.
     """
 
-    qd: FloatArray
-    eta_dot: FloatArray
-    J_A: FloatArray
-    residual: float
-    condition: float
-    points: FloatArray
-    R_base_Oi: FloatArray
-    R_base_Fi: FloatArray
-    gaps: FloatArray
-    slip: FloatArray
-    jacp: FloatArray
+    __slots__ = ("_out", "_n", "_nq", "J_A", "residual", "condition", "jacp")
+
+    def __init__(
+        self, out: FloatArray, n: int, nq: int, J_A: FloatArray, residual: float,
+        condition: float, jacp: FloatArray,
+    ) -> None:  # fmt: skip
+        self._out, self._n, self._nq = out, n, nq
+        self.J_A, self.residual, self.condition, self.jacp = J_A, residual, condition, jacp
+
+    @property
+    def qd(self) -> FloatArray:
+        return self._out[0 : self._nq]
+
+    @property
+    def eta_dot(self) -> FloatArray:
+        return self._out[self._nq : self._nq + 5 * self._n].reshape(self._n, 5)
+
+    @property
+    def ydot(self) -> FloatArray:
+        return self._out[0 : self._nq + 5 * self._n]
+
+    def _geo(self, a: int, b: int) -> FloatArray:
+        return self._out[self._nq + 5 * self._n :].reshape(self._n, 24)[:, a:b]
+
+    @property
+    def points(self) -> FloatArray:
+        return self._geo(0, 3)
+
+    @property
+    def R_base_Oi(self) -> FloatArray:
+        return self._geo(3, 12).reshape(self._n, 3, 3)
+
+    @property
+    def R_base_Fi(self) -> FloatArray:
+        return self._geo(12, 21).reshape(self._n, 3, 3)
+
+    @property
+    def gaps(self) -> FloatArray:
+        return self._geo(21, 22)[:, 0]
+
+    @property
+    def slip(self) -> FloatArray:
+        return self._geo(22, 24)
 
 
 class ContactSystem:
@@ -651,6 +684,7 @@ class ContactSystem:
         self.fingers_index = np.array([c.finger for c in contacts], dtype=np.int64)
         self.plate_geoms = np.asarray(hand.plate_geom_ids, dtype=np.int64)[self.fingers_index]
         self.plate_bodies = np.asarray(hand.plate_body_ids, dtype=np.int64)[self.fingers_index]
+        self._identity = bool(np.array_equal(self.fingers_index, np.arange(hand.n_fingers)))
         self.kinds = np.array(
             [[c.object_surface.kind, c.finger_surface.kind, int(c.mode is ContactMode.ROLLING)]
              for c in contacts], dtype=np.int64,
@@ -662,6 +696,11 @@ class ContactSystem:
             )) for c in contacts
         ], dtype=np.float64)  # fmt: skip
         self.n_rows = sum(c.n_constraints for c in contacts)
+
+    def _finger_rows(self, jp: FloatArray, jr: FloatArray) -> tuple[FloatArray, FloatArray]:
+        if self._identity:
+            return jp, jr
+        return jp[self.fingers_index], jr[self.fingers_index]
 
     def rates(
         self, hand: HandModel, R: FloatArray, x: FloatArray, V: FloatArray, q: FloatArray,
@@ -676,16 +715,10 @@ class ContactSystem:
         jacp = np.empty((n, 3, nq))
         residual, condition = rates_kernel(
             self.kinds, self.static, R, x, V, geom_xmat, geom_xpos, body_xpos,
-            self.plate_geoms, self.plate_bodies, jp[self.fingers_index], jr[self.fingers_index],
+            self.plate_geoms, self.plate_bodies, *self._finger_rows(jp, jr),
             hand.hand_dof_indices, eta, out, J, jacp, want_condition,
         )  # fmt: skip
-        body = out[nq:].reshape(n, 29)
-        return KinematicRates(
-            qd=out[0:nq], eta_dot=body[:, 0:5], J_A=J, residual=float(residual),
-            condition=float(condition), points=body[:, 5:8],
-            R_base_Oi=body[:, 8:17].reshape(n, 3, 3), R_base_Fi=body[:, 17:26].reshape(n, 3, 3),
-            gaps=body[:, 26], slip=body[:, 27:29], jacp=jacp,
-        )  # fmt: skip
+        return KinematicRates(out, n, nq, J, float(residual), float(condition), jacp)
 
     def project(
         self, hand: HandModel, R: FloatArray, x: FloatArray, q: FloatArray, eta: FloatArray,

@@ -52,24 +52,31 @@ def object_mass_matrix(hand: HandModel, R_base_object: FloatArray) -> FloatArray
     return M
 
 
+def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
+
+
 def object_bias(hand: HandModel, R_base_object: FloatArray, omega_base: FloatArray) -> FloatArray:
     """h_O of eq. (11), shape (6,): gravity and the gyroscopic moment."""
     inertia_base = R_base_object @ hand.object_inertia @ R_base_object.T
-    return np.concatenate(
-        (
-            -hand.object_mass * np.asarray(hand.gravity),
-            np.cross(omega_base, inertia_base @ omega_base),
-        )
-    )
+    out = np.empty(6)
+    out[0:3] = -hand.object_mass * np.asarray(hand.gravity)
+    out[3:6] = _cross(omega_base, inertia_base @ omega_base)
+    return out
 
 
 def required_wrench(
     hand: HandModel, R_base_object: FloatArray, V_object: FloatArray, Vdot_object: FloatArray
 ) -> FloatArray:
     """w = M_O Vdot_O + h_O: the wrench the contact forces must supply, shape (6,)."""
-    return object_mass_matrix(hand, R_base_object) @ Vdot_object + object_bias(
-        hand, R_base_object, V_object[3:6]
-    )
+    inertia_base = R_base_object @ hand.object_inertia @ R_base_object.T
+    omega = V_object[3:6]
+    out = np.empty(6)
+    out[0:3] = hand.object_mass * (Vdot_object[0:3] - np.asarray(hand.gravity))
+    out[3:6] = inertia_base @ Vdot_object[3:6] + _cross(omega, inertia_base @ omega)
+    return out
 
 
 def joint_torques(
