@@ -171,7 +171,7 @@ def test_run_writes_fig5_and_fig6(tmp_path: Path, capsys: pytest.CaptureFixture[
 def test_run_refuses_a_file_as_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     (tmp_path / "afile").write_text("x")
     code, _, err = _run(["run", "--out", str(tmp_path / "afile")], capsys)
-    assert code == 2 and len(err.strip().splitlines()) == 1 and "it is a file" in err
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "it is not a folder" in err
 
 
 @pytest.mark.parametrize("kind", ["axes", "rotations"])

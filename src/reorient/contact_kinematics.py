@@ -363,6 +363,20 @@ def _placement(
 
 
 @njit(cache=True)
+def _surface_frames(
+    static: FloatArray, i: int, R: FloatArray, x: FloatArray, geom_xmat: FloatArray,
+    geom_xpos: FloatArray, g: int, R_plate: FloatArray, R_SO: FloatArray, p_SO: FloatArray,
+    R_SF: FloatArray, p_SF: FloatArray,
+) -> None:  # pragma: no cover - compiled  # fmt: skip
+    """The poses of contact i's object surface frame and plate surface frame in {U}."""
+    _placement(static, i, 10, R, x, R_SO, p_SO)
+    for a in range(3):
+        for b in range(3):
+            R_plate[a, b] = geom_xmat[g, 3 * a + b]
+    _placement(static, i, 32, R_plate, geom_xpos[g], R_SF, p_SF)
+
+
+@njit(cache=True)
 def _frame_point(
     R: FloatArray, p: FloatArray, frame: FloatArray, c: FloatArray, frame_out: FloatArray,
     point_out: FloatArray,
@@ -459,12 +473,8 @@ def rates_kernel(
     TF = np.empty(2)
     row = 0
     for i in range(n):
-        _placement(static, i, 10, R, x, R_SO, p_SO)
-        g = plate_geoms[i]
-        for a in range(3):
-            for b in range(3):
-                R_plate[a, b] = geom_xmat[g, 3 * a + b]
-        _placement(static, i, 32, R_plate, geom_xpos[g], R_SF, p_SF)
+        _surface_frames(static, i, R, x, geom_xmat, geom_xpos, plate_geoms[i], R_plate,
+                        R_SO, p_SO, R_SF, p_SF)  # fmt: skip
         forms_kernel(kinds[i, 0], static[i, 0:10], eta[i, 0:2], cO, frO,
                      forms[i, 0, 0], forms[i, 0, 1], TO)  # fmt: skip
         forms_kernel(kinds[i, 1], static[i, 22:32], eta[i, 2:4], cF, frF,
@@ -576,12 +586,8 @@ def geometry_kernel(
     nO = np.empty(3)
     local = np.empty(3)
     for i in range(n):
-        _placement(static, i, 10, R, x, R_SO, p_SO)
-        g = plate_geoms[i]
-        for a in range(3):
-            for b in range(3):
-                R_plate[a, b] = geom_xmat[g, 3 * a + b]
-        _placement(static, i, 32, R_plate, geom_xpos[g], R_SF, p_SF)
+        _surface_frames(static, i, R, x, geom_xmat, geom_xpos, plate_geoms[i], R_plate,
+                        R_SO, p_SO, R_SF, p_SF)  # fmt: skip
         for _ in range(iterations):
             forms_kernel(kinds[i, 1], static[i, 22:32], eta[i, 2:4], c, frF, M, K, T)
             _frame_point(R_SF, p_SF, frF, c, FF, pF)

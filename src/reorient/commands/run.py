@@ -18,7 +18,7 @@ from reorient.atomic_io import check_writable
 from reorient.commands import _args
 from reorient.commands.plan import EXIT_NOT_FOUND, add_planner_arguments, plan_once, summary
 from reorient.commands.sample import render_axes_png, save_bytes
-from reorient.errors import ReorientError
+from reorient.report import prepare_out_dir
 
 #: (file name, axis method) of each sampling picture written into DIR.
 FIGURES = (("fig5_latlong.png", "latlong"), ("fig6_lambert.png", "lambert"))
@@ -41,21 +41,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     parser.set_defaults(func=run)
 
 
-def _make_folder(folder: Path) -> None:
-    if folder.exists() and not folder.is_dir():
-        raise ReorientError(f"cannot use {str(folder)!r} as output folder: it is a file")
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ReorientError(
-            f"cannot create output folder {str(folder)!r}: {exc.strerror}"
-        ) from None
-
-
 def run(args: argparse.Namespace) -> int:
     """Body of ``reorient run``; returns the exit code."""
     folder: Path = args.out
-    _make_folder(folder)
+    prepare_out_dir(folder)
     paths = [check_writable(folder / name) for name, _ in FIGURES]
     plan_path = check_writable(folder / "plan.json")
     for path, (_, method) in zip(paths, FIGURES, strict=True):
