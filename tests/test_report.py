@@ -35,6 +35,7 @@ CHROMEDRIVER = Path("/usr/bin/chromedriver")
 PLAN_FIGURES = {
     "fig02_snapshots.png", "fig11_orientation.png", "fig12_contact_paths.png",
     "fig15_gauss_sphere.png", "forces.png", "torques.png", "failures.png",
+    "simulation_orientation_error.png",
 }  # fmt: skip
 
 

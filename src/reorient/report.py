@@ -1132,7 +1132,7 @@ def _write_snapshots(plan: PlanFile, folder: Path) -> tuple[list[FigureFile], li
 
 
 def build_report(
-    plan_path: str | os.PathLike[str], out_dir: str | os.PathLike[str]
+    plan_path: str | os.PathLike[str], out_dir: str | os.PathLike[str], simulate: bool = True
 ) -> ReportResult:
     """Write the report of a plan file into ``out_dir`` (see the module docstring).
 
@@ -1142,6 +1142,8 @@ def build_report(
     Args:
         plan_path: a ``reorient-plan`` v1 file.
         out_dir: output folder, created when missing.
+        simulate: execute a successful plan in MuJoCo's physics (:mod:`reorient.simulation`)
+            and add the planned vs simulated orientation error against time.
 
     Raises:
         PlanFileError: the plan file is missing, truncated or of another version.
@@ -1156,6 +1158,8 @@ def build_report(
         target = folder / name
         width, height = _save_figure(make(), target)
         figures.append(FigureFile(name, target, width, height, title, caption))
+    if simulate and plan.success and plan.n_samples:
+        figures.append(_simulation_figure(plan, folder))
     validated: list[CheckResult] = []
     own: list[CheckResult] = []
     if plan.success and plan.n_samples:
@@ -1165,6 +1169,25 @@ def build_report(
     _write_text(index, _plan_page(plan, path, figures, (validated, own), notes, hand))
     return ReportResult(index, tuple(figures), tuple(validated + own), bool(validated),
                         tuple(notes))
+
+
+def _simulation_figure(plan: PlanFile, folder: Path) -> FigureFile:
+    """Run the plan in MuJoCo's simulator and draw its orientation error beside the plan's."""
+    from reorient.simulation import plot_orientation_error, simulate_plan
+
+    result = simulate_plan(plan)
+    target = folder / "simulation_orientation_error.png"
+    plot_orientation_error(result, plan, target)
+    header = target.read_bytes()[16:24]
+    width, height = int.from_bytes(header[0:4], "big"), int.from_bytes(header[4:8], "big")
+    data = result.to_dict()
+    caption = (
+        "Orientation error to R_goal against time, planned and executed in MuJoCo's physics "
+        f"(feedforward torques + joint PD): final error {data['final_orientation_error_deg']:.3f}"
+        f" deg, {1000 * data['final_position_error_m']:.2f} mm; largest slip "
+        f"{1000 * data['max_slip_speed_m_s']:.2f} mm/s; dropped: {data['dropped']}."
+    )
+    return FigureFile(target.name, target, width, height, "Executed in MuJoCo's physics", caption)
 
 
 def write_report(plan_path: str | os.PathLike[str], out_dir: str | os.PathLike[str]) -> Path:

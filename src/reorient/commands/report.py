@@ -26,6 +26,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     parser.add_argument("plan", type=Path, help="a reorient-plan file (reorient plan --out)")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR",
                         help="output folder for index.html and the PNGs; created when missing")
+    parser.add_argument("--no-simulate", action="store_true",
+                        help="skip executing the plan in MuJoCo's physics (the planned vs "
+                        "simulated orientation-error figure)")
     parser.set_defaults(func=run)
 
 
@@ -33,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
     """Body of ``reorient report``; returns the exit code (0)."""
     from reorient.report import build_report
 
-    result = build_report(args.plan, args.out)
+    result = build_report(args.plan, args.out, simulate=not args.no_simulate)
     for note in result.notes:
         print(f"note: {note}")
     print(f"wrote {len(result.figures)} figures and the page into {args.out}")
