@@ -163,16 +163,6 @@ class ConnectResult:
     worst: dict[str, float] = field(default_factory=dict)
 
 
-def solve_eq6(J_A: FloatArray, rhs: FloatArray) -> FloatArray:
-    """theta_dot = J_A^# (G_A^T V_O): the exact solution when J_A is square, else min-norm LSQ."""
-    if J_A.shape[0] == J_A.shape[1]:
-        try:
-            return np.asarray(np.linalg.solve(J_A, rhs), dtype=np.float64)
-        except np.linalg.LinAlgError:
-            pass
-    return np.asarray(np.linalg.lstsq(J_A, rhs, rcond=None)[0], dtype=np.float64)
-
-
 class _KinematicPass:
     """The kinematic part of INVERSE_PROBLEM for one segment."""
 
