@@ -23,6 +23,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from reorient.configuration import Configuration
@@ -163,6 +164,29 @@ class ConnectResult:
     worst: dict[str, float] = field(default_factory=dict)
 
 
+@njit(cache=True)
+def gap_step(R_base_Fi: FloatArray, jacp: FloatArray, gaps: FloatArray) -> FloatArray:
+    """The minimum-norm joint step that closes the normal gaps to first order.
+
+    Rows ``a_i = z_Fi^T J_p,i`` (how joint motion moves plate i along its normal):
+    ``dq = A^T (A A^T)^-1 gaps``. Shapes: (n_c, 3, 3), (n_c, 3, n_joints), (n_c,).
+    """  # pragma: no cover - compiled
+    n, nq = jacp.shape[0], jacp.shape[2]
+    A = np.empty((n, nq))
+    for i in range(n):
+        for k in range(nq):
+            A[i, k] = (R_base_Fi[i, 0, 2] * jacp[i, 0, k] + R_base_Fi[i, 1, 2] * jacp[i, 1, k]
+                       + R_base_Fi[i, 2, 2] * jacp[i, 2, k])  # fmt: skip
+    return A.T @ np.linalg.solve(A @ A.T, gaps)
+
+
+@njit(cache=True)
+def condition_number(J: FloatArray) -> float:
+    """2-norm condition number of J (ratio of its extreme singular values)."""  # pragma: no cover
+    sv = np.linalg.svd(J)[1]
+    return sv[0] / sv[-1] if sv[-1] > 0.0 else np.inf
+
+
 class _KinematicPass:
     """The kinematic part of INVERSE_PROBLEM for one segment."""
 
@@ -237,10 +261,8 @@ class _KinematicPass:
         Returns:
             (corrected q, corrected eta, the largest |gap| [m] before correction).
         """
-        gaps = ev.gaps
-        rows = np.einsum("ij,ijk->ik", ev.R_base_Fi[:, :, 2], ev.jacp)
-        dq = rows.T @ np.linalg.solve(rows @ rows.T, gaps)
-        q = q + dq
+        gaps = np.ascontiguousarray(ev.gaps)
+        q = q + gap_step(np.ascontiguousarray(ev.R_base_Fi), ev.jacp, gaps)
         R, x, _ = self.pose(t)
         eta, _ = self.system.project(self.hand, R, x, q, eta)
         return q, eta, float(np.max(np.abs(gaps)))
@@ -391,13 +413,14 @@ def kinematic_pass(
         """
         nonlocal q, eta, ev, contacts
         q1, eta1 = kp.rk4_step(t, dt, q, eta, ev)
-        end = kp.evaluate(t + dt, q1, eta1, want_condition=True)
+        end = kp.evaluate(t + dt, q1, eta1)
         if depth < settings.max_halvings and (
             float(np.max(np.abs(end.gaps))) > settings.gap_tolerance
             or float(np.max(np.abs(end.qd - ev.qd))) > settings.max_qd_change
         ):
             return integrate(t, 0.5 * dt, depth + 1) or integrate(t + 0.5 * dt, 0.5 * dt, depth + 1)
         q, eta, ev = q1, eta1, end
+        ev.condition = condition_number(ev.J_A)
         t_end = t + dt
         changed = False
         for i, pair in enumerate(contacts):
