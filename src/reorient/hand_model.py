@@ -255,6 +255,17 @@ class HandModel:
         # so that mj_collision reports near contacts without changing self.model.
         self._collision_model = copy.deepcopy(m)
         self._collision_margin = -1.0
+        # In that copy the plates and the object do not collide with each other (their
+        # contacts are the planned ones, never reported), so mj_collision skips them; every
+        # other pair keeps colliding: links collide with everything (bits 1|2|4), the object
+        # only with bit 2, the plates only with bit 4.
+        cm = self._collision_model
+        colliding = (cm.geom_contype != 0) | (cm.geom_conaffinity != 0)
+        cm.geom_contype[colliding] = 7
+        cm.geom_conaffinity[colliding] = 7
+        cm.geom_contype[self.object_geom_id] = cm.geom_conaffinity[self.object_geom_id] = 2
+        for g in self.plate_geom_ids:
+            cm.geom_contype[g] = cm.geom_conaffinity[g] = 4
 
         # --- preallocated buffers ----------------------------------------------------------
         self._jacp = np.zeros((3, m.nv))
