@@ -104,7 +104,12 @@ def test_equivalent_axis_speed_matches_the_closed_form_of_eq_13(paper_plan_path:
         phi_E = so3.geodesic_angle(R[s.start], R[s.stop - 1])
         tau = (plan.t[s] - plan.t[s.start]) / dT
         closed = phi_E * 6.0 * (tau - tau**2) / dT
-        assert np.max(np.abs(speed[s] - closed)) < 0.02 * max(phi_E / dT, 1e-9) + 1e-6
+        # The angle phi_E d(t) is a cubic with third derivative -12 phi_E / dT^3, so the
+        # second-order differences of np.gradient err by at most h^2 / 3 times that (the
+        # one-sided end formula; h^2 / 6 inside), h the largest sample spacing.
+        h = float(np.max(np.diff(plan.t[s])))
+        bound = h * h / 3.0 * 12.0 * phi_E / dT**3
+        assert np.max(np.abs(speed[s] - closed)) <= 1.01 * bound + 1e-9
 
 
 def test_contact_points_lie_on_the_plate_faces(paper_plan_path: Path, built: Any) -> None:

@@ -82,7 +82,7 @@ class ConnectSettings:
     """
 
     segment_time: float = 1.0
-    steps: int = 20
+    steps: int = 10
     plate_margin: float = 0.002
     max_condition: float = 200.0
     residual_tolerance: float = 1e-8
