@@ -16,7 +16,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from reorient import cli, subgoal_planner
+from cli_helpers import run_cli
+from reorient import subgoal_planner
 from reorient.bench import PAPER_RESULTS
 from reorient.commands import plan as plan_command
 from reorient.plan_file import plan_to_dict, read_plan
@@ -26,14 +27,7 @@ from reorient.validation import validate_plan_file
 PACKAGED_XML = resources.files("reorient").joinpath("assets", "hand.xml").read_text()
 
 
-def _run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    """Run the CLI in-process; argparse errors exit through SystemExit."""
-    try:
-        code = cli.main(argv)
-    except SystemExit as exc:
-        code = int(exc.code) if isinstance(exc.code, int) else 1
-    out, err = capsys.readouterr()
-    return code, out, err
+_run = run_cli
 
 
 def _assert_one_line_error(err: str, *words: str) -> None:

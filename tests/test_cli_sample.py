@@ -12,19 +12,12 @@ import numpy as np
 import pytest
 from matplotlib import image
 
-from reorient import cli
+from cli_helpers import run_cli
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 
-def _run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    """Run the CLI in-process; argparse errors exit through SystemExit."""
-    try:
-        code = cli.main(argv)
-    except SystemExit as exc:
-        code = int(exc.code) if isinstance(exc.code, int) else 1
-    out, err = capsys.readouterr()
-    return code, out, err
+_run = run_cli
 
 
 def _files(folder: Path) -> set[str]:
@@ -46,8 +39,10 @@ def test_sample_axes_writes_unit_vectors(
     method: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "points.dat"  # not .npy: the path must be kept exactly
-    code, stdout, err = _run(["sample", "axes", "--method", method, "--n", "200", "--seed", "3",
-                              "--out", str(out)], capsys)
+    code, stdout, err = _run(
+        ["sample", "axes", "--method", method, "--n", "200", "--seed", "3", "--out", str(out)],
+        capsys,
+    )
     assert code == 0, err
     assert _files(tmp_path) == {"points.dat"}
     points = np.load(out)
@@ -60,8 +55,13 @@ def test_sample_axes_same_seed_same_file(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     for name, seed in [("a.npy", "5"), ("b.npy", "5"), ("c.npy", "6")]:
-        assert _run(["sample", "axes", "--n", "50", "--seed", seed, "--out",
-                     str(tmp_path / name)], capsys)[0] == 0
+        assert (
+            _run(
+                ["sample", "axes", "--n", "50", "--seed", seed, "--out", str(tmp_path / name)],
+                capsys,
+            )[0]
+            == 0
+        )
     a, b, c = (np.load(tmp_path / name) for name in ("a.npy", "b.npy", "c.npy"))
     np.testing.assert_array_equal(a, b)
     assert not np.allclose(a, c)
@@ -70,9 +70,21 @@ def test_sample_axes_same_seed_same_file(
 def test_sample_axes_plot_is_a_non_blank_png(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    code, stdout, err = _run(["sample", "axes", "--method", "latlong", "--n", "3000",
-                              "--out", str(tmp_path / "p.npy"), "--plot",
-                              str(tmp_path / "fig.png")], capsys)
+    code, stdout, err = _run(
+        [
+            "sample",
+            "axes",
+            "--method",
+            "latlong",
+            "--n",
+            "3000",
+            "--out",
+            str(tmp_path / "p.npy"),
+            "--plot",
+            str(tmp_path / "fig.png"),
+        ],
+        capsys,
+    )
     assert code == 0, err
     assert _files(tmp_path) == {"p.npy", "fig.png"}
     _assert_not_blank_png(tmp_path / "fig.png")
@@ -86,13 +98,28 @@ def test_sample_rotations_writes_rotations(
 ) -> None:
     out = tmp_path / "R.npy"
     extra = [] if phi_max_deg is None else ["--phi-max", phi_max_deg]
-    code, stdout, err = _run(["sample", "rotations", "--method", method, "--n", "300",
-                              "--seed", "1", "--out", str(out), *extra], capsys)
+    code, stdout, err = _run(
+        [
+            "sample",
+            "rotations",
+            "--method",
+            method,
+            "--n",
+            "300",
+            "--seed",
+            "1",
+            "--out",
+            str(out),
+            *extra,
+        ],
+        capsys,
+    )
     assert code == 0, err
     R = np.load(out)
     assert R.shape == (300, 3, 3) and R.dtype == np.float64
-    np.testing.assert_allclose(np.transpose(R, (0, 2, 1)) @ R,
-                               np.broadcast_to(np.eye(3), R.shape), atol=1e-12)
+    np.testing.assert_allclose(
+        np.transpose(R, (0, 2, 1)) @ R, np.broadcast_to(np.eye(3), R.shape), atol=1e-12
+    )
     np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-12)
     angles = np.arccos(np.clip((np.trace(R, axis1=1, axis2=2) - 1) / 2, -1, 1))
     limit = math.radians(float(phi_max_deg or 180))
@@ -111,13 +138,18 @@ BAD_ARGUMENTS = {
     "phi_max negative": ["sample", "rotations", "--phi-max", "-1", "--out", "{tmp}/R.npy"],
     "phi_max nan": ["sample", "rotations", "--phi-max", "nan", "--out", "{tmp}/R.npy"],
     "unknown axis method": ["sample", "axes", "--method", "gauss", "--out", "{tmp}/p.npy"],
-    "unknown rotation method": ["sample", "rotations", "--method", "euler", "--out",
-                                "{tmp}/R.npy"],
+    "unknown rotation method": ["sample", "rotations", "--method", "euler", "--out", "{tmp}/R.npy"],
     "unknown kind": ["sample", "quaternions", "--out", "{tmp}/q.npy"],
     "out folder missing": ["sample", "rotations", "--out", "{tmp}/missing/R.npy"],
     "out is a directory": ["sample", "axes", "--out", "{tmp}/adir"],
-    "plot folder missing": ["sample", "axes", "--out", "{tmp}/p.npy", "--plot",
-                            "{tmp}/missing/fig.png"],
+    "plot folder missing": [
+        "sample",
+        "axes",
+        "--out",
+        "{tmp}/p.npy",
+        "--plot",
+        "{tmp}/missing/fig.png",
+    ],
     "plot is a directory": ["sample", "axes", "--out", "{tmp}/p.npy", "--plot", "{tmp}/adir"],
     "plot same as out": ["sample", "axes", "--out", "{tmp}/p.npy", "--plot", "{tmp}/p.npy"],
     "out missing": ["sample", "axes", "--n", "3"],
@@ -141,13 +173,25 @@ def test_bad_argument_one_line_exit_2_no_file(
 def test_subprocess_success_and_bad_argument(tmp_path: Path) -> None:
     env = {**os.environ, "MPLBACKEND": "Agg"}
     base = [sys.executable, "-m", "reorient.cli", "sample", "rotations", "--method", "haar"]
-    ok = subprocess.run([*base, "--n", "7", "--phi-max", "45", "--out", str(tmp_path / "R.npy")],
-                        capture_output=True, text=True, env=env, check=False, timeout=60)
+    ok = subprocess.run(
+        [*base, "--n", "7", "--phi-max", "45", "--out", str(tmp_path / "R.npy")],
+        capture_output=True,
+        text=True,
+        env=env,
+        check=False,
+        timeout=60,
+    )
     assert ok.returncode == 0, ok.stderr
     assert np.load(tmp_path / "R.npy").shape == (7, 3, 3)
     assert len(ok.stdout.splitlines()) == 1
-    bad = subprocess.run([*base, "--out", str(tmp_path / "no" / "R.npy")],
-                         capture_output=True, text=True, env=env, check=False, timeout=60)
+    bad = subprocess.run(
+        [*base, "--out", str(tmp_path / "no" / "R.npy")],
+        capture_output=True,
+        text=True,
+        env=env,
+        check=False,
+        timeout=60,
+    )
     assert bad.returncode == 2
     assert len(bad.stderr.splitlines()) == 1 and "Traceback" not in bad.stderr
     assert "does not exist" in bad.stderr

@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 
 from reorient.contact_kinematics import ContactMode, ContactPair, eta_from_geometry
 from reorient.errors import ReorientError
-from reorient.hand_model import HandModel
+from reorient.hand_model import HandModel, InitialGrasp
 from reorient.surfaces import Plane, Sphere
 
 FloatArray = NDArray[np.float64]
@@ -45,14 +45,16 @@ class Configuration:
 
 
 def plate_contact_pairs(
-    hand: HandModel, modes: tuple[ContactMode, ...] | None = None
+    hand: HandModel,
+    modes: tuple[ContactMode, ...] | None = None,
+    grasp: InitialGrasp | None = None,
 ) -> tuple[ContactPair, ...]:
     """The contact pairs of the paper's system: the sphere against each finger's plate face.
 
     The sphere's chart for contact i is chosen with the initial contact on its equator,
     far from the chart's poles. The plate surface is the +z face of the plate box.
     """
-    grasp = hand.initial_grasp()
+    grasp = grasp or hand.initial_grasp()
     modes = modes or tuple(ContactMode.ROLLING for _ in range(hand.n_fingers))
     if len(modes) != hand.n_fingers:
         raise ReorientError(f"need {hand.n_fingers} contact modes, got {len(modes)}")
@@ -110,7 +112,7 @@ def initial_configuration(
 ) -> Configuration:
     """C_init of the paper's task: the model's initial grasp, R_init = I."""
     grasp = hand.initial_grasp()
-    contacts = plate_contact_pairs(hand, modes)
+    contacts = plate_contact_pairs(hand, modes, grasp)
     config, _ = configuration_from_pose(
         hand, contacts, grasp.R_base_object, grasp.p_base_object, grasp.q
     )
