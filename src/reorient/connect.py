@@ -26,6 +26,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from reorient import kinematic_kernel as kk
 from reorient.configuration import Configuration
 from reorient.contact_kinematics import (
     ContactPair,
@@ -354,96 +355,150 @@ def connect(
     return dynamic_pass(hand, result, trajectory, settings)
 
 
+_FAILURE_CODES = {
+    kk.F_JOINT_RANGE: FailureReason.JOINT_RANGE,
+    kk.F_LEFT_PLATE: FailureReason.CONTACT_LEFT_PLATE,
+    kk.F_SINGULAR: FailureReason.SINGULAR,
+    kk.F_UNSOLVABLE: FailureReason.UNSOLVABLE,
+    kk.F_CONTACT_LOST: FailureReason.CONTACT_LOST,
+    kk.F_WORKSPACE: FailureReason.WORKSPACE,
+    kk.F_COLLISION: FailureReason.COLLISION,
+}
+
+
+def _failure_from_kernel(hand: HandModel, code: FloatArray, eta: FloatArray) -> Failure:
+    """The Failure for the kernel's (code, t, a, b); ``eta`` the state at the failing sample."""
+    reason = _FAILURE_CODES[int(code[0])]
+    t, a, b = float(code[1]), float(code[2]), float(code[3])
+    if reason is FailureReason.JOINT_RANGE:
+        detail = f"joint {hand.joint_names[int(a)]} at {math.degrees(b):.2f} deg"
+    elif reason is FailureReason.CONTACT_LEFT_PLATE:
+        i = int(a)
+        detail = f"contact {i} at ({eta[i, 2]:.4f}, {eta[i, 3]:.4f}) m on its plate"
+    elif reason is FailureReason.SINGULAR:
+        detail = f"cond(J_A) = {a:.3g}"
+    elif reason is FailureReason.UNSOLVABLE:
+        detail = f"residual {a:.3g}"
+    elif reason is FailureReason.CONTACT_LOST:
+        detail = f"normal gap {a:.3g} m"
+    elif reason is FailureReason.WORKSPACE:
+        detail = f"object {a:.4f} m from the centre"
+    else:
+        g1, g2 = hand.checked_geom_pairs[int(a)]
+        detail = f"{g1} and {g2} at distance {b:.4g} m"
+    return Failure(reason, t, detail)
+
+
+def _trajectory_vector(trajectory: ObjectTrajectory) -> FloatArray:
+    """The trajectory packed for the kernel (see :mod:`reorient.kinematic_kernel`)."""
+    return np.concatenate((
+        np.ravel(trajectory.R_base_start), np.ravel(trajectory._RK), np.ravel(trajectory._RK2),
+        trajectory.p_base_start, trajectory.p_base_end, trajectory.axis_in_base,
+        (trajectory.angle, trajectory.duration),
+    )).astype(np.float64)  # fmt: skip
+
+
 def kinematic_pass(
     hand: HandModel, start: Configuration, trajectory: ObjectTrajectory, settings: ConnectSettings
 ) -> ConnectResult:
-    """Integrate the kinematic inverse problem along ``trajectory`` and check every sample."""
+    """Integrate the kinematic inverse problem along ``trajectory`` and check every sample.
+
+    RK4 at ``settings.steps`` steps; a step is redone as two half steps (at most
+    ``max_halvings`` levels) when its end is farther than ``gap_tolerance`` from tangency
+    (fast rolling near a singular finger pose) or theta_dot changes by more than
+    ``max_qd_change`` over it, so that the recorded samples resolve the motion. Every
+    accepted step end is re-charted, corrected, checked and recorded. The loop runs
+    compiled (:mod:`reorient.kinematic_kernel`); it returns here only to re-chart.
+    """
+    s = settings
     contacts = start.contacts
-    kp = _KinematicPass(hand, trajectory, contacts, settings)
-    h = settings.segment_time / settings.steps
-    q = start.q.copy()
-    eta = start.eta.copy()
-    rec: dict[str, list[FloatArray]] = {
-        k: [] for k in ("t", "R", "x", "q", "qd", "eta", "points", "frames", "V", "slip")
-    }
-    worst: dict[str, float] = {}
-    charts: list[tuple[ContactPair, ...]] = []
-
-    def record(t: float, ev: KinematicRates) -> None:
-        R, x, V = kp.pose(t)
-        rec["t"].append(np.array(t))
-        rec["R"].append(R)
-        rec["x"].append(x)
-        rec["q"].append(q.copy())
-        rec["qd"].append(ev.qd)
-        rec["eta"].append(eta.copy())
-        rec["points"].append(ev.points)
-        rec["frames"].append(ev.R_base_Oi)
-        rec["V"].append(V)
-        rec["slip"].append(ev.slip)
-        charts.append(contacts)
-
-    def samples() -> Samples:
-        return Samples(
-            t=np.array(rec["t"]),
-            R_base_object=np.array(rec["R"]),
-            p_base_object=np.array(rec["x"]),
-            q=np.array(rec["q"]),
-            qd=np.array(rec["qd"]),
-            eta=np.array(rec["eta"]),
-            contact_points=np.array(rec["points"]),
-            contact_frames=np.array(rec["frames"]),
-            V_object=np.array(rec["V"]),
-            slip=np.array(rec["slip"]),
-            contacts=tuple(charts),
-        )
-
-    ev = kp.evaluate(0.0, q, eta, want_condition=True)
-    failure = kp.check(0.0, q, eta, ev, 0.0, 0, worst)
-    record(0.0, ev)
-
-    def integrate(t: float, dt: float, depth: int) -> Failure | None:
-        """RK4 from t to t + dt, in halves where one step is not accurate enough.
-
-        A step is redone as two half steps (at most ``max_halvings`` levels) when its end
-        is farther than ``gap_tolerance`` from tangency (fast rolling near a singular
-        finger pose) or theta_dot changes by more than ``max_qd_change`` over it, so that
-        the recorded samples resolve the motion. Every accepted step end is re-charted,
-        corrected, checked and recorded.
-        """
-        nonlocal q, eta, ev, contacts
-        q1, eta1 = kp.rk4_step(t, dt, q, eta, ev)
-        end = kp.evaluate(t + dt, q1, eta1)
-        if depth < settings.max_halvings and (
-            float(np.max(np.abs(end.gaps))) > settings.gap_tolerance
-            or float(np.max(np.abs(end.qd - ev.qd))) > settings.max_qd_change
-        ):
-            return integrate(t, 0.5 * dt, depth + 1) or integrate(t + 0.5 * dt, 0.5 * dt, depth + 1)
-        q, eta, ev = q1, eta1, end
-        ev.condition = condition_number(ev.J_A)
-        t_end = t + dt
-        changed = False
-        for i, pair in enumerate(contacts):
-            new_pair, eta[i] = rechart_if_needed(pair, eta[i])
-            if new_pair is not pair:
-                contacts = contacts[:i] + (new_pair,) + contacts[i + 1 :]
-                changed = True
-        if changed:
-            kp.set_contacts(contacts)
-            ev = kp.evaluate(t_end, q, eta, want_condition=True)
-        gap = float(np.max(np.abs(ev.gaps)))
-        if settings.correct_drift:
-            q, eta, gap = kp.correct(t_end, q, eta, ev)
-        found = kp.check(t_end, q, eta, ev, gap, len(rec["t"]), worst)
-        record(t_end, ev)
-        return found
-
-    for k in range(settings.steps):
-        if failure is not None:
+    system = ContactSystem(hand, contacts)
+    native = hand.native()
+    n, nq = len(contacts), hand.n_joints
+    h = s.segment_time / s.steps
+    stack = np.zeros((s.steps + s.max_halvings + 2, 3))
+    for i, k in enumerate(reversed(range(s.steps))):
+        stack[i] = (k * h, h, 0.0)
+    io = np.array([s.steps, 0, kk.START], dtype=np.int64)
+    capacity = 1 + s.steps * 2**s.max_halvings
+    rec_t = np.empty(capacity)
+    rec_y = np.empty((capacity, nq + 5 * n))
+    rec_out = np.empty((capacity, nq + 29 * n))
+    rec_pose = np.empty((capacity, 18))
+    rec_metrics = np.empty((capacity, kk.N_METRICS))
+    code = np.zeros(4)
+    y = np.concatenate((start.q, np.ravel(start.eta))).astype(np.float64)
+    clock = np.zeros(1)
+    center = s.workspace_center if s.workspace_center is not None else trajectory.p_base_start
+    cfg = np.array([
+        s.plate_margin, s.max_condition, s.residual_tolerance, s.gap_tolerance, s.max_qd_change,
+        center[0], center[1], center[2], s.workspace_radius, s.collision_margin,
+    ], dtype=np.float64)  # fmt: skip
+    icfg = np.array([s.max_halvings, s.collision_every, int(s.correct_drift)], dtype=np.int64)
+    traj = _trajectory_vector(trajectory)
+    lo = np.ascontiguousarray(hand.joint_range[:, 0])
+    hi = np.ascontiguousarray(hand.joint_range[:, 1])
+    jp, jr = hand.plate_kinematics(jacobians=False)[3:5]
+    charts: list[tuple[int, tuple[ContactPair, ...]]] = [(0, contacts)]
+    while True:
+        status = kk.run_kinematic_pass(
+            native.model, native.data, native.qpos, native.hand_qpos, native.object_qpos,
+            native.quat, native.geom_xmat, native.geom_xpos, native.xpos, native.geom_rbound,
+            native.checked_pairs, native.hand_dofs, jp, jr, lo, hi, system.kinds, system.static,
+            system.plate_geoms, system.plate_bodies, system.chart_limits, traj, cfg, icfg,
+            system.n_rows, y, clock, stack, io, rec_t, rec_y, rec_out, rec_pose, rec_metrics,
+            code,
+        )  # fmt: skip
+        if status != kk.RECHART:
             break
-        failure = integrate(k * h, h, 0)
-    if failure is not None:
-        return ConnectResult(False, failure, samples(), None, worst)
-    R_end, x_end = trajectory.pose(settings.segment_time)
-    end = Configuration(R_end, x_end, q.copy(), eta.copy(), contacts)
-    return ConnectResult(True, None, samples(), end, worst)
+        eta = y[nq:].reshape(n, 5)
+        new = list(contacts)
+        for i, pair in enumerate(contacts):
+            new[i], eta[i] = rechart_if_needed(pair, eta[i])
+        contacts = tuple(new)
+        system = ContactSystem(hand, contacts)
+        charts.append((int(io[1]), contacts))
+    count = int(io[1])
+    per_sample: list[tuple[ContactPair, ...]] = []
+    for j, (first, pairs) in enumerate(charts):
+        stop = charts[j + 1][0] if j + 1 < len(charts) else count
+        per_sample.extend([pairs] * (stop - first))
+    samples = _samples_from_records(
+        count, nq, n, rec_t, rec_y, rec_out, rec_pose, tuple(per_sample)
+    )
+    metrics = rec_metrics[:count]
+    worst = {
+        "joint_range_excess_rad": float(metrics[:, 0].max()),
+        "plate_edge_distance_m": float(metrics[:, 1].min()),
+        "condition_J_A": float(metrics[:, 2].max()),
+        "eq6_residual": float(metrics[:, 3].max()),
+        "gap_before_correction_m": float(metrics[:, 4].max()),
+    }
+    if status == kk.FAILED:
+        failure = _failure_from_kernel(hand, code, samples.eta[-1])
+        return ConnectResult(False, failure, samples, None, worst)
+    R_end, x_end = trajectory.pose(s.segment_time)
+    end = Configuration(R_end, x_end, samples.q[-1].copy(), samples.eta[-1].copy(), contacts)
+    return ConnectResult(True, None, samples, end, worst)
+
+
+def _samples_from_records(
+    count: int, nq: int, n: int, rec_t: FloatArray, rec_y: FloatArray, rec_out: FloatArray,
+    rec_pose: FloatArray, contacts: tuple[tuple[ContactPair, ...], ...],
+) -> Samples:  # fmt: skip
+    """The Samples of the first ``count`` recorded rows (copies)."""
+    geo = rec_out[:count, nq + 5 * n :].reshape(count, n, 24)
+    pose = rec_pose[:count]
+    return Samples(
+        t=rec_t[:count].copy(),
+        R_base_object=pose[:, 0:9].reshape(count, 3, 3).copy(),
+        p_base_object=pose[:, 9:12].copy(),
+        q=rec_y[:count, :nq].copy(),
+        qd=rec_out[:count, :nq].copy(),
+        eta=rec_y[:count, nq:].reshape(count, n, 5).copy(),
+        contact_points=geo[:, :, 0:3].copy(),
+        contact_frames=geo[:, :, 3:12].reshape(count, n, 3, 3).copy(),
+        V_object=pose[:, 12:18].copy(),
+        slip=geo[:, :, 22:24].copy(),
+        contacts=contacts,
+    )

@@ -702,6 +702,9 @@ class ContactSystem:
             )) for c in contacts
         ], dtype=np.float64)  # fmt: skip
         self.n_rows = sum(c.n_constraints for c in contacts)
+        self.chart_limits = np.array(
+            [c.object_surface.chart_limit() for c in contacts], dtype=np.float64
+        )
 
     def _finger_rows(self, jp: FloatArray, jr: FloatArray) -> tuple[FloatArray, FloatArray]:
         if self._identity:

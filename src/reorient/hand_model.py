@@ -30,6 +30,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from reorient.errors import ModelError
+from reorient.mujoco_native import NativeHand
 from reorient.so3 import quat_to_matrix
 
 FloatArray = NDArray[np.float64]
@@ -251,6 +252,7 @@ class HandModel:
         for g1, g2 in pairs:
             lut[g1 * m.ngeom + g2] = lut[g2 * m.ngeom + g1] = True
         self._is_checked_pair = lut
+        self._checked_pair_ids = np.array(pairs, dtype=np.int32).reshape(-1, 2)
         # A private copy of the model whose geom margins are the requested detection margin,
         # so that mj_collision reports near contacts without changing self.model.
         self._collision_model = copy.deepcopy(m)
@@ -274,6 +276,7 @@ class HandModel:
         self._quat = np.zeros(4)
         self._M_full = np.zeros((m.nv, m.nv))
         self._dynamics_current = False
+        self._native: NativeHand | None = None
 
         self.set_state(
             self.data.qpos[self._hand_qpos_adr].copy(),
@@ -484,6 +487,36 @@ class HandModel:
             for i, body in enumerate(self._pk_bodies):
                 mujoco.mj_jacBody(self.model, d, self._pk_jp[i], self._pk_jr[i], body)
         return d.geom_xmat, d.geom_xpos, d.xpos, self._pk_jp, self._pk_jr
+
+    def native(self) -> NativeHand:
+        """The handle compiled code uses to run engine calls on this model's MjModel/MjData.
+
+        See :mod:`reorient.mujoco_native`. The views stay valid for the model's lifetime;
+        compiled code that writes qpos leaves the state as :meth:`set_state` would (without
+        velocities).
+        """
+        if self._native is None:
+            m, d = self.model, self.data
+            self._native = NativeHand(
+                model=np.uint64(m._address),
+                data=np.uint64(d._address),
+                qpos=d.qpos,
+                qvel=d.qvel,
+                qacc=d.qacc,
+                geom_xmat=d.geom_xmat,
+                geom_xpos=d.geom_xpos,
+                xpos=d.xpos,
+                hand_qpos=self._hand_qpos_adr.astype(np.int64),
+                hand_dofs=self._hand_dof_adr.astype(np.int64),
+                object_qpos=int(self._obj_pos.start),
+                object_dof=int(self._obj_lin.start),
+                armature=m.dof_armature[self._hand_dof_adr].astype(np.float64),
+                geom_rbound=m.geom_rbound.astype(np.float64),
+                checked_pairs=self._checked_pair_ids,
+                quat=np.zeros(4),
+                rne=np.zeros(m.nv),
+            )
+        return self._native
 
     # ------------------------------------------------------------------ dynamics
     def update_dynamics(self) -> None:

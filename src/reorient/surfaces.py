@@ -210,9 +210,16 @@ class Surface(ABC):
         """True when u lies on the bounded part of the surface, ``margin`` [m] inside its edge."""
         return self.edge_distance(u) >= margin
 
+    def chart_limit(self) -> float:
+        """The chart is used only while ``|u[1]| <= chart_limit()`` (default: everywhere).
+
+        Compiled code tests this bound; :meth:`needs_rechart` is the same test.
+        """
+        return math.inf
+
     def needs_rechart(self, u: FloatArray) -> bool:
-        """True when u is near a singularity of the chart (default: never)."""
-        return False
+        """True when u is near a singularity of the chart: ``|u[1]| > chart_limit()``."""
+        return abs(float(u[1])) > self.chart_limit()
 
     def rechart(self, u: FloatArray) -> tuple[Surface, FloatArray]:
         """The same surface under a chart that is regular at the point u.
@@ -267,8 +274,8 @@ class Sphere(Surface):
             raise ReorientError("cannot project the sphere's centre onto its surface")
         return super().project(p_surface)
 
-    def needs_rechart(self, u: FloatArray) -> bool:
-        return abs(float(u[1])) > self.max_latitude
+    def chart_limit(self) -> float:
+        return self.max_latitude
 
     def rechart(self, u: FloatArray) -> tuple[Sphere, FloatArray]:
         frame = self.forms(u).frame

@@ -1,0 +1,326 @@
+"""The compiled step loop of CONNECT's kinematic pass (paper IV-B, INVERSE_PROBLEM).
+
+:func:`reorient.connect.kinematic_pass` drives this kernel; the mathematics are the
+ones documented there and in :mod:`reorient.contact_kinematics`. One call integrates a
+segment with RK4, refines steps, corrects drift, checks every sample and records it,
+all without returning to Python, and runs MuJoCo's kinematics, Jacobians and geom
+distances through :mod:`reorient.mujoco_native`. It returns to Python only when it is
+done, when a check failed, or when a contact needs a new chart (charts are Python
+objects; the driver re-charts and calls again with ``mode = RESUME``).
+
+Packed inputs (built by the driver):
+
+* ``traj`` (38,): ``R_A`` (9, row-major), ``R_A K`` (9), ``R_A K^2`` (9), ``x_A`` (3),
+  ``x_B`` (3), the rotation axis in {U} (3), ``phi_E``, ``dT`` (see
+  :class:`reorient.trajectory.ObjectTrajectory`, whose formulas these are).
+* ``cfg`` (10,): plate margin, max condition, residual tolerance, gap tolerance,
+  max theta_dot change, workspace centre (3), workspace radius, collision margin.
+* ``icfg`` (3,): max halvings, collision every n samples, correct drift (0/1).
+* ``stack`` (S, 3): pending steps ``(t, dt, depth)``, the next one last; ``io`` (3,):
+  stack size, number of recorded samples, mode.
+
+Recorded per sample k (first ``io[1]`` rows): ``rec_t[k]``; ``rec_y[k]`` the corrected
+state (theta, eta flat); ``rec_out[k]`` the evaluation of eqs. (3)-(6) at the step's end
+before correction (see :class:`reorient.contact_kinematics.KinematicRates` for the
+layout); ``rec_pose[k]`` R (9), x (3), V_O (6); ``rec_metrics[k]`` the checked values
+(joint-range excess [rad], plate edge distance [m], cond(J_A), eq. (6) residual [m/s],
+gap before correction [m]).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from reorient.contact_kinematics import geometry_kernel, rates_kernel
+from reorient.mujoco_native import body_jacobians, closest_checked_pair, set_configuration
+from reorient.surfaces import edge_kernel
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+# Kernel status codes.
+DONE = 0
+FAILED = 1
+RECHART = 2
+
+# Modes of a call.
+START = 0  # evaluate and check the state at t = 0 (no correction), then integrate
+RESUME = 1  # the state at io's time is an accepted step end after a chart change
+
+# Failure codes (the driver maps them to FailureReason).
+F_JOINT_RANGE = 1
+F_LEFT_PLATE = 2
+F_SINGULAR = 3
+F_UNSOLVABLE = 4
+F_CONTACT_LOST = 5
+F_WORKSPACE = 6
+F_COLLISION = 7
+
+N_METRICS = 5
+
+
+@njit(cache=True)
+def object_pose(
+    traj: FloatArray, t: float, R: FloatArray, x: FloatArray, V: FloatArray
+) -> None:  # pragma: no cover - compiled
+    """R, x, V_O of the object at t (eq. (13) with the cubic time scaling)."""
+    duration = traj[37]
+    s = min(max(t / duration, 0.0), 1.0)
+    d = s * s * (3.0 - 2.0 * s)
+    dd = 6.0 * s * (1.0 - s) / duration
+    a = traj[36] * d
+    sa = math.sin(a)
+    ca = 1.0 - math.cos(a)
+    for i in range(3):
+        for j in range(3):
+            R[i, j] = traj[3 * i + j] + sa * traj[9 + 3 * i + j] + ca * traj[18 + 3 * i + j]
+        x[i] = traj[27 + i] + (traj[30 + i] - traj[27 + i]) * d
+        V[i] = (traj[30 + i] - traj[27 + i]) * dd
+        V[3 + i] = traj[33 + i] * (traj[36] * dd)
+
+
+@njit(cache=True)
+def evaluate(
+    model: np.uint64, data: np.uint64, qpos: FloatArray, hand_qpos: IntArray, object_qpos: int,
+    quat: FloatArray, geom_xmat: FloatArray, geom_xpos: FloatArray, xpos: FloatArray,
+    dofs: IntArray, jp: FloatArray, jr: FloatArray, kinds: IntArray, static: FloatArray,
+    plate_geoms: IntArray, plate_bodies: IntArray, traj: FloatArray, t: float, y: FloatArray,
+    out: FloatArray, J: FloatArray, jacp: FloatArray, R: FloatArray, x: FloatArray,
+    V: FloatArray, want_condition: bool,
+) -> tuple[float, float]:  # pragma: no cover - compiled  # fmt: skip
+    """Eqs. (3)-(6) at (t, y): sets the hand's state, fills out / J / jacp and R, x, V."""
+    nq = dofs.shape[0]
+    n = kinds.shape[0]
+    object_pose(traj, t, R, x, V)
+    set_configuration(model, data, qpos, hand_qpos, object_qpos, quat, y[:nq], R, x)
+    body_jacobians(model, data, plate_bodies, jp, jr)
+    eta = y[nq:].reshape(n, 5)
+    return rates_kernel(kinds, static, R, x, V, geom_xmat, geom_xpos, xpos, plate_geoms,
+                        plate_bodies, jp, jr, dofs, eta, out, J, jacp, want_condition)  # fmt: skip
+
+
+@njit(cache=True)
+def _condition(J: FloatArray) -> float:  # pragma: no cover - compiled
+    sv = np.linalg.svd(J)[1]
+    return sv[0] / sv[-1] if sv[-1] > 0.0 else np.inf
+
+
+@njit(cache=True)
+def _max_abs_gap(out: FloatArray, nq: int, n: int) -> float:  # pragma: no cover - compiled
+    base = nq + 5 * n
+    g = 0.0
+    for i in range(n):
+        g = max(g, abs(out[base + 24 * i + 21]))
+    return g
+
+
+@njit(cache=True)
+def _gap_step(out: FloatArray, jacp: FloatArray, nq: int, n: int, q: FloatArray) -> None:
+    """q += the minimum-norm joint step that closes the normal gaps to first order.
+
+    Rows ``a_i = z_Fi^T J_p,i``: ``dq = A^T (A A^T)^-1 gaps``.
+    """  # pragma: no cover - compiled
+    base = nq + 5 * n
+    A = np.empty((n, nq))
+    gaps = np.empty(n)
+    for i in range(n):
+        o = base + 24 * i
+        gaps[i] = out[o + 21]
+        for k in range(nq):
+            A[i, k] = (out[o + 14] * jacp[i, 0, k] + out[o + 17] * jacp[i, 1, k]
+                       + out[o + 20] * jacp[i, 2, k])  # fmt: skip
+    lam = np.linalg.solve(A @ A.T, gaps)
+    for k in range(nq):
+        acc = 0.0
+        for i in range(n):
+            acc += A[i, k] * lam[i]
+        q[k] += acc
+
+
+@njit(cache=True)
+def run_kinematic_pass(
+    model: np.uint64, data: np.uint64, qpos: FloatArray, hand_qpos: IntArray, object_qpos: int,
+    quat: FloatArray, geom_xmat: FloatArray, geom_xpos: FloatArray, xpos: FloatArray,
+    geom_rbound: FloatArray, checked_pairs: NDArray[np.int32], dofs: IntArray, jp: FloatArray,
+    jr: FloatArray, lo: FloatArray, hi: FloatArray, kinds: IntArray, static: FloatArray,
+    plate_geoms: IntArray, plate_bodies: IntArray, chart_limit: FloatArray, traj: FloatArray,
+    cfg: FloatArray, icfg: IntArray, n_rows: int, y: FloatArray, clock: FloatArray,
+    stack: FloatArray, io: IntArray, rec_t: FloatArray, rec_y: FloatArray, rec_out: FloatArray,
+    rec_pose: FloatArray, rec_metrics: FloatArray, failure: FloatArray,
+) -> int:  # pragma: no cover - compiled  # fmt: skip
+    """Integrate, correct, check and record until done, failed or a chart change is due.
+
+    ``y`` holds the state at ``clock[0]``; on RECHART it holds the uncorrected accepted
+    state at ``clock[0]`` (the driver re-charts it and calls again in RESUME mode). On
+    FAILED, ``failure`` = (code, t, detail a, detail b).
+    """
+    nq = dofs.shape[0]
+    n = kinds.shape[0]
+    ny = nq + 5 * n
+    nout = nq + 29 * n
+    duration = traj[37]
+    plate_margin, max_condition, residual_tol, gap_tol = cfg[0], cfg[1], cfg[2], cfg[3]
+    max_qd_change, ws_radius, collision_margin = cfg[4], cfg[8], cfg[9]
+    max_halvings, collision_every, correct_drift = icfg[0], icfg[1], icfg[2] != 0
+    out = np.empty(nout)
+    J = np.empty((n_rows, nq))
+    jacp = np.empty((n, 3, nq))
+    end_out = np.empty(nout)
+    end_J = np.empty((n_rows, nq))
+    end_jacp = np.empty((n, 3, nq))
+    scratch = np.empty(nout)
+    sJ = np.empty((n_rows, nq))
+    sjacp = np.empty((n, 3, nq))
+    R = np.empty((3, 3))
+    x = np.empty(3)
+    V = np.empty(6)
+    y1 = np.empty(ny)
+    ytmp = np.empty(ny)
+    d2 = np.empty(ny)
+    d3 = np.empty(ny)
+    gaps = np.empty(n)
+    residual = 0.0
+    cond = 0.0
+    gap = 0.0
+    mode = io[2]
+    t_end = clock[0]
+    pending = True  # the state in y at t_end is to be (corrected,) checked and recorded
+    first = mode == START
+    residual, cond = evaluate(
+        model, data, qpos, hand_qpos, object_qpos, quat, geom_xmat, geom_xpos, xpos, dofs, jp,
+        jr, kinds, static, plate_geoms, plate_bodies, traj, t_end, y, out, J, jacp, R, x, V, True,
+    )  # fmt: skip
+    while True:
+        if pending:
+            pending = False
+            if first:
+                gap = 0.0
+                first = False
+            else:
+                gap = _max_abs_gap(out, nq, n)
+                if correct_drift:
+                    _gap_step(out, jacp, nq, n, y)
+                    object_pose(traj, t_end, R, x, V)
+                    set_configuration(model, data, qpos, hand_qpos, object_qpos, quat, y[:nq],
+                                      R, x)  # fmt: skip
+                    geometry_kernel(kinds, static, R, x, geom_xmat, geom_xpos, plate_geoms,
+                                    y[nq:].reshape(n, 5), gaps, 1)  # fmt: skip
+            # --- checks (the first failure in this order wins) and metrics
+            k = io[1]
+            code = 0
+            fa = 0.0
+            fb = 0.0
+            over_max = -np.inf
+            j_arg = 0
+            for j in range(nq):
+                o = max(lo[j] - y[j], y[j] - hi[j])
+                if o > over_max:
+                    over_max = o
+                    j_arg = j
+            if over_max > 0.0:
+                code, fa, fb = F_JOINT_RANGE, j_arg, y[j_arg]
+            edge_min = np.inf
+            for i in range(n):
+                e = edge_kernel(kinds[i, 1], static[i, 22:32], y[nq + 5 * i + 2 : nq + 5 * i + 4])
+                edge_min = min(edge_min, e)
+                if code == 0 and e < plate_margin:
+                    code, fa, fb = F_LEFT_PLATE, i, e
+            if code == 0 and not cond < max_condition:
+                code, fa = F_SINGULAR, cond
+            if code == 0 and residual > residual_tol:
+                code, fa = F_UNSOLVABLE, residual
+            if code == 0 and gap > gap_tol:
+                code, fa = F_CONTACT_LOST, gap
+            object_pose(traj, t_end, R, x, V)
+            if code == 0:
+                dist = math.sqrt((x[0] - cfg[5]) ** 2 + (x[1] - cfg[6]) ** 2 + (x[2] - cfg[7]) ** 2)
+                if dist > ws_radius:
+                    code, fa = F_WORKSPACE, dist
+            if code == 0 and (k % collision_every == 0 or t_end >= duration):
+                pair, dist = closest_checked_pair(model, data, geom_xpos, geom_rbound,
+                                                  checked_pairs, collision_margin)  # fmt: skip
+                if pair >= 0:
+                    code, fa, fb = F_COLLISION, pair, dist
+            # --- record
+            rec_t[k] = t_end
+            rec_y[k, :] = y
+            rec_out[k, :] = out
+            for a in range(3):
+                for b in range(3):
+                    rec_pose[k, 3 * a + b] = R[a, b]
+                rec_pose[k, 9 + a] = x[a]
+            for a in range(6):
+                rec_pose[k, 12 + a] = V[a]
+            rec_metrics[k, 0] = over_max
+            rec_metrics[k, 1] = edge_min
+            rec_metrics[k, 2] = cond
+            rec_metrics[k, 3] = residual
+            rec_metrics[k, 4] = gap
+            io[1] = k + 1
+            if code != 0:
+                failure[0], failure[1], failure[2], failure[3] = code, t_end, fa, fb
+                clock[0] = t_end
+                return FAILED
+        # --- the next step
+        top = io[0]
+        if top == 0:
+            clock[0] = t_end
+            return DONE
+        top -= 1
+        io[0] = top
+        t, dt, depth = stack[top, 0], stack[top, 1], int(stack[top, 2])
+        # RK4 from t to t + dt; d1 is the current evaluation
+        for a in range(ny):
+            ytmp[a] = y[a] + (0.5 * dt) * out[a]
+        evaluate(model, data, qpos, hand_qpos, object_qpos, quat, geom_xmat, geom_xpos, xpos,
+                 dofs, jp, jr, kinds, static, plate_geoms, plate_bodies, traj, t + 0.5 * dt,
+                 ytmp, scratch, sJ, sjacp, R, x, V, False)  # fmt: skip
+        d2[:] = scratch[:ny]
+        for a in range(ny):
+            ytmp[a] = y[a] + (0.5 * dt) * d2[a]
+        evaluate(model, data, qpos, hand_qpos, object_qpos, quat, geom_xmat, geom_xpos, xpos,
+                 dofs, jp, jr, kinds, static, plate_geoms, plate_bodies, traj, t + 0.5 * dt,
+                 ytmp, scratch, sJ, sjacp, R, x, V, False)  # fmt: skip
+        d3[:] = scratch[:ny]
+        for a in range(ny):
+            ytmp[a] = y[a] + dt * d3[a]
+        evaluate(model, data, qpos, hand_qpos, object_qpos, quat, geom_xmat, geom_xpos, xpos,
+                 dofs, jp, jr, kinds, static, plate_geoms, plate_bodies, traj, t + dt, ytmp,
+                 scratch, sJ, sjacp, R, x, V, False)  # fmt: skip
+        for a in range(ny):
+            y1[a] = y[a] + (dt / 6.0) * (out[a] + 2.0 * (d2[a] + d3[a]) + scratch[a])
+        t1 = t + dt
+        end_res, _ = evaluate(model, data, qpos, hand_qpos, object_qpos, quat, geom_xmat,
+                              geom_xpos, xpos, dofs, jp, jr, kinds, static, plate_geoms,
+                              plate_bodies, traj, t1, y1, end_out, end_J, end_jacp, R, x, V,
+                              False)  # fmt: skip
+        if depth < max_halvings:
+            refine = _max_abs_gap(end_out, nq, n) > gap_tol
+            if not refine:
+                for a in range(nq):
+                    if abs(end_out[a] - out[a]) > max_qd_change:
+                        refine = True
+                        break
+            if refine:
+                stack[top, 0], stack[top, 1], stack[top, 2] = t + 0.5 * dt, 0.5 * dt, depth + 1
+                stack[top + 1, 0], stack[top + 1, 1], stack[top + 1, 2] = t, 0.5 * dt, depth + 1
+                io[0] = top + 2
+                continue
+        # accept the step
+        y[:] = y1
+        out[:] = end_out
+        J[:, :] = end_J
+        jacp[:, :, :] = end_jacp
+        residual = end_res
+        cond = _condition(J)
+        t_end = t1
+        pending = True
+        for i in range(n):
+            if abs(y[nq + 5 * i + 1]) > chart_limit[i]:
+                clock[0] = t_end
+                io[2] = RESUME
+                return RECHART
