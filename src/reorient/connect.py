@@ -389,15 +389,6 @@ def _failure_from_kernel(hand: HandModel, code: FloatArray, eta: FloatArray) -> 
     return Failure(reason, t, detail)
 
 
-def _trajectory_vector(trajectory: ObjectTrajectory) -> FloatArray:
-    """The trajectory packed for the kernel (see :mod:`reorient.kinematic_kernel`)."""
-    return np.concatenate((
-        np.ravel(trajectory.R_base_start), np.ravel(trajectory._RK), np.ravel(trajectory._RK2),
-        trajectory.p_base_start, trajectory.p_base_end, trajectory.axis_in_base,
-        (trajectory.angle, trajectory.duration),
-    )).astype(np.float64)  # fmt: skip
-
-
 def kinematic_pass(
     hand: HandModel, start: Configuration, trajectory: ObjectTrajectory, settings: ConnectSettings
 ) -> ConnectResult:
@@ -435,7 +426,7 @@ def kinematic_pass(
         center[0], center[1], center[2], s.workspace_radius, s.collision_margin,
     ], dtype=np.float64)  # fmt: skip
     icfg = np.array([s.max_halvings, s.collision_every, int(s.correct_drift)], dtype=np.int64)
-    traj = _trajectory_vector(trajectory)
+    traj = trajectory.packed()
     lo = np.ascontiguousarray(hand.joint_range[:, 0])
     hi = np.ascontiguousarray(hand.joint_range[:, 1])
     jp, jr = hand.plate_kinematics(jacobians=False)[3:5]

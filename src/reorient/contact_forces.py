@@ -628,3 +628,104 @@ def solve_contact_forces(problem: ContactForceProblem) -> ContactForceSolution:
     if isinstance(x, str):
         return _infeasible(problem, x)
     return _verified(problem, x)
+
+
+# ------------------------------------------------------------- a sequence, all rolling
+
+
+@dataclass(frozen=True)
+class RollingForceSequence:
+    """Contact forces along samples whose contacts all roll (:func:`solve_rolling_sequence`).
+
+    Attributes:
+        count: samples solved and verified, from the first; ``count < N`` means sample
+            ``count`` has no friction-feasible forces (``failure`` says why).
+        forces_in_contact: shape (count, n_c, 3) [N], in {LOi}.
+        forces_in_base: shape (count, n_c, 3) [N], in {B}.
+        min_normal_force: shape (count,) [N], ``min_i (-f_z,i)`` per sample.
+        failure: the solution at sample ``count`` when it failed, else None.
+    """
+
+    count: int
+    forces_in_contact: FloatArray
+    forces_in_base: FloatArray
+    min_normal_force: FloatArray
+    failure: ContactForceSolution | None
+
+
+def solve_rolling_sequence(
+    p_base_contact: FloatArray,
+    R_base_contact: FloatArray,
+    center_base: FloatArray,
+    wrench_base: FloatArray,
+    mu: float = DEFAULT_FRICTION,
+    f_min: float = DEFAULT_MIN_NORMAL_FORCE,
+    n_facets: int = DEFAULT_PYRAMID_FACETS,
+) -> RollingForceSequence:
+    """The contact forces of N samples with every contact rolling, up to the first failure.
+
+    The same problem as :func:`build_contact_force_problem` with unit weights and the same
+    verification as :func:`solve_contact_forces`, without per-sample input checks (the
+    inputs come from CONNECT, whose frames are rotations by construction): the wrench
+    matrices are assembled for all samples at once and quadprog solves one sample after
+    the other. A sample that quadprog rejects or whose result fails verification is handed
+    to :func:`solve_contact_forces`, which retries with independent equality rows and
+    reports why it fails.
+
+    Args:
+        p_base_contact: shape (N, n_c, 3) [m]; R_base_contact: shape (N, n_c, 3, 3), {LOi};
+        center_base: shape (N, 3) [m]; wrench_base: shape (N, 6) [N, N m].
+        mu, f_min, n_facets: as in :func:`build_contact_force_problem`.
+    """
+    N, n_c = p_base_contact.shape[0], p_base_contact.shape[1]
+    modes = (ContactMode.ROLLING,) * n_c
+    G_ineq, h_ineq = _inequalities(modes, (float(mu),) * n_c, float(f_min), n_facets)
+    r = p_base_contact - center_base[:, None, :]
+    A = np.empty((N, 6 + G_ineq.shape[0], 3 * n_c))  # rows: eq. (9), then -G_ineq
+    R_t = R_base_contact.transpose(0, 2, 1, 3)  # (N, row a, contact, column b)
+    A[:, 0:3] = R_t.reshape(N, 3, 3 * n_c)
+    for a, (b, c) in enumerate(((1, 2), (2, 0), (0, 1))):  # (r x R)_a = r_b R_c - r_c R_b
+        moment = r[:, :, b, None] * R_base_contact[:, :, c, :]
+        moment -= r[:, :, c, None] * R_base_contact[:, :, b, :]
+        A[:, 3 + a] = moment.reshape(N, 3 * n_c)
+    A[:, 6:] = -G_ineq
+    d = np.empty((N, A.shape[1]))
+    d[:, 0:6] = wrench_base
+    d[:, 6:] = -h_ineq
+    P = np.eye(3 * n_c)
+    zero = np.zeros(3 * n_c)
+    x = np.empty((N, 3 * n_c))
+    failure: ContactForceSolution | None = None
+    count = N
+    for k in range(N):
+        try:
+            x[k] = quadprog.solve_qp(P, zero, A[k].T, d[k], 6)[0]
+        except ValueError:
+            x[k] = np.nan  # left to the general path below
+        if not _verified_rolling(A[k, 0:6], wrench_base[k], x[k], mu, f_min):
+            problem = build_contact_force_problem(
+                p_base_contact[k], R_base_contact[k], center_base[k], wrench_base[k], modes,
+                mu, f_min=f_min, n_facets=n_facets,
+            )  # fmt: skip
+            sol = solve_contact_forces(problem)
+            if not sol.feasible:
+                failure, count = sol, k
+                break
+            x[k] = sol.forces_in_contact.reshape(-1)
+    forces = x[:count].reshape(count, n_c, 3)
+    forces_in_base = np.matmul(R_base_contact[:count], forces[..., None])[..., 0]
+    return RollingForceSequence(
+        count, forces, forces_in_base, -forces[:, :, 2].max(axis=1), failure
+    )
+
+
+def _verified_rolling(
+    A_eq: FloatArray, wrench: FloatArray, x: FloatArray, mu: float, f_min: float
+) -> bool:
+    """The checks of :func:`_verified` for all-rolling forces x (stacked, in {LOi})."""
+    residual = float(np.abs(A_eq @ x - wrench).max())
+    f = x.reshape(-1, 3)
+    violation = float((np.hypot(f[:, 0], f[:, 1]) + mu * f[:, 2]).max())
+    min_normal = -float(f[:, 2].max())
+    tol = VERIFY_ATOL * max(1.0, float(np.abs(wrench).max()), float(np.abs(x).max()))
+    return residual <= tol and violation <= tol and min_normal >= f_min - tol

@@ -20,25 +20,26 @@ pushing finger has ``f_z < 0``).
 
 from __future__ import annotations
 
-import math
 from dataclasses import replace
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from reorient import contact_forces as cf
+from reorient import kinematic_kernel, mujoco_native
 from reorient.connect import (
     ConnectResult,
     ConnectSettings,
     Failure,
     FailureReason,
-    _KinematicPass,
 )
-from reorient.contact_kinematics import ContactMode, KinematicRates
+from reorient.contact_kinematics import ContactMode, ContactSystem
 from reorient.hand_model import HandModel
 from reorient.trajectory import ObjectTrajectory
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 
 #: Time step [s] of the central difference that gives theta_ddot.
 DIFFERENCE_STEP = 1e-6
@@ -89,23 +90,119 @@ def joint_torques(
     return tau
 
 
-def _qdd_along_flow(
-    kp: _KinematicPass, t: float, q: FloatArray, eta: FloatArray, ev: KinematicRates
-) -> FloatArray:
-    """theta_ddot at a sample: d/dt of eq. (6)'s theta_dot along the flow; ``ev`` at (t, q, eta)."""
-    h = DIFFERENCE_STEP
-    T = kp.trajectory.duration
-    if t - h < 0.0:
-        f1 = kp.evaluate(t + h, q + h * ev.qd, eta + h * ev.eta_dot).qd
-        f2 = kp.evaluate(t + 2 * h, q + 2 * h * ev.qd, eta + 2 * h * ev.eta_dot).qd
-        return (-3.0 * ev.qd + 4.0 * f1 - f2) / (2 * h)
-    if t + h > T:
-        b1 = kp.evaluate(t - h, q - h * ev.qd, eta - h * ev.eta_dot).qd
-        b2 = kp.evaluate(t - 2 * h, q - 2 * h * ev.qd, eta - 2 * h * ev.eta_dot).qd
-        return (3.0 * ev.qd - 4.0 * b1 + b2) / (2 * h)
-    fp = kp.evaluate(t + h, q + h * ev.qd, eta + h * ev.eta_dot).qd
-    fm = kp.evaluate(t - h, q - h * ev.qd, eta - h * ev.eta_dot).qd
-    return (fp - fm) / (2 * h)
+@njit(cache=True)
+def _sample_dynamics(
+    model: np.uint64, data: np.uint64, qpos: FloatArray, qvel: FloatArray, qacc: FloatArray,
+    hand_qpos: IntArray, object_qpos: int, object_dof: int, quat: FloatArray,
+    geom_xmat: FloatArray, geom_xpos: FloatArray, xpos: FloatArray, dofs: IntArray,
+    armature: FloatArray, rne: FloatArray, jp: FloatArray, jr: FloatArray, kinds: IntArray,
+    statics: FloatArray, plate_geoms: IntArray, plate_bodies: IntArray, traj: FloatArray,
+    n_rows: int, body: FloatArray, h: float, t_s: FloatArray, Y: FloatArray, out_all: FloatArray,
+    jacp_all: FloatArray, qdd: FloatArray, Vdot: FloatArray, wrench: FloatArray,
+    tau0: FloatArray,
+) -> None:  # pragma: no cover - compiled  # fmt: skip
+    """Per sample k at the recorded state (t_s[k], Y[k]): eqs. (3)-(6) (``out_all[k]``,
+    ``jacp_all[k]``), theta_ddot by differences along the flow, Vdot_O, the wrench
+    ``w = M_O Vdot_O + h_O`` of eq. (11) and ``tau0 = M_H theta_ddot + h_H`` (eq. (12)
+    without the contact forces). ``body`` = (mass, I_O row-major (9), gravity (3)).
+    """
+    N = t_s.shape[0]
+    nq = dofs.shape[0]
+    n = kinds.shape[0]
+    ny = Y.shape[1]
+    nout = out_all.shape[1]
+    duration = traj[37]
+    J = np.empty((n_rows, nq))
+    tmp_out = np.empty(nout)
+    tmp_jacp = np.empty((n, 3, nq))
+    yy = np.empty(ny)
+    f1 = np.empty(nq)
+    f2 = np.empty(nq)
+    R = np.empty((3, 3))
+    x = np.empty(3)
+    V = np.empty(6)
+    Ib = np.empty((3, 3))
+    RI = np.empty((3, 3))
+    for k in range(N):
+        t = t_s[k]
+        y = Y[k]
+        static = statics[k]
+        out = out_all[k]
+        kinematic_kernel.evaluate(
+            model, data, qpos, hand_qpos, object_qpos, quat, geom_xmat, geom_xpos, xpos, dofs,
+            jp, jr, kinds, static, plate_geoms, plate_bodies, traj, t, y, out, J, jacp_all[k],
+            R, x, V, False,
+        )  # fmt: skip
+        # theta_ddot: differences of theta_dot along (1, theta_dot, eta_dot), one-sided at
+        # the ends of the segment.
+        if t - h < 0.0 or t + h > duration:
+            sign = 1.0 if t - h < 0.0 else -1.0
+            for j in range(2):
+                step = sign * h * (j + 1.0)
+                for a in range(ny):
+                    yy[a] = y[a] + step * out[a]
+                kinematic_kernel.evaluate(
+                    model, data, qpos, hand_qpos, object_qpos, quat, geom_xmat, geom_xpos,
+                    xpos, dofs, jp, jr, kinds, static, plate_geoms, plate_bodies, traj,
+                    t + step, yy, tmp_out, J, tmp_jacp, R, x, V, False,
+                )  # fmt: skip
+                if j == 0:
+                    f1[:] = tmp_out[:nq]
+                else:
+                    f2[:] = tmp_out[:nq]
+            for a in range(nq):
+                qdd[k, a] = sign * (-3.0 * out[a] + 4.0 * f1[a] - f2[a]) / (2.0 * h)
+        else:
+            for j in range(2):
+                step = h if j == 0 else -h
+                for a in range(ny):
+                    yy[a] = y[a] + step * out[a]
+                kinematic_kernel.evaluate(
+                    model, data, qpos, hand_qpos, object_qpos, quat, geom_xmat, geom_xpos,
+                    xpos, dofs, jp, jr, kinds, static, plate_geoms, plate_bodies, traj,
+                    t + step, yy, tmp_out, J, tmp_jacp, R, x, V, False,
+                )  # fmt: skip
+                if j == 0:
+                    f1[:] = tmp_out[:nq]
+                else:
+                    f2[:] = tmp_out[:nq]
+            for a in range(nq):
+                qdd[k, a] = (f1[a] - f2[a]) / (2.0 * h)
+        # the object: eq. (11)
+        kinematic_kernel.object_pose(traj, t, R, x, V)
+        s = min(max(t / duration, 0.0), 1.0)
+        ddd = (6.0 - 12.0 * s) / (duration * duration)
+        for a in range(3):
+            Vdot[k, a] = (traj[30 + a] - traj[27 + a]) * ddd
+            Vdot[k, 3 + a] = traj[33 + a] * (traj[36] * ddd)
+        for a in range(3):
+            for b in range(3):
+                acc = 0.0
+                for c in range(3):
+                    acc += R[a, c] * body[1 + 3 * c + b]
+                RI[a, b] = acc
+        for a in range(3):
+            for b in range(3):
+                acc = 0.0
+                for c in range(3):
+                    acc += RI[a, c] * R[b, c]
+                Ib[a, b] = acc
+        w = V[3:6]
+        Iw0 = Ib[0, 0] * w[0] + Ib[0, 1] * w[1] + Ib[0, 2] * w[2]
+        Iw1 = Ib[1, 0] * w[0] + Ib[1, 1] * w[1] + Ib[1, 2] * w[2]
+        Iw2 = Ib[2, 0] * w[0] + Ib[2, 1] * w[1] + Ib[2, 2] * w[2]
+        gyro = (w[1] * Iw2 - w[2] * Iw1, w[2] * Iw0 - w[0] * Iw2, w[0] * Iw1 - w[1] * Iw0)
+        for a in range(3):
+            wrench[k, a] = body[0] * (Vdot[k, a] - body[10 + a])
+            wrench[k, 3 + a] = (Ib[a, 0] * Vdot[k, 3] + Ib[a, 1] * Vdot[k, 4]
+                                + Ib[a, 2] * Vdot[k, 5] + gyro[a])  # fmt: skip
+        # the hand without contact forces: eq. (12) by MuJoCo's recursive Newton-Euler
+        mujoco_native.set_configuration(model, data, qpos, hand_qpos, object_qpos, quat, y[:nq],
+                                        R, x)  # fmt: skip
+        mujoco_native.hand_inverse_dynamics(
+            model, data, qvel, qacc, dofs, object_dof, armature, rne, out[:nq], qdd[k], R, V,
+            tau0[k],
+        )
 
 
 #: Below this slip speed [m/s] a sliding contact is treated as sticking (eq. (8) needs a
@@ -131,73 +228,85 @@ def dynamic_pass(
 ) -> ConnectResult:
     """Check the dynamic validity of a kinematically valid segment (eqs. (9)-(12)).
 
+    At every sample, at the recorded (drift-corrected) state: theta_dot, the contact points
+    and frames are re-evaluated (the kinematic pass recorded them one correction earlier),
+    theta_ddot comes from differences along the flow, then the required wrench, the
+    contact forces and the joint torques. The compiled part runs in
+    :func:`_sample_dynamics`; the forces come from quadprog, sample by sample.
+
     Returns:
         The result with ``qdd``, ``Vdot_object``, ``forces_base``, ``forces_contact`` and
         ``torques`` filled in; a failure "no friction-feasible contact forces" or "torque
-        limit" with its time stops the pass.
+        limit" with its time stops the pass (the samples end at the failing one).
     """
     s = kinematic.samples
     contacts = kinematic.end.contacts if kinematic.end is not None else ()
     modes = [c.mode for c in contacts]
-    kp = _KinematicPass(hand, trajectory, contacts, settings)
     n, n_c, nq = len(s.t), s.eta.shape[1], s.q.shape[1]
-    qdd = np.zeros((n, nq))
-    qd = s.qd.copy()
-    points = s.contact_points.copy()
-    frames = s.contact_frames.copy()
-    Vdot = np.zeros((n, 6))
+    # The contact pairs' charts may change within the segment; eta was recorded in the
+    # chart valid at that sample, so evaluate with the geometry recorded with it.
+    systems: dict[int, ContactSystem] = {}
+    for pairs in s.contacts or (contacts,) * n:
+        systems.setdefault(id(pairs), ContactSystem(hand, pairs))
+    chart_of = s.contacts or (contacts,) * n
+    statics = np.stack([systems[id(pairs)].static for pairs in chart_of])
+    system = systems[id(chart_of[0])]
+    native = hand.native()
+    jp, jr = hand.plate_kinematics(jacobians=False)[3:5]
+    body = np.concatenate(
+        ([hand.object_mass], np.ravel(hand.object_inertia), np.asarray(hand.gravity))
+    ).astype(np.float64)
+    Y = np.concatenate((s.q, s.eta.reshape(n, -1)), axis=1)
+    out = np.empty((n, nq + 29 * n_c))
+    jacp = np.empty((n, n_c, 3, nq))
+    qdd = np.empty((n, nq))
+    Vdot = np.empty((n, 6))
+    wrench = np.empty((n, 6))
+    tau = np.empty((n, nq))
+    _sample_dynamics(
+        native.model, native.data, native.qpos, native.qvel, native.qacc, native.hand_qpos,
+        native.object_qpos, native.object_dof, native.quat, native.geom_xmat, native.geom_xpos,
+        native.xpos, native.hand_dofs, native.armature, native.rne, jp, jr, system.kinds,
+        statics, system.plate_geoms, system.plate_bodies, trajectory.packed(),
+        system.n_rows, body, DIFFERENCE_STEP, np.ascontiguousarray(s.t), Y, out, jacp, qdd,
+        Vdot, wrench, tau,
+    )  # fmt: skip
+    geo = out[:, nq + 5 * n_c :].reshape(n, n_c, 24)
+    qd = out[:, :nq].copy()
+    points = geo[:, :, 0:3].copy()
+    frames = geo[:, :, 3:12].reshape(n, n_c, 3, 3).copy()
+    slip = geo[:, :, 22:24]
+    forces = _contact_forces(hand, modes, points, frames, s.p_base_object, wrench, slip)
+    count = forces.count
     f_base = np.zeros((n, n_c, 3))
     f_contact = np.zeros((n, n_c, 3))
-    tau = np.zeros((n, nq))
-    worst = dict(kinematic.worst)
-    limit = hand.torque_limit
+    f_base[:count] = forces.forces_in_base
+    f_contact[:count] = forces.forces_in_contact
+    # eqs. (10), (12): tau = M_H qdd + h_H + sum_i J_p,i^T f_i
+    tau[:count] += np.einsum("kicj,kic->kj", jacp[:count], f_base[:count])
+    tau[count:] = 0.0
+    ratio = np.abs(tau[:count]) / hand.torque_limit
+    over = np.flatnonzero((ratio > 1.0).any(axis=1))
     failure: Failure | None = None
-    last = n
-    for k in range(n):
-        t = float(s.t[k])
-        # The contact pairs' charts may have changed within the segment; eta was recorded
-        # in the chart valid at that sample, so use the geometry recorded with it.
-        if s.contacts and s.contacts[k] is not kp.contacts:
-            kp.set_contacts(s.contacts[k])
-        # The evaluation at the recorded (corrected) state gives the exact theta_dot, contact
-        # points and frames of this sample; the kinematic pass recorded them one drift
-        # correction earlier.
-        ev = kp.evaluate(t, s.q[k], s.eta[k])
-        qd[k] = ev.qd
-        points[k] = ev.points
-        frames[k] = ev.R_base_Oi
-        qdd[k] = _qdd_along_flow(kp, t, s.q[k], s.eta[k], ev)
-        Vdot[k] = trajectory.acceleration(t)
-        R, x = s.R_base_object[k], s.p_base_object[k]
-        wrench = required_wrench(hand, R, s.V_object[k], Vdot[k])
-        problem = cf.build_contact_force_problem(
-            points[k], frames[k], x, wrench, _force_modes(modes, ev.slip), hand.friction,
-            slip_velocity_in_contact=ev.slip if ContactMode.SLIDING in modes else None,
-        )  # fmt: skip
-        sol = cf.solve_contact_forces(problem)
-        if not sol.feasible:
-            failure = Failure(FailureReason.NO_FORCES, t, sol.message)
-            last = k + 1
-            break
-        f_base[k], f_contact[k] = sol.forces_in_base, sol.forces_in_contact
-        hand.set_state(s.q[k], R, x, qd=qd[k], V_object=s.V_object[k])
-        hand.update_dynamics()
-        jacs = list(ev.jacp)
-        tau[k] = joint_torques(hand, qdd[k], jacs, f_base[k])
-        ratio = np.abs(tau[k]) / limit
-        worst["torque_ratio"] = max(worst.get("torque_ratio", 0.0), float(np.max(ratio)))
-        worst["min_normal_force_N"] = min(
-            worst.get("min_normal_force_N", math.inf), sol.min_normal_force
+    last = count
+    if over.size:
+        k = int(over[0])
+        j = int(np.argmax(ratio[k]))
+        failure = Failure(
+            FailureReason.TORQUE_LIMIT,
+            float(s.t[k]),
+            f"joint {hand.joint_names[j]} needs {tau[k, j]:.3f} N m, "
+            f"limit {hand.torque_limit[j]:.3f} N m",
         )
-        if np.any(ratio > 1.0):
-            j = int(np.argmax(ratio))
-            failure = Failure(
-                FailureReason.TORQUE_LIMIT,
-                t,
-                f"joint {hand.joint_names[j]} needs {tau[k, j]:.3f} N m, limit {limit[j]:.3f} N m",
-            )
-            last = k + 1
-            break
+        last = k + 1
+    elif forces.failure is not None:
+        failure = Failure(FailureReason.NO_FORCES, float(s.t[count]), forces.failure.message)
+        last = count + 1
+    worst = dict(kinematic.worst)
+    processed = min(last, count)
+    if processed:
+        worst["torque_ratio"] = float(ratio[:processed].max())
+        worst["min_normal_force_N"] = float(forces.min_normal_force[:processed].min())
     samples = replace(
         s,
         t=s.t[:last],
@@ -220,3 +329,28 @@ def dynamic_pass(
     if failure is not None:
         return ConnectResult(False, failure, samples, None, worst)
     return ConnectResult(True, None, samples, kinematic.end, worst)
+
+
+def _contact_forces(
+    hand: HandModel, modes: list[ContactMode], points: FloatArray, frames: FloatArray,
+    centers: FloatArray, wrench: FloatArray, slip: FloatArray,
+) -> cf.RollingForceSequence:  # fmt: skip
+    """Forces of eqs. (7)-(9) at every sample, up to the first without feasible forces."""
+    if all(m is ContactMode.ROLLING for m in modes):
+        return cf.solve_rolling_sequence(points, frames, centers, wrench, hand.friction)
+    n, n_c = points.shape[0], points.shape[1]
+    f_contact = np.zeros((n, n_c, 3))
+    f_base = np.zeros((n, n_c, 3))
+    min_normal = np.zeros(n)
+    for k in range(n):
+        problem = cf.build_contact_force_problem(
+            points[k], frames[k], centers[k], wrench[k], _force_modes(modes, slip[k]),
+            hand.friction, slip_velocity_in_contact=slip[k],
+        )  # fmt: skip
+        sol = cf.solve_contact_forces(problem)
+        if not sol.feasible:
+            return cf.RollingForceSequence(k, f_contact[:k], f_base[:k], min_normal[:k], sol)
+        f_contact[k], f_base[k], min_normal[k] = (
+            sol.forces_in_contact, sol.forces_in_base, sol.min_normal_force,
+        )  # fmt: skip
+    return cf.RollingForceSequence(n, f_contact, f_base, min_normal, None)

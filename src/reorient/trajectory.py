@@ -109,6 +109,18 @@ class ObjectTrajectory:
         w = self.axis_in_base * (self.angle * dd)
         return np.concatenate((v, w))
 
+    def packed(self) -> FloatArray:
+        """The trajectory for compiled code, shape (38,): ``R_A`` (9, row-major), ``R_A K``
+        (9), ``R_A K^2`` (9), ``x_A`` (3), ``x_B`` (3), the axis in {U} (3), ``phi_E``, ``dT``.
+
+        :func:`reorient.kinematic_kernel.object_pose` evaluates :meth:`pose` and
+        :meth:`twist` from it with the same arithmetic.
+        """
+        return np.concatenate((
+            np.ravel(self.R_base_start), np.ravel(self._RK), np.ravel(self._RK2),
+            self.p_base_start, self.p_base_end, self.axis_in_base, (self.angle, self.duration),
+        )).astype(np.float64)  # fmt: skip
+
     def acceleration(self, t: float) -> FloatArray:
         """dV_O/dt = (a [m/s^2], alpha [rad/s^2]) in the base frame, shape (6,)."""
         _, _, ddd = time_scaling(t, self.duration)
