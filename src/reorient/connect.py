@@ -23,20 +23,17 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
 from reorient import kinematic_kernel as kk
 from reorient.configuration import Configuration
 from reorient.contact_kinematics import (
     ContactPair,
-    ContactSystem,
-    KinematicRates,
+    contact_system,
     rechart_if_needed,
 )
 from reorient.errors import ReorientError
 from reorient.hand_model import HandModel
-from reorient.surfaces import edge_kernel
 from reorient.trajectory import ObjectTrajectory
 
 FloatArray = NDArray[np.float64]
@@ -156,6 +153,8 @@ class ConnectResult:
         samples: the samples up to the failure (all of them on success).
         end: the end configuration C_B (None on failure).
         worst: worst value of every checked quantity over the samples, by name.
+        integration_steps: RK4 steps the kinematic pass took, including steps it redid
+            in halves (the refinement).
     """
 
     success: bool
@@ -163,165 +162,7 @@ class ConnectResult:
     samples: Samples
     end: Configuration | None
     worst: dict[str, float] = field(default_factory=dict)
-
-
-@njit(cache=True)
-def gap_step(R_base_Fi: FloatArray, jacp: FloatArray, gaps: FloatArray) -> FloatArray:
-    """The minimum-norm joint step that closes the normal gaps to first order.
-
-    Rows ``a_i = z_Fi^T J_p,i`` (how joint motion moves plate i along its normal):
-    ``dq = A^T (A A^T)^-1 gaps``. Shapes: (n_c, 3, 3), (n_c, 3, n_joints), (n_c,).
-    """  # pragma: no cover - compiled
-    n, nq = jacp.shape[0], jacp.shape[2]
-    A = np.empty((n, nq))
-    for i in range(n):
-        for k in range(nq):
-            A[i, k] = (R_base_Fi[i, 0, 2] * jacp[i, 0, k] + R_base_Fi[i, 1, 2] * jacp[i, 1, k]
-                       + R_base_Fi[i, 2, 2] * jacp[i, 2, k])  # fmt: skip
-    return A.T @ np.linalg.solve(A @ A.T, gaps)
-
-
-@njit(cache=True)
-def condition_number(J: FloatArray) -> float:
-    """2-norm condition number of J (ratio of its extreme singular values)."""  # pragma: no cover
-    sv = np.linalg.svd(J)[1]
-    return sv[0] / sv[-1] if sv[-1] > 0.0 else np.inf
-
-
-class _KinematicPass:
-    """The kinematic part of INVERSE_PROBLEM for one segment."""
-
-    def __init__(
-        self,
-        hand: HandModel,
-        trajectory: ObjectTrajectory,
-        contacts: tuple[ContactPair, ...],
-        settings: ConnectSettings,
-    ) -> None:
-        self.hand = hand
-        self.trajectory = trajectory
-        self.settings = settings
-        self._poses: dict[float, tuple[FloatArray, FloatArray, FloatArray]] = {}
-        self._lo = np.ascontiguousarray(hand.joint_range[:, 0])
-        self._hi = np.ascontiguousarray(hand.joint_range[:, 1])
-        center = settings.workspace_center
-        self._workspace_center = tuple(
-            float(v) for v in (center if center is not None else trajectory.p_base_start)
-        )
-        self.set_contacts(contacts)
-
-    def set_contacts(self, contacts: tuple[ContactPair, ...]) -> None:
-        """Use these contact pairs (e.g. after a chart change)."""
-        self.contacts = contacts
-        self.modes = [c.mode for c in contacts]
-        self.system = ContactSystem(self.hand, contacts)
-
-    def pose(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """(R, x, V_O) of the object at t; each time is computed once per segment."""
-        cached = self._poses.get(t)
-        if cached is None:
-            R, x = self.trajectory.pose(t)
-            cached = (R, x, self.trajectory.twist(t))
-            self._poses[t] = cached
-        return cached
-
-    def evaluate(
-        self, t: float, q: FloatArray, eta: FloatArray, want_condition: bool = False
-    ) -> KinematicRates:
-        """theta_dot (eq. (6)) and eta_dot (eq. (4)) at one state."""
-        R, x, V = self.pose(t)
-        return self.system.rates(self.hand, R, x, V, q, eta, want_condition)
-
-    def rk4_step(
-        self, t: float, h: float, q: FloatArray, eta: FloatArray, k1: KinematicRates
-    ) -> tuple[FloatArray, FloatArray]:
-        """One classical RK4 step of y = (theta, eta) from t to t + h; ``k1`` at (t, q, eta)."""
-        nq = q.size
-        shape = eta.shape
-        y = np.concatenate((q, eta.ravel()))
-
-        def rates(tt: float, yy: FloatArray) -> FloatArray:
-            return self.evaluate(tt, yy[:nq], yy[nq:].reshape(shape)).ydot
-
-        d1 = k1.ydot
-        d2 = rates(t + 0.5 * h, y + (0.5 * h) * d1)
-        d3 = rates(t + 0.5 * h, y + (0.5 * h) * d2)
-        d4 = rates(t + h, y + h * d3)
-        y = y + (h / 6.0) * (d1 + 2.0 * (d2 + d3) + d4)
-        return y[:nq].copy(), y[nq:].reshape(shape).copy()
-
-    def correct(
-        self, t: float, q: FloatArray, eta: FloatArray, ev: KinematicRates
-    ) -> tuple[FloatArray, FloatArray, float]:
-        """Close the normal gaps by a minimum-norm joint step, then re-project the contacts.
-
-        ``ev`` is the evaluation at (t, q, eta): its gaps and plate Jacobians give the
-        step. The step is of the size of one step's integration error, so the rates in
-        ``ev`` stay valid for the corrected state to that order.
-
-        Returns:
-            (corrected q, corrected eta, the largest |gap| [m] before correction).
-        """
-        gaps = np.ascontiguousarray(ev.gaps)
-        q = q + gap_step(np.ascontiguousarray(ev.R_base_Fi), ev.jacp, gaps)
-        R, x, _ = self.pose(t)
-        eta, _ = self.system.project(self.hand, R, x, q, eta)
-        return q, eta, float(np.max(np.abs(gaps)))
-
-    def check(
-        self,
-        t: float,
-        q: FloatArray,
-        eta: FloatArray,
-        ev: KinematicRates,
-        gap: float,
-        step: int,
-        worst: dict[str, float],
-    ) -> Failure | None:
-        """The kinematic validity conditions at one sample (first failure wins)."""
-        s = self.settings
-        over = np.maximum(self._lo - q, q - self._hi)
-        j = int(np.argmax(over))
-        worst["joint_range_excess_rad"] = max(
-            worst.get("joint_range_excess_rad", -math.inf), float(over[j])
-        )
-        if over[j] > 0.0:
-            return Failure(
-                FailureReason.JOINT_RANGE,
-                t,
-                f"joint {self.hand.joint_names[j]} at {math.degrees(q[j]):.2f} deg",
-            )
-        for i, pair in enumerate(self.contacts):
-            edge = float(
-                edge_kernel(pair.finger_surface.kind, pair.finger_surface.params(), eta[i, 2:4])
-            )
-            worst["plate_edge_distance_m"] = min(worst.get("plate_edge_distance_m", math.inf), edge)
-            if edge < s.plate_margin:
-                return Failure(
-                    FailureReason.CONTACT_LEFT_PLATE,
-                    t,
-                    f"contact {i} at ({eta[i, 2]:.4f}, {eta[i, 3]:.4f}) m on its plate",
-                )
-        cond = ev.condition if ev.condition > 0.0 else float(np.linalg.cond(ev.J_A))
-        worst["condition_J_A"] = max(worst.get("condition_J_A", 0.0), cond)
-        if not cond < s.max_condition:
-            return Failure(FailureReason.SINGULAR, t, f"cond(J_A) = {cond:.3g}")
-        worst["eq6_residual"] = max(worst.get("eq6_residual", 0.0), ev.residual)
-        if ev.residual > s.residual_tolerance:
-            return Failure(FailureReason.UNSOLVABLE, t, f"residual {ev.residual:.3g}")
-        worst["gap_before_correction_m"] = max(worst.get("gap_before_correction_m", 0.0), gap)
-        if gap > s.gap_tolerance:
-            return Failure(FailureReason.CONTACT_LOST, t, f"normal gap {gap:.3g} m")
-        _, x, _ = self.pose(t)
-        dist = math.dist(x, self._workspace_center)
-        if dist > s.workspace_radius:
-            return Failure(FailureReason.WORKSPACE, t, f"object {dist:.4f} m from the centre")
-        if step % s.collision_every == 0 or t >= self.trajectory.duration:
-            hits = self.hand.unexpected_contacts(s.collision_margin)
-            if hits:
-                g1, g2, d = hits[0]
-                return Failure(FailureReason.COLLISION, t, f"{g1} and {g2} at distance {d:.4g} m")
-        return None
+    integration_steps: int = 0
 
 
 def connect(
@@ -403,14 +244,14 @@ def kinematic_pass(
     """
     s = settings
     contacts = start.contacts
-    system = ContactSystem(hand, contacts)
+    system = contact_system(hand, contacts)
     native = hand.native()
     n, nq = len(contacts), hand.n_joints
     h = s.segment_time / s.steps
     stack = np.zeros((s.steps + s.max_halvings + 2, 3))
     for i, k in enumerate(reversed(range(s.steps))):
         stack[i] = (k * h, h, 0.0)
-    io = np.array([s.steps, 0, kk.START], dtype=np.int64)
+    io = np.array([s.steps, 0, kk.START, 0], dtype=np.int64)
     capacity = 1 + s.steps * 2**s.max_halvings
     rec_t = np.empty(capacity)
     rec_y = np.empty((capacity, nq + 5 * n))
@@ -447,7 +288,7 @@ def kinematic_pass(
         for i, pair in enumerate(contacts):
             new[i], eta[i] = rechart_if_needed(pair, eta[i])
         contacts = tuple(new)
-        system = ContactSystem(hand, contacts)
+        system = contact_system(hand, contacts)
         charts.append((int(io[1]), contacts))
     count = int(io[1])
     per_sample: list[tuple[ContactPair, ...]] = []
@@ -467,10 +308,10 @@ def kinematic_pass(
     }
     if status == kk.FAILED:
         failure = _failure_from_kernel(hand, code, samples.eta[-1])
-        return ConnectResult(False, failure, samples, None, worst)
+        return ConnectResult(False, failure, samples, None, worst, int(io[3]))
     R_end, x_end = trajectory.pose(s.segment_time)
     end = Configuration(R_end, x_end, samples.q[-1].copy(), samples.eta[-1].copy(), contacts)
-    return ConnectResult(True, None, samples, end, worst)
+    return ConnectResult(True, None, samples, end, worst, int(io[3]))
 
 
 def _samples_from_records(

@@ -751,3 +751,24 @@ class ContactSystem:
             iterations,
         )
         return eta, gaps
+
+
+_SYSTEMS: dict[tuple[int, int], tuple[HandModel, tuple[ContactPair, ...], ContactSystem]] = {}
+_SYSTEMS_MAX = 512
+
+
+def contact_system(hand: HandModel, contacts: tuple[ContactPair, ...]) -> ContactSystem:
+    """The :class:`ContactSystem` of these contact pairs, built once per (hand, tuple).
+
+    The planner connects from the same configuration (the same ``contacts`` tuple) many
+    times. Entries hold their hand and tuple, so an id is never reused while cached.
+    """
+    key = (id(hand), id(contacts))
+    hit = _SYSTEMS.get(key)
+    if hit is not None and hit[0] is hand and hit[1] is contacts:
+        return hit[2]
+    if len(_SYSTEMS) >= _SYSTEMS_MAX:
+        _SYSTEMS.clear()
+    system = ContactSystem(hand, contacts)
+    _SYSTEMS[key] = (hand, contacts, system)
+    return system

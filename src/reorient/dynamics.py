@@ -34,7 +34,7 @@ from reorient.connect import (
     Failure,
     FailureReason,
 )
-from reorient.contact_kinematics import ContactMode, ContactSystem
+from reorient.contact_kinematics import ContactMode, ContactSystem, contact_system
 from reorient.hand_model import HandModel
 from reorient.trajectory import ObjectTrajectory
 
@@ -246,9 +246,10 @@ def dynamic_pass(
     # The contact pairs' charts may change within the segment; eta was recorded in the
     # chart valid at that sample, so evaluate with the geometry recorded with it.
     systems: dict[int, ContactSystem] = {}
-    for pairs in s.contacts or (contacts,) * n:
-        systems.setdefault(id(pairs), ContactSystem(hand, pairs))
     chart_of = s.contacts or (contacts,) * n
+    for pairs in chart_of:
+        if id(pairs) not in systems:
+            systems[id(pairs)] = contact_system(hand, pairs)
     statics = np.stack([systems[id(pairs)].static for pairs in chart_of])
     system = systems[id(chart_of[0])]
     native = hand.native()
@@ -326,9 +327,10 @@ def dynamic_pass(
         forces_contact=f_contact[:last],
         torques=tau[:last],
     )
+    steps = kinematic.integration_steps
     if failure is not None:
-        return ConnectResult(False, failure, samples, None, worst)
-    return ConnectResult(True, None, samples, kinematic.end, worst)
+        return ConnectResult(False, failure, samples, None, worst, steps)
+    return ConnectResult(True, None, samples, kinematic.end, worst, steps)
 
 
 def _contact_forces(

@@ -16,8 +16,8 @@ Packed inputs (built by the driver):
 * ``cfg`` (10,): plate margin, max condition, residual tolerance, gap tolerance,
   max theta_dot change, workspace centre (3), workspace radius, collision margin.
 * ``icfg`` (3,): max halvings, collision every n samples, correct drift (0/1).
-* ``stack`` (S, 3): pending steps ``(t, dt, depth)``, the next one last; ``io`` (3,):
-  stack size, number of recorded samples, mode.
+* ``stack`` (S, 3): pending steps ``(t, dt, depth)``, the next one last; ``io`` (4,):
+  stack size, number of recorded samples, mode, RK4 steps taken (accepted or redone).
 
 Recorded per sample k (first ``io[1]`` rows): ``rec_t[k]``; ``rec_y[k]`` the corrected
 state (theta, eta flat); ``rec_out[k]`` the evaluation of eqs. (3)-(6) at the step's end
@@ -273,6 +273,7 @@ def run_kinematic_pass(
         top -= 1
         io[0] = top
         t, dt, depth = stack[top, 0], stack[top, 1], int(stack[top, 2])
+        io[3] += 1
         # RK4 from t to t + dt; d1 is the current evaluation
         for a in range(ny):
             ytmp[a] = y[a] + (0.5 * dt) * out[a]

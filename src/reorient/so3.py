@@ -62,14 +62,23 @@ def validate_rotation(R: ArrayLike, name: str = "rotation matrix") -> FloatArray
     arr = np.asarray(R, dtype=np.float64)
     if arr.shape != (3, 3):
         raise ReorientError(f"{name} must have shape (3, 3), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    # Plain floats: for one 3x3 matrix this is several times faster than numpy's calls,
+    # and rotations are validated wherever they are made (once per CONNECT call).
+    (a, b, c), (d, e, f), (g, h, i) = arr.tolist()
+    if not all(map(math.isfinite, (a, b, c, d, e, f, g, h, i))):
         raise ReorientError(f"{name} must be finite")
-    err = float(np.linalg.norm(arr.T @ arr - np.eye(3)))
+    n00 = a * a + d * d + g * g - 1.0
+    n11 = b * b + e * e + h * h - 1.0
+    n22 = c * c + f * f + i * i - 1.0
+    n01 = a * b + d * e + g * h
+    n02 = a * c + d * f + g * i
+    n12 = b * c + e * f + h * i
+    err = math.sqrt(n00 * n00 + n11 * n11 + n22 * n22 + 2.0 * (n01 * n01 + n02 * n02 + n12 * n12))
     if err > ORTHONORMAL_TOLERANCE:
         raise ReorientError(
             f"{name} is not orthonormal: |R^T R - I| = {err:.3g} > {ORTHONORMAL_TOLERANCE:g}"
         )
-    det = float(np.linalg.det(arr))
+    det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
     if det < 0:
         raise ReorientError(f"{name} has determinant {det:.6g}; a rotation needs +1")
     return arr
