@@ -31,7 +31,12 @@ from numba import njit
 
 from reorient import kinematic_kernel as kk
 from reorient.connect import ConnectSettings, connect, kinematic_pass
-from reorient.contact_kinematics import ContactSystem, geometry_kernel, rates_kernel
+from reorient.contact_kinematics import (
+    ContactSystem,
+    condition_kernel,
+    geometry_kernel,
+    rates_kernel,
+)
 from reorient.dynamics import dynamic_pass
 from reorient.hand_model import HandModel
 from reorient.mujoco_native import body_jacobians, closest_checked_pair, set_configuration
@@ -83,7 +88,7 @@ def _loop_correction(n, h, sy, traj, t, y, out, jacp, R, x, V, gaps):  # type: i
 def _loop_condition(n, J):  # type: ignore[no-untyped-def]
     acc = 0.0
     for _ in range(n):
-        acc += kk._condition(J)
+        acc += condition_kernel(J)
     return acc
 
 
@@ -144,7 +149,7 @@ def step_parts(hand: HandModel, settings: ConnectSettings, R_B, x_B) -> dict[str
         "drift correction (gap step + re-projection)": _per_call_us(
             _loop_correction, h, sy, packed, t, y, out, jacp, R2, x2, V2, np.empty(n)
         ),
-        "cond(J_A) by SVD": _per_call_us(_loop_condition, J),
+        "cond(J_A) (eigenvalues of J_A^T J_A)": _per_call_us(_loop_condition, J),
         "collision check (33 geom pairs, mj_geomDistance)": _per_call_us(_loop_collision, h),
     }
 

@@ -428,6 +428,26 @@ def _solve_square(A: FloatArray, b: FloatArray, x: FloatArray) -> bool:  # pragm
 
 
 @njit(cache=True)
+def condition_kernel(J: FloatArray) -> float:  # pragma: no cover - compiled
+    """2-norm condition number of J (m, n), from the eigenvalues of its smaller Gram matrix.
+
+    ``cond(J) = sqrt(lambda_max / lambda_min)`` of ``J^T J`` (or ``J J^T`` when m < n): three
+    times cheaper than an SVD for CONNECT's 9x9 J_A. The Gram matrix squares the condition
+    number, so lambda_min carries a relative error of about eps cond(J)^2 (4e-12 at the
+    threshold of 200): ample for a threshold test. A non-finite J, or a Gram matrix with
+    lambda_min <= 0 (J singular to working precision), gives inf.
+    """
+    for value in J.ravel():
+        if not np.isfinite(value):
+            return np.inf
+    G = J.T @ J if J.shape[0] >= J.shape[1] else J @ J.T
+    ev = np.linalg.eigvalsh(G)
+    if not ev[0] > 0.0:
+        return np.inf
+    return math.sqrt(ev[-1] / ev[0])
+
+
+@njit(cache=True)
 def rates_kernel(
     kinds: NDArray[np.int64], static: FloatArray, R: FloatArray, x: FloatArray, V: FloatArray,
     geom_xmat: FloatArray, geom_xpos: FloatArray, body_xpos: FloatArray,
@@ -528,10 +548,7 @@ def rates_kernel(
         residual = max(residual, abs(acc))
     if not np.isfinite(residual):
         residual = np.inf
-    condition = 0.0
-    if want_condition:
-        sv = np.linalg.svd(J)[1]
-        condition = sv[0] / sv[-1] if sv[-1] > 0.0 else np.inf
+    condition = condition_kernel(J) if want_condition else 0.0
     vrel = np.empty(3)
     wrel = np.empty(3)
     wb = np.empty(3)

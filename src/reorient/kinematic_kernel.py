@@ -35,7 +35,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from reorient.contact_kinematics import geometry_kernel, rates_kernel
+from reorient.contact_kinematics import condition_kernel, geometry_kernel, rates_kernel
 from reorient.mujoco_native import body_jacobians, closest_checked_pair, set_configuration
 from reorient.surfaces import edge_kernel
 
@@ -101,12 +101,6 @@ def evaluate(
     eta = y[nq:].reshape(n, 5)
     return rates_kernel(kinds, static, R, x, V, geom_xmat, geom_xpos, xpos, plate_geoms,
                         plate_bodies, jp, jr, dofs, eta, out, J, jacp, want_condition)  # fmt: skip
-
-
-@njit(cache=True)
-def _condition(J: FloatArray) -> float:  # pragma: no cover - compiled
-    sv = np.linalg.svd(J)[1]
-    return sv[0] / sv[-1] if sv[-1] > 0.0 else np.inf
 
 
 @njit(cache=True)
@@ -317,7 +311,7 @@ def run_kinematic_pass(
         J[:, :] = end_J
         jacp[:, :, :] = end_jacp
         residual = end_res
-        cond = _condition(J)
+        cond = condition_kernel(J)
         t_end = t1
         pending = True
         for i in range(n):
