@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import enum
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -228,6 +229,40 @@ def _failure_from_kernel(hand: HandModel, code: FloatArray, eta: FloatArray) -> 
         g1, g2 = hand.checked_geom_pairs[int(a)]
         detail = f"{g1} and {g2} at distance {b:.4g} m"
     return Failure(reason, t, detail)
+
+
+_WARMED_UP = False
+
+
+def warm_up(hand: HandModel, start: Configuration) -> float:
+    """Compile CONNECT's kernels, or load them from numba's on-disk cache; once per process.
+
+    The first run after installing compiles them (about 30 s on a 2-core machine); later
+    processes load them in about a second. :func:`reorient.subgoal_planner.generate_subgoal`
+    calls this before it starts its clock, so plan wall times never include compilation.
+
+    Args:
+        hand: the model; start: a valid configuration of it (e.g. the task's C_init).
+
+    Returns:
+        The seconds spent (0 when already done in this process).
+    """
+    global _WARMED_UP
+    if _WARMED_UP:
+        return 0.0
+    started = time.perf_counter()
+    # A small turn about the start: both passes run (their results do not matter).
+    c, s = math.cos(0.01), math.sin(0.01)
+    R_B = start.R_base_object @ np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+    settings = ConnectSettings(dynamics=False)
+    trajectory = ObjectTrajectory.between(
+        start.R_base_object, start.p_base_object, R_B, start.p_base_object, settings.segment_time
+    )
+    from reorient.dynamics import dynamic_pass
+
+    dynamic_pass(hand, kinematic_pass(hand, start, trajectory, settings), trajectory, settings)
+    _WARMED_UP = True
+    return time.perf_counter() - started
 
 
 def kinematic_pass(

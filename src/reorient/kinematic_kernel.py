@@ -268,7 +268,9 @@ def run_kinematic_pass(
         io[0] = top
         t, dt, depth = stack[top, 0], stack[top, 1], int(stack[top, 2])
         io[3] += 1
-        # RK4 from t to t + dt; d1 is the current evaluation
+        # RK4 from t to t1 = t + dt; d1 is the current evaluation. The segment's last step
+        # ends exactly at dT (k h + h can fall an ulp short of it).
+        t1 = duration if top == 0 else t + dt
         for a in range(ny):
             ytmp[a] = y[a] + (0.5 * dt) * out[a]
         evaluate(model, data, qpos, hand_qpos, object_qpos, quat, geom_xmat, geom_xpos, xpos,
@@ -284,11 +286,10 @@ def run_kinematic_pass(
         for a in range(ny):
             ytmp[a] = y[a] + dt * d3[a]
         evaluate(model, data, qpos, hand_qpos, object_qpos, quat, geom_xmat, geom_xpos, xpos,
-                 dofs, jp, jr, kinds, static, plate_geoms, plate_bodies, traj, t + dt, ytmp,
+                 dofs, jp, jr, kinds, static, plate_geoms, plate_bodies, traj, t1, ytmp,
                  scratch, sJ, sjacp, R, x, V, False)  # fmt: skip
         for a in range(ny):
             y1[a] = y[a] + (dt / 6.0) * (out[a] + 2.0 * (d2[a] + d3[a]) + scratch[a])
-        t1 = t + dt
         end_res, _ = evaluate(model, data, qpos, hand_qpos, object_qpos, quat, geom_xmat,
                               geom_xpos, xpos, dofs, jp, jr, kinds, static, plate_geoms,
                               plate_bodies, traj, t1, y1, end_out, end_J, end_jacp, R, x, V,

@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 
 from reorient import so3
 from reorient.configuration import Configuration
-from reorient.connect import ConnectResult, ConnectSettings, connect
+from reorient.connect import ConnectResult, ConnectSettings, connect, warm_up
 from reorient.errors import ReorientError
 from reorient.hand_model import HandModel
 from reorient.sampling import make_rotation_sampler, sample_ball
@@ -203,6 +203,7 @@ def generate_subgoal(
     )
     sampler = make_rotation_sampler(params.sampler, params.phi_max)
     hand = task.hand
+    warm_up(hand, task.start)  # compilation is not the planner's time
     started = time.perf_counter()
     failures: Counter[str] = Counter()
     tree: list[TreeNode] = [TreeNode(-1, task.start, None)]

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import sys
+import threading
 import time
+from collections.abc import Callable
 from typing import TextIO
 
 
@@ -42,3 +44,29 @@ def bar(done: int, total: int, width: int = 24) -> str:
     """A text progress bar ``[#####-----] done/total``."""
     filled = int(width * done / total) if total else width
     return f"[{'#' * filled}{'-' * (width - filled)}] {done}/{total}"
+
+
+def with_compile_notice(work: Callable[[], object], stream: TextIO | None = None) -> None:
+    """Run ``work`` (compiling CONNECT's kernels); say so if it takes more than a second.
+
+    On the first run after installing, numba compiles the kernels (about 30 s); later runs
+    load them from its cache. An exception in ``work`` is raised here.
+    """
+    out = stream or sys.stderr
+    errors: list[BaseException] = []
+
+    def target() -> None:
+        try:
+            work()
+        except BaseException as exc:  # re-raised in the calling thread
+            errors.append(exc)
+
+    thread = threading.Thread(target=target, daemon=True)
+    thread.start()
+    thread.join(1.0)
+    if thread.is_alive():
+        out.write("compiling CONNECT's kernels (once after installing, about 30 s) ...\n")
+        out.flush()
+        thread.join()
+    if errors:
+        raise errors[0]

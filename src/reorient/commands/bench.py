@@ -19,8 +19,11 @@ from reorient.bench import (
     summarize,
 )
 from reorient.commands import _args
-from reorient.commands._progress import ProgressLine, bar
+from reorient.commands._progress import ProgressLine, bar, with_compile_notice
+from reorient.configuration import initial_configuration
+from reorient.connect import warm_up
 from reorient.errors import ReorientError
+from reorient.hand_model import HandModel
 from reorient.sampling import ROTATION_METHODS
 
 
@@ -42,6 +45,9 @@ def run(args: argparse.Namespace) -> int:
     report_dir = Path(args.report) if args.report else None
     if report_dir is not None and report_dir.exists() and not report_dir.is_dir():
         raise ReorientError(f"--report {report_dir} is not a folder")
+    # Compile (or load) CONNECT's kernels here, once, before any worker process needs them.
+    hand = HandModel.default()
+    with_compile_notice(lambda: warm_up(hand, initial_configuration(hand)))
     progress = ProgressLine()
     rows: list[dict[str, Any]] = []
     summaries: dict[str, dict[str, Any]] = {}

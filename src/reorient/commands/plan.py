@@ -12,7 +12,8 @@ import numpy as np
 
 from reorient.atomic_io import check_writable
 from reorient.commands import _args
-from reorient.commands._progress import ProgressLine
+from reorient.commands._progress import ProgressLine, with_compile_notice
+from reorient.connect import warm_up
 from reorient.hand_model import HandModel
 from reorient.plan_file import write_plan
 from reorient.sampling import ROTATION_METHODS
@@ -133,6 +134,7 @@ def plan_once(args: argparse.Namespace, out: Path | None) -> Plan:
     task = paper_task(
         hand, np.asarray(args.goal_axis), math.radians(args.goal_angle), parameters_from_args(args)
     )
+    with_compile_notice(lambda: warm_up(hand, task.start))
     progress = ProgressLine()
     limit = task.parameters.max_candidates
 
