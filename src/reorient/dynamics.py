@@ -135,38 +135,28 @@ def _sample_dynamics(
         )  # fmt: skip
         # theta_ddot: differences of theta_dot along (1, theta_dot, eta_dot), one-sided at
         # the ends of the segment.
-        if t - h < 0.0 or t + h > duration:
-            sign = 1.0 if t - h < 0.0 else -1.0
-            for j in range(2):
+        one_sided = t - h < 0.0 or t + h > duration
+        sign = 1.0 if t - h < 0.0 else -1.0
+        for j in range(2):  # one-sided: t +- h, t +- 2h; central: t + h, t - h
+            if one_sided:
                 step = sign * h * (j + 1.0)
-                for a in range(ny):
-                    yy[a] = y[a] + step * out[a]
-                kinematic_kernel.evaluate(
-                    model, data, qpos, hand_qpos, object_qpos, quat, geom_xmat, geom_xpos,
-                    xpos, dofs, jp, jr, kinds, static, plate_geoms, plate_bodies, traj,
-                    t + step, yy, tmp_out, J, tmp_jacp, R, x, V, False,
-                )  # fmt: skip
-                if j == 0:
-                    f1[:] = tmp_out[:nq]
-                else:
-                    f2[:] = tmp_out[:nq]
-            for a in range(nq):
-                qdd[k, a] = sign * (-3.0 * out[a] + 4.0 * f1[a] - f2[a]) / (2.0 * h)
-        else:
-            for j in range(2):
+            else:
                 step = h if j == 0 else -h
-                for a in range(ny):
-                    yy[a] = y[a] + step * out[a]
-                kinematic_kernel.evaluate(
-                    model, data, qpos, hand_qpos, object_qpos, quat, geom_xmat, geom_xpos,
-                    xpos, dofs, jp, jr, kinds, static, plate_geoms, plate_bodies, traj,
-                    t + step, yy, tmp_out, J, tmp_jacp, R, x, V, False,
-                )  # fmt: skip
-                if j == 0:
-                    f1[:] = tmp_out[:nq]
-                else:
-                    f2[:] = tmp_out[:nq]
-            for a in range(nq):
+            for a in range(ny):
+                yy[a] = y[a] + step * out[a]
+            kinematic_kernel.evaluate(
+                model, data, qpos, hand_qpos, object_qpos, quat, geom_xmat, geom_xpos, xpos,
+                dofs, jp, jr, kinds, static, plate_geoms, plate_bodies, traj, t + step, yy,
+                tmp_out, J, tmp_jacp, R, x, V, False,
+            )  # fmt: skip
+            if j == 0:
+                f1[:] = tmp_out[:nq]
+            else:
+                f2[:] = tmp_out[:nq]
+        for a in range(nq):
+            if one_sided:
+                qdd[k, a] = sign * (-3.0 * out[a] + 4.0 * f1[a] - f2[a]) / (2.0 * h)
+            else:
                 qdd[k, a] = (f1[a] - f2[a]) / (2.0 * h)
         # the object: eq. (11)
         kinematic_kernel.object_pose(traj, t, R, x, V)

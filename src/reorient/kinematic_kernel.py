@@ -271,23 +271,19 @@ def run_kinematic_pass(
         # RK4 from t to t1 = t + dt; d1 is the current evaluation. The segment's last step
         # ends exactly at dT (k h + h can fall an ulp short of it).
         t1 = duration if top == 0 else t + dt
-        for a in range(ny):
-            ytmp[a] = y[a] + (0.5 * dt) * out[a]
-        evaluate(model, data, qpos, hand_qpos, object_qpos, quat, geom_xmat, geom_xpos, xpos,
-                 dofs, jp, jr, kinds, static, plate_geoms, plate_bodies, traj, t + 0.5 * dt,
-                 ytmp, scratch, sJ, sjacp, R, x, V, False)  # fmt: skip
-        d2[:] = scratch[:ny]
-        for a in range(ny):
-            ytmp[a] = y[a] + (0.5 * dt) * d2[a]
-        evaluate(model, data, qpos, hand_qpos, object_qpos, quat, geom_xmat, geom_xpos, xpos,
-                 dofs, jp, jr, kinds, static, plate_geoms, plate_bodies, traj, t + 0.5 * dt,
-                 ytmp, scratch, sJ, sjacp, R, x, V, False)  # fmt: skip
-        d3[:] = scratch[:ny]
-        for a in range(ny):
-            ytmp[a] = y[a] + dt * d3[a]
-        evaluate(model, data, qpos, hand_qpos, object_qpos, quat, geom_xmat, geom_xpos, xpos,
-                 dofs, jp, jr, kinds, static, plate_geoms, plate_bodies, traj, t1, ytmp,
-                 scratch, sJ, sjacp, R, x, V, False)  # fmt: skip
+        for stage in range(3):  # k2, k3 at t + dt/2, k4 at t1
+            slope = out if stage == 0 else (d2 if stage == 1 else d3)
+            scale = dt if stage == 2 else 0.5 * dt
+            for a in range(ny):
+                ytmp[a] = y[a] + scale * slope[a]
+            evaluate(model, data, qpos, hand_qpos, object_qpos, quat, geom_xmat, geom_xpos, xpos,
+                     dofs, jp, jr, kinds, static, plate_geoms, plate_bodies, traj,
+                     t1 if stage == 2 else t + 0.5 * dt, ytmp, scratch, sJ, sjacp, R, x, V,
+                     False)  # fmt: skip
+            if stage == 0:
+                d2[:] = scratch[:ny]
+            elif stage == 1:
+                d3[:] = scratch[:ny]
         for a in range(ny):
             y1[a] = y[a] + (dt / 6.0) * (out[a] + 2.0 * (d2[a] + d3[a]) + scratch[a])
         end_res, _ = evaluate(model, data, qpos, hand_qpos, object_qpos, quat, geom_xmat,
