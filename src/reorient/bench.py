@@ -158,11 +158,15 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
 def format_table(summaries: dict[str, dict[str, Any]], elapsed: dict[str, float]) -> str:
     """The trials table, each scenario beside the paper's numbers."""
     names = list(summaries)
-    header = f"{'':32}{'paper':>14}" + "".join(f"{n:>14}" for n in names)
+    w = max([14] + [len(n) + 2 for n in names])
+    header = f"{'':32}{'paper':>14}" + "".join(f"{n:>{w}}" for n in names)
     lines = [header, "-" * len(header)]
 
+    def cell(value: Any, fmt: Callable[[Any], str]) -> str:
+        return "-" if isinstance(value, float) and math.isnan(value) else fmt(value)
+
     def row(label: str, paper: str, key: str, fmt: Callable[[Any], str]) -> None:
-        cells = "".join(f"{fmt(summaries[n].get(key, math.nan)):>14}" for n in names)
+        cells = "".join(f"{cell(summaries[n].get(key, math.nan), fmt):>{w}}" for n in names)
         lines.append(f"{label:32}{paper:>14}{cells}")
 
     pct = lambda v: f"{100 * v:.1f} %"  # noqa: E731
@@ -179,7 +183,8 @@ def format_table(summaries: dict[str, dict[str, Any]], elapsed: dict[str, float]
             lambda v: f"{v:.2f} deg")  # fmt: skip
         row("dropped in simulation", "-", "dropped", str)
     lines.append(
-        f"{'elapsed (all trials)':32}{'':>14}" + "".join(f"{elapsed[n]:>12.1f} s" for n in names)
+        f"{'elapsed (all trials)':32}{'':>14}"
+        + "".join(f"{elapsed[n]:>{w - 2}.1f} s" for n in names)
     )
     return "\n".join(lines)
 
