@@ -8,7 +8,9 @@
    re-projected onto the geometric contact and the joint angles are corrected by a
    minimum-norm step that closes the normal gap, so drift cannot accumulate. Each
    sample is checked; the pass stops at the first failure (that is where the
-   planner spends its time, so failing early matters).
+   planner spends its time, so failing early matters). The step loop runs compiled
+   (:mod:`reorient.kinematic_kernel`), calling MuJoCo's C functions on the hand's own
+   model and data (:mod:`reorient.mujoco_native`).
 2. Dynamic pass (only after the kinematic pass succeeds): object and hand
    equations of motion (eqs. (9)-(12)), friction-feasible contact forces and joint
    torques, see :mod:`reorient.dynamics`.
