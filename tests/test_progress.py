@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import threading
 import time
 
 import pytest
@@ -13,13 +14,26 @@ from reorient.connect import warm_up
 from reorient.hand_model import HandModel
 
 
+class _Signalling(io.StringIO):
+    """A stream that tells when something was written to it."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.written = threading.Event()
+
+    def write(self, text: str) -> int:
+        self.written.set()
+        return super().write(text)
+
+
 def test_slow_work_gets_a_notice() -> None:
-    out = io.StringIO()
-    done: list[bool] = []
-    with_compile_notice(lambda: (time.sleep(1.3), done.append(True)), out)
-    assert done == [True]
+    """Work that lasts until the notice is printed (at most 10 s): no timing race."""
+    out = _Signalling()
+    started = time.perf_counter()
+    with_compile_notice(lambda: out.written.wait(10.0), out)
     assert out.getvalue().startswith("compiling CONNECT's kernels")
     assert out.getvalue().count("\n") == 1
+    assert time.perf_counter() - started < 10.0
 
 
 def test_fast_work_is_silent() -> None:
