@@ -307,14 +307,14 @@ def kinematic_pass(
     traj = trajectory.packed()
     lo = np.ascontiguousarray(hand.joint_range[:, 0])
     hi = np.ascontiguousarray(hand.joint_range[:, 1])
-    jp, jr = hand.plate_kinematics(jacobians=False)[3:5]
     charts: list[tuple[int, tuple[ContactPair, ...]]] = [(0, contacts)]
     while True:
         status = kk.run_kinematic_pass(
             native.model, native.data, native.qpos, native.hand_qpos, native.object_qpos,
             native.quat, native.geom_xmat, native.geom_xpos, native.xpos, native.geom_rbound,
-            native.checked_pairs, native.hand_dofs, jp, jr, lo, hi, system.kinds, system.static,
-            system.plate_geoms, system.plate_bodies, system.chart_limits, traj, cfg, icfg,
+            native.checked_pairs, native.hand_dofs, system.jacp_body, system.jacr_body, lo, hi,
+            system.kinds, system.static, system.plate_geoms, system.plate_bodies,
+            system.chart_limits, traj, cfg, icfg,
             system.n_rows, y, clock, stack, io, rec_t, rec_y, rec_out, rec_pose, rec_metrics,
             code,
         )  # fmt: skip

@@ -563,6 +563,26 @@ def _infeasible(problem: ContactForceProblem, message: str) -> ContactForceSolut
     )
 
 
+def _verification_failures(
+    residual: float, violation: float, min_normal: float, f_min: float, wrench_max: float,
+    force_max: float,
+) -> list[str]:  # fmt: skip
+    """The acceptance rule of every contact-force solution, and why one fails it.
+
+    Wrench residual, cone violation and margin must hold to ``VERIFY_ATOL`` scaled by
+    ``max(1, |w|_inf, max |f|)``; a NaN fails every comparison.
+    """
+    tol = VERIFY_ATOL * max(1.0, wrench_max, force_max)
+    failures = []
+    if not residual <= tol:
+        failures.append(f"wrench residual {residual:.3g} > {tol:.3g}")
+    if not violation <= tol:
+        failures.append(f"friction cone violated by {violation:.3g} > {tol:.3g}")
+    if not min_normal >= f_min - tol:
+        failures.append(f"normal force {min_normal:.6g} < f_min {f_min:.6g}")
+    return failures
+
+
 def _verified(problem: ContactForceProblem, x: FloatArray) -> ContactForceSolution:
     """Check the exact cone, the eq. (8) line, the margin and eq. (9) on the full forces."""
     n_c = problem.n_contacts
@@ -573,15 +593,10 @@ def _verified(problem: ContactForceProblem, x: FloatArray) -> ContactForceSoluti
     listed = stacked.tolist()
     violation = max(_cone_violations(problem, listed))
     min_normal = -max(listed[2::3])
-    scale = max(1.0, float(np.abs(problem.b_eq).max()), max(map(abs, listed)))
-    tol = VERIFY_ATOL * scale
-    failures = []
-    if not residual <= tol:
-        failures.append(f"wrench residual {residual:.3g} > {tol:.3g}")
-    if not violation <= tol:
-        failures.append(f"friction cone violated by {violation:.3g} > {tol:.3g}")
-    if not min_normal >= problem.f_min - tol:
-        failures.append(f"normal force {min_normal:.6g} < f_min {problem.f_min:.6g}")
+    failures = _verification_failures(
+        residual, violation, min_normal, problem.f_min,
+        float(np.abs(problem.b_eq).max()), max(map(abs, listed)),
+    )  # fmt: skip
     objective = 0.5 * float(stacked @ (problem.weights.reshape(-1) * stacked))
     if failures:
         nan = np.full((n_c, 3), np.nan)
@@ -722,10 +737,12 @@ def solve_rolling_sequence(
 def _verified_rolling(
     A_eq: FloatArray, wrench: FloatArray, x: FloatArray, mu: float, f_min: float
 ) -> bool:
-    """The checks of :func:`_verified` for all-rolling forces x (stacked, in {LOi})."""
+    """:func:`_verification_failures` passes for all-rolling forces x (stacked, in {LOi})."""
     residual = float(np.abs(A_eq @ x - wrench).max())
     f = x.reshape(-1, 3)
     violation = float((np.hypot(f[:, 0], f[:, 1]) + mu * f[:, 2]).max())
     min_normal = -float(f[:, 2].max())
-    tol = VERIFY_ATOL * max(1.0, float(np.abs(wrench).max()), float(np.abs(x).max()))
-    return residual <= tol and violation <= tol and min_normal >= f_min - tol
+    return not _verification_failures(
+        residual, violation, min_normal, f_min, float(np.abs(wrench).max()),
+        float(np.abs(x).max()),
+    )  # fmt: skip

@@ -722,6 +722,11 @@ class ContactSystem:
         self.chart_limits = np.array(
             [c.object_surface.chart_limit() for c in contacts], dtype=np.float64
         )
+        # mj_jacBody of each contact's plate body, written by the compiled kernels: one
+        # (3, nv) slab per contact, so any number of contacts per plate fits.
+        nv = hand.model.nv
+        self.jacp_body = np.zeros((len(contacts), 3, nv))
+        self.jacr_body = np.zeros((len(contacts), 3, nv))
 
     def _finger_rows(self, jp: FloatArray, jr: FloatArray) -> tuple[FloatArray, FloatArray]:
         if self._identity:

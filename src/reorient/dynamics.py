@@ -243,7 +243,6 @@ def dynamic_pass(
     statics = np.stack([systems[id(pairs)].static for pairs in chart_of])
     system = systems[id(chart_of[0])]
     native = hand.native()
-    jp, jr = hand.plate_kinematics(jacobians=False)[3:5]
     body = np.concatenate(
         ([hand.object_mass], np.ravel(hand.object_inertia), np.asarray(hand.gravity))
     ).astype(np.float64)
@@ -257,7 +256,8 @@ def dynamic_pass(
     _sample_dynamics(
         native.model, native.data, native.qpos, native.qvel, native.qacc, native.hand_qpos,
         native.object_qpos, native.object_dof, native.quat, native.geom_xmat, native.geom_xpos,
-        native.xpos, native.hand_dofs, native.armature, native.rne, jp, jr, system.kinds,
+        native.xpos, native.hand_dofs, native.armature, native.rne, system.jacp_body,
+        system.jacr_body, system.kinds,
         statics, system.plate_geoms, system.plate_bodies, trajectory.packed(),
         system.n_rows, body, DIFFERENCE_STEP, np.ascontiguousarray(s.t), Y, out, jacp, qdd,
         Vdot, wrench, tau,

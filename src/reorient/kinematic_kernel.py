@@ -190,6 +190,7 @@ def run_kinematic_pass(
     )  # fmt: skip
     while True:
         if pending:
+            # The last evaluation was at (t_end, y): out, J, jacp and R, x, V belong to it.
             pending = False
             if first:
                 gap = 0.0
@@ -198,7 +199,6 @@ def run_kinematic_pass(
                 gap = _max_abs_gap(out, nq, n)
                 if correct_drift:
                     _gap_step(out, jacp, nq, n, y)
-                    object_pose(traj, t_end, R, x, V)
                     set_configuration(model, data, qpos, hand_qpos, object_qpos, quat, y[:nq],
                                       R, x)  # fmt: skip
                     geometry_kernel(kinds, static, R, x, geom_xmat, geom_xpos, plate_geoms,
@@ -229,7 +229,6 @@ def run_kinematic_pass(
                 code, fa = F_UNSOLVABLE, residual
             if code == 0 and gap > gap_tol:
                 code, fa = F_CONTACT_LOST, gap
-            object_pose(traj, t_end, R, x, V)
             if code == 0:
                 dist = math.sqrt((x[0] - cfg[5]) ** 2 + (x[1] - cfg[6]) ** 2 + (x[2] - cfg[7]) ** 2)
                 if dist > ws_radius:
