@@ -363,3 +363,21 @@ def test_hand_inverse_dynamics_equals_the_bindings(
         if armature:  # the armature term is there: without it tau is off by 0.02 qdd
             rne_only = tau - nat.armature * qdd
             assert np.abs(rne_only - by_crb).max() > 1e3 * 1e-12 * scale
+
+
+def test_compiled_state_changes_do_not_leave_stale_dynamics(hand: HandModel) -> None:
+    """After compiled code moved the hand (through the native handle), the mass matrix is
+    that of the new state, not a cached one of the old state."""
+    g = hand.initial_grasp()
+    hand.set_state(g.q, g.R_base_object, g.p_base_object)
+    M_old = hand.hand_mass_matrix().copy()
+    q = g.q + 0.3
+    native = hand.native()
+    mn.set_configuration(
+        native.model, native.data, native.qpos, native.hand_qpos, native.object_qpos,
+        native.quat, q, np.ascontiguousarray(g.R_base_object), g.p_base_object,
+    )  # fmt: skip
+    M_new = hand.hand_mass_matrix().copy()
+    hand.set_state(q, g.R_base_object, g.p_base_object)
+    np.testing.assert_allclose(M_new, hand.hand_mass_matrix(), rtol=0, atol=1e-15)
+    assert np.abs(M_new - M_old).max() > 1e-4

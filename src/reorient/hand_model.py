@@ -493,8 +493,10 @@ class HandModel:
 
         See :mod:`reorient.mujoco_native`. The views stay valid for the model's lifetime;
         compiled code that writes qpos leaves the state as :meth:`set_state` would (without
-        velocities).
+        velocities). Taking the handle marks the dynamics stale, since the caller is about
+        to change the state behind this object's back.
         """
+        self._dynamics_current = False
         if self._native is None:
             m, d = self.model, self.data
             self._native = NativeHand(
