@@ -11,13 +11,12 @@ from __future__ import annotations
 import math
 import statistics
 from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
-from multiprocessing import get_context
 from typing import Any
 
 import numpy as np
 
+from reorient.executor import run_tasks
 from reorient.hand_model import HandModel
 from reorient.plan_file import plan_from_dict, plan_to_dict
 from reorient.subgoal_planner import PlannerParameters, generate_subgoal, paper_task
@@ -99,6 +98,10 @@ def run_trial(scenario: Scenario, seed: int, simulate: bool = False) -> dict[str
     return row
 
 
+def _trial(args: tuple[Scenario, int, bool]) -> dict[str, Any]:
+    return run_trial(*args)
+
+
 def run_trials(
     scenario: Scenario,
     trials: int,
@@ -107,20 +110,8 @@ def run_trials(
     progress: Callable[[int, int], None] | None = None,
 ) -> list[dict[str, Any]]:
     """Trials with seeds 0..trials-1, in ``jobs`` processes; rows sorted by seed."""
-    rows: list[dict[str, Any]] = []
-    if jobs <= 1:
-        for seed in range(trials):
-            rows.append(run_trial(scenario, seed, simulate))
-            if progress:
-                progress(len(rows), trials)
-        return rows
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as pool:
-        futures = [pool.submit(run_trial, scenario, seed, simulate) for seed in range(trials)]
-        for future in as_completed(futures):
-            rows.append(future.result())
-            if progress:
-                progress(len(rows), trials)
-    return sorted(rows, key=lambda r: int(r["seed"]))
+    items = [(scenario, seed, simulate) for seed in range(trials)]
+    return run_tasks(_trial, items, jobs, progress)
 
 
 def _mean(values: Iterable[float]) -> float:

@@ -18,7 +18,22 @@ from reorient import __version__
 from reorient.errors import ReorientError
 
 #: Subcommand modules, in the order ``reorient --help`` lists them.
-COMMANDS = ("run", "sample", "plan", "validate", "bench", "report", "simulate")
+COMMANDS = (
+    "run",
+    "sample",
+    "grasp",
+    "plan",
+    "validate",
+    "bench",
+    "reach",
+    "robustness",
+    "sweep",
+    "report",
+    "simulate",
+    "video",
+    "export",
+    "view",
+)
 
 EXIT_BAD_INPUT = 2
 
