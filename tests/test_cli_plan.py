@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import subprocess
 import sys
 from collections.abc import Callable
@@ -182,17 +183,16 @@ def _broken_xml(folder: Path) -> Path:
     return path
 
 
-def _renamed_geom_xml(folder: Path) -> Path:
-    path = folder / "renamed.xml"
-    assert 'name="object_geom"' in PACKAGED_XML
-    path.write_text(PACKAGED_XML.replace('name="object_geom"', 'name="ball"'))
+def _no_free_body_xml(folder: Path) -> Path:
+    path = folder / "nofree.xml"
+    xml = re.sub(r"<keyframe>.*</keyframe>", "", PACKAGED_XML, flags=re.S)
+    path.write_text(re.sub(r"<joint name=\"object_free\"[^>]*>", "", xml))
     return path
 
 
-def _missing_joint_xml(folder: Path) -> Path:
-    path = folder / "nojoint.xml"
-    assert 'name="f2_j3"' in PACKAGED_XML
-    path.write_text(PACKAGED_XML.replace('name="f2_j3"', 'name="f2_j4"'))
+def _no_torque_limit_xml(folder: Path) -> Path:
+    path = folder / "nolimit.xml"
+    path.write_text(re.sub(r'(ctrlrange|forcerange)="[^"]*"', "", PACKAGED_XML))
     return path
 
 
@@ -218,6 +218,12 @@ BAD_OPTIONS: list[tuple[str, list[str], tuple[str, ...]]] = [
     ("segment-time-0", ["--segment-time", "0"], ("segment-time",)),
     ("sampler-unknown", ["--sampler", "uniform"], ("sampler",)),
     ("seed-negative", ["--seed", "-1"], ("seed",)),
+    ("contacts-capsule", ["--contacts", "f0_link2,f1_plate,f2_plate"], ("f0_link2", "capsule")),
+    ("contacts-unknown", ["--contacts", "thumb,f1_plate,f2_plate"], ("thumb", "f0_plate")),
+    ("contacts-empty", ["--contacts", ","], ("contacts",)),
+    ("object-unknown", ["--object", "cube"], ("cube", "object")),
+    ("keyframe-unknown", ["--keyframe", "grasp"], ("grasp", "init")),
+    ("torque-limit-negative", ["--torque-limit", "-1"], ("torque-limit",)),
 ]
 
 
@@ -238,8 +244,8 @@ MODEL_FILES: list[tuple[str, Callable[[Path], Path], tuple[str, ...]]] = [
     ("directory", lambda d: d, ("not found",)),
     ("truncated", _broken_xml, ("broken.xml", "malformed")),
     ("not-mjcf", _not_xml, ("malformed",)),
-    ("geom-renamed", _renamed_geom_xml, ("object_geom",)),
-    ("joint-renamed", _missing_joint_xml, ("f2_j3",)),
+    ("no-free-body", _no_free_body_xml, ("no body with a free joint",)),
+    ("no-torque-limit", _no_torque_limit_xml, ("no torque limit", "f0_j1", "--torque-limit")),
 ]
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 from pathlib import Path
 
 import mujoco
@@ -412,16 +413,49 @@ def test_malformed_xml(tmp_path: Path) -> None:
     _assert_one_line(err, str(path), "malformed")
 
 
-def test_model_without_object_geom_lists_existing_geoms(tmp_path: Path) -> None:
-    path = tmp_path / "noobject.xml"
-    path.write_text(ASSET.read_text().replace('name="object_geom"', 'name="ball"'))
-    with pytest.raises(ModelError) as err:
-        HandModel.from_xml_path(path)
-    _assert_one_line(err, str(path), "'object_geom'", "ball", "f0_plate")
+def test_renamed_object_geom_and_joint_are_found_from_the_model(tmp_path: Path) -> None:
+    # Names are read from the model (HandDescription), not required literals.
+    path = tmp_path / "renamed.xml"
+    xml = ASSET.read_text().replace('name="object_geom"', 'name="ball"')
+    path.write_text(xml.replace('"f2_j3"', '"wrist"'))
+    hand = HandModel.from_xml_path(path)
+    assert hand.object_geom_name == "ball"
+    assert hand.joint_names[-1] == "wrist"
+    assert hand.torque_limit.tolist() == HandModel.default().torque_limit.tolist()
 
 
-def test_model_without_a_joint() -> None:
-    xml = ASSET.read_text().replace('"f2_j3"', '"wrist"')
+def test_model_without_a_free_body_names_the_problem() -> None:
+    xml = re.sub(r"<keyframe>.*</keyframe>", "", ASSET.read_text(), flags=re.S)
+    xml = re.sub(r"<joint name=\"object_free\"[^>]*>", "", xml)
     with pytest.raises(ModelError) as err:
         HandModel.from_xml_string(xml)
-    _assert_one_line(err, "joint 'f2_j3'", "wrist")
+    _assert_one_line(err, "no body with a free joint")
+
+
+def test_model_without_torque_limits_needs_torque_limit() -> None:
+    xml = re.sub(r'(ctrlrange|forcerange)="[^"]*"', "", ASSET.read_text())
+    with pytest.raises(ModelError) as err:
+        HandModel.from_xml_string(xml)
+    _assert_one_line(err, "no torque limit for joint 'f0_j1'", "f0_m1", "--torque-limit")
+    hand = HandModel.from_xml_string(xml, torque_limit=2.5)
+    assert hand.torque_limit.tolist() == [2.5] * 9
+
+
+def test_unsupported_contact_geom_type_is_named() -> None:
+    with pytest.raises(ModelError) as err:
+        HandModel.from_xml_string(
+            ASSET.read_text(), contacts=["f0_link2", "f1_plate", "f2_plate"]
+        )
+    _assert_one_line(err, "'f0_link2' is a capsule", "box-face")
+
+
+def test_contact_geom_off_every_chain_is_named() -> None:
+    with pytest.raises(ModelError) as err:
+        HandModel.from_xml_string(ASSET.read_text(), contacts=["palm", "f1_plate", "f2_plate"])
+    _assert_one_line(err, "'palm'", "no joint moves", "kinematic chain")
+
+
+def test_unknown_contact_name_lists_the_colliding_geoms() -> None:
+    with pytest.raises(ModelError) as err:
+        HandModel.from_xml_string(ASSET.read_text(), contacts=["thumb", "f1_plate", "f2_plate"])
+    _assert_one_line(err, "no geom or body 'thumb'", "'f0_plate'", "'object_geom'")

@@ -21,15 +21,19 @@ adds the mass matrix and bias forces. Nobody else calls ``mj_*`` on the model's 
 from __future__ import annotations
 
 import copy
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from reorient.errors import ModelError
+from reorient.hand_description import HandDescription
+from reorient.model_io import ModelSource, compile_model, load_mjcf
 from reorient.mujoco_native import NativeHand
 from reorient.so3 import quat_to_matrix
 
@@ -40,11 +44,6 @@ IntArray = NDArray[np.intp]
 N_FINGERS = 3
 JOINTS_PER_FINGER = 3
 
-OBJECT_BODY_NAME = "object"
-OBJECT_JOINT_NAME = "object_free"
-OBJECT_GEOM_NAME = "object_geom"
-#: Name of the keyframe holding the initial grasp C_init.
-INIT_KEYFRAME_NAME = "init"
 
 #: Bound passed to ``mj_geomDistance`` by :meth:`HandModel.plate_object_distance` [m]: farther
 #: distances are reported as this value.
@@ -53,27 +52,8 @@ PLATE_OBJECT_DISTMAX = 1.0
 _OBJ = mujoco.mjtObj
 
 
-def _joint_name(i: int, k: int) -> str:
-    return f"f{i}_j{k}"
-
-
-def _one_line(text: str) -> str:
-    return " ".join(str(text).split())
-
-
 def _names(model: mujoco.MjModel, objtype: mujoco.mjtObj, count: int) -> list[str]:
     return [mujoco.mj_id2name(model, objtype, j) or f"<unnamed {j}>" for j in range(count)]
-
-
-def _require_id(
-    model: mujoco.MjModel, objtype: mujoco.mjtObj, name: str, count: int, kind: str, source: str
-) -> int:
-    """Id of a named element; a ModelError listing the names that do exist otherwise."""
-    idx = int(mujoco.mj_name2id(model, objtype, name))
-    if idx < 0:
-        present = ", ".join(_names(model, objtype, count)) or "none"
-        raise ModelError(f"model {source}: missing {kind} '{name}' ({kind}s present: {present})")
-    return idx
 
 
 class HandModel:
@@ -105,101 +85,106 @@ class HandModel:
         gravity: shape (3,), gravitational acceleration in the base frame [m/s^2].
     """
 
-    n_fingers: int = N_FINGERS
-    n_joints: int = N_FINGERS * JOINTS_PER_FINGER
-    object_body_name: str = OBJECT_BODY_NAME
-    object_geom_name: str = OBJECT_GEOM_NAME
-
-    def __init__(self, model: mujoco.MjModel, xml: str, source: str) -> None:
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        xml: str,
+        source: str,
+        assets: Mapping[str, bytes] | None = None,
+        description: HandDescription | None = None,
+    ) -> None:
         """Wrap a compiled model; use the ``from_*`` constructors instead.
 
+        Args:
+            model: the compiled model.
+            xml: its self-contained MJCF text.
+            source: how the model is named in error messages.
+            assets: the files ``xml`` names (bare name -> bytes).
+            description: what the model's names mean; found from the model if None
+                (:meth:`HandDescription.from_model`).
+
         Raises:
-            ModelError: a required name is missing or has the wrong type.
+            ModelError: the model lacks what the planner needs, naming what it has.
         """
         self.xml = xml
         self.source = source
+        self.assets: dict[str, bytes] = dict(assets or {})
         self.model = model
         self.data = mujoco.MjData(model)
         m = model
+        desc = description or HandDescription.from_model(model, source)
+        self.description = desc
+        self.n_fingers = desc.n_fingers
+        self.n_joints = desc.n_joints
 
         # --- hand joints, in the order of q -------------------------------------------------
-        names = []
-        joint_ids = []
-        for i in range(N_FINGERS):
-            for k in range(1, JOINTS_PER_FINGER + 1):
-                name = _joint_name(i, k)
-                jid = _require_id(m, _OBJ.mjOBJ_JOINT, name, m.njnt, "joint", source)
-                if m.jnt_type[jid] != mujoco.mjtJoint.mjJNT_HINGE:
-                    raise ModelError(f"model {source}: joint '{name}' must be a hinge")
-                names.append(name)
-                joint_ids.append(jid)
-        self.joint_names: tuple[str, ...] = tuple(names)
-        jids = np.array(joint_ids, dtype=np.intp)
+        self.joint_names: tuple[str, ...] = desc.joint_names
+        joint_ids = [j.joint_id for j in desc.joints]
         self.finger_joints: tuple[IntArray, ...] = tuple(
-            np.arange(JOINTS_PER_FINGER, dtype=np.intp) + JOINTS_PER_FINGER * i
-            for i in range(N_FINGERS)
+            np.array(f.joints, dtype=np.intp) for f in desc.fingers
         )
-        self._hand_qpos_adr: IntArray = m.jnt_qposadr[jids].astype(np.intp)
-        self._hand_dof_adr: IntArray = m.jnt_dofadr[jids].astype(np.intp)
+        self._hand_qpos_adr: IntArray = np.array([j.qpos_adr for j in desc.joints], dtype=np.intp)
+        self._hand_dof_adr: IntArray = np.array([j.dof_adr for j in desc.joints], dtype=np.intp)
         self._hand_dof_ix = np.ix_(self._hand_dof_adr, self._hand_dof_adr)
-        limited = m.jnt_limited[jids].astype(bool)
-        rng = m.jnt_range[jids].astype(np.float64)
-        rng[~limited] = (-np.inf, np.inf)
-        self.joint_range: FloatArray = rng
+        self.joint_range: FloatArray = np.array([j.range for j in desc.joints], dtype=np.float64)
+        self.torque_limit: FloatArray = np.array(
+            [j.torque_limit for j in desc.joints], dtype=np.float64
+        )
 
-        for i in range(N_FINGERS):
-            for k in (1, 2, 3):
-                _require_id(m, _OBJ.mjOBJ_BODY, f"f{i}_link{k}", m.nbody, "body", source)
-            for g in ("link1", "link2"):
-                _require_id(m, _OBJ.mjOBJ_GEOM, f"f{i}_{g}", m.ngeom, "geom", source)
+        # --- what CONNECT supports today: box faces on a sphere, fingers alike ------------
+        for f in desc.fingers:
+            if f.contact_geom_type != "box":
+                raise ModelError(
+                    f"model {source}: contact geom '{f.contact_geom}' is a "
+                    f"{f.contact_geom_type}; CONNECT plans box-face (plate) contacts today "
+                    f"(contact geoms: {', '.join(desc.contact_geoms)})"
+                )
+        if desc.object_geom_type != "sphere":
+            raise ModelError(
+                f"model {source}: the object geom '{desc.object_geom}' is a "
+                f"{desc.object_geom_type}; CONNECT plans for a sphere object today"
+            )
+        sizes = {len(f.joints) for f in desc.fingers}
+        if sizes != {JOINTS_PER_FINGER} or desc.n_joints != JOINTS_PER_FINGER * desc.n_fingers:
+            raise ModelError(
+                f"model {source}: CONNECT plans for fingers of {JOINTS_PER_FINGER} joints of "
+                f"their own today; the fingers have {sorted(len(f.joints) for f in desc.fingers)}"
+            )
 
         # --- plates ------------------------------------------------------------------------
-        self.plate_geom_names: tuple[str, ...] = tuple(f"f{i}_plate" for i in range(N_FINGERS))
-        plate_ids = [
-            _require_id(m, _OBJ.mjOBJ_GEOM, g, m.ngeom, "geom", source)
-            for g in self.plate_geom_names
-        ]
-        for g, gid in zip(self.plate_geom_names, plate_ids, strict=True):
-            if m.geom_type[gid] != mujoco.mjtGeom.mjGEOM_BOX:
-                raise ModelError(f"model {source}: geom '{g}' must be a box (the plate)")
-        self.plate_geom_ids: IntArray = np.array(plate_ids, dtype=np.intp)
-        self.plate_body_ids: IntArray = m.geom_bodyid[self.plate_geom_ids].astype(np.intp)
-        for i, bid in enumerate(self.plate_body_ids):
-            expected = f"f{i}_link3"
-            if mujoco.mj_id2name(m, _OBJ.mjOBJ_BODY, int(bid)) != expected:
-                raise ModelError(f"model {source}: geom 'f{i}_plate' must belong to '{expected}'")
-        sizes = m.geom_size[self.plate_geom_ids]
-        if not np.allclose(sizes, sizes[0], rtol=0.0, atol=1e-12):
-            raise ModelError(f"model {source}: the three plates differ in size: {sizes.tolist()}")
-        self.plate_half_size: FloatArray = sizes[0].astype(np.float64).copy()
+        self.plate_geom_names: tuple[str, ...] = desc.contact_geoms
+        self.plate_geom_ids: IntArray = np.array(
+            [f.contact_geom_id for f in desc.fingers], dtype=np.intp
+        )
+        self.plate_body_ids: IntArray = np.array(
+            [f.link_body_id for f in desc.fingers], dtype=np.intp
+        )
+        sizes_m = m.geom_size[self.plate_geom_ids]
+        if not np.allclose(sizes_m, sizes_m[0], rtol=0.0, atol=1e-12):
+            raise ModelError(
+                f"model {source}: the contact plates differ in size: {sizes_m.tolist()}"
+            )
+        self.plate_half_size: FloatArray = sizes_m[0].astype(np.float64).copy()
 
         # --- object ------------------------------------------------------------------------
-        self.object_body_id = _require_id(
-            m, _OBJ.mjOBJ_BODY, OBJECT_BODY_NAME, m.nbody, "body", source
-        )
-        self.object_geom_id = _require_id(
-            m, _OBJ.mjOBJ_GEOM, OBJECT_GEOM_NAME, m.ngeom, "geom", source
-        )
-        ojid = _require_id(m, _OBJ.mjOBJ_JOINT, OBJECT_JOINT_NAME, m.njnt, "joint", source)
-        if m.jnt_type[ojid] != mujoco.mjtJoint.mjJNT_FREE:
-            raise ModelError(f"model {source}: joint '{OBJECT_JOINT_NAME}' must be a free joint")
-        if m.jnt_bodyid[ojid] != self.object_body_id:
-            raise ModelError(f"model {source}: joint '{OBJECT_JOINT_NAME}' must be on 'object'")
-        if m.geom_type[self.object_geom_id] != mujoco.mjtGeom.mjGEOM_SPHERE:
-            raise ModelError(f"model {source}: geom '{OBJECT_GEOM_NAME}' must be a sphere")
-        if m.geom_bodyid[self.object_geom_id] != self.object_body_id:
-            raise ModelError(f"model {source}: geom '{OBJECT_GEOM_NAME}' must be on 'object'")
+        self.object_body_name = desc.object_body
+        self.object_geom_name = desc.object_geom
+        self.object_body_id = desc.object_body_id
+        self.object_geom_id = desc.object_geom_id
         ipos = m.body_ipos[self.object_body_id]
         iquat = m.body_iquat[self.object_body_id]
         if np.linalg.norm(ipos) > 1e-12 or abs(abs(iquat[0]) - 1.0) > 1e-12:
             raise ModelError(
-                f"model {source}: body 'object' must have its centre of mass and principal axes "
-                f"at its body frame (inertial pos {ipos.tolist()}, quat {iquat.tolist()})"
+                f"model {source}: body '{desc.object_body}' must have its centre of mass and "
+                f"principal axes at its body frame (inertial pos {ipos.tolist()}, "
+                f"quat {iquat.tolist()})"
             )
         if np.linalg.norm(m.geom_pos[self.object_geom_id]) > 1e-12:
             raise ModelError(
-                f"model {source}: geom '{OBJECT_GEOM_NAME}' must be centred on 'object'"
+                f"model {source}: geom '{desc.object_geom}' must be centred on "
+                f"'{desc.object_body}'"
             )
+        ojid = desc.object_joint_id
         qadr = int(m.jnt_qposadr[ojid])
         dadr = int(m.jnt_dofadr[ojid])
         self._obj_pos = slice(qadr, qadr + 3)
@@ -212,35 +197,17 @@ class HandModel:
             np.float64
         )
 
-        # --- friction: MuJoCo's max rule (both priorities equal in our model) ---------------
-        mus = {
-            float(max(m.geom_friction[g, 0], m.geom_friction[self.object_geom_id, 0]))
-            for g in self.plate_geom_ids
-        }
+        # --- friction: MuJoCo's rule per contact pair (HandDescription) -------------------
+        mus = {f.friction for f in desc.fingers}
         if len(mus) != 1:
-            raise ModelError(f"model {source}: plate-object friction differs per plate: {mus}")
+            raise ModelError(
+                f"model {source}: contact friction differs per finger "
+                f"({', '.join(f'{f.contact_geom}: {f.friction:g}' for f in desc.fingers)}); "
+                "CONNECT uses one coefficient today"
+            )
         self.friction = mus.pop()
-
-        # --- actuators: f{i}_m{k} drives f{i}_j{k}, gear 1 ---------------------------------
-        limits = np.empty(self.n_joints)
-        for j, (jname, jid) in enumerate(zip(self.joint_names, joint_ids, strict=True)):
-            aname = "f" + jname[1:].replace("_j", "_m")
-            aid = _require_id(m, _OBJ.mjOBJ_ACTUATOR, aname, m.nu, "actuator", source)
-            if (
-                m.actuator_trntype[aid] != mujoco.mjtTrn.mjTRN_JOINT
-                or m.actuator_trnid[aid, 0] != jid
-            ):
-                raise ModelError(f"model {source}: actuator '{aname}' must drive joint '{jname}'")
-            gear = float(m.actuator_gear[aid, 0])
-            if m.actuator_forcelimited[aid]:
-                lo, hi = m.actuator_forcerange[aid]
-            elif m.actuator_ctrllimited[aid]:
-                lo, hi = m.actuator_ctrlrange[aid] * gear
-            else:
-                lo, hi = -np.inf, np.inf
-            limits[j] = min(-float(lo), float(hi))
-        self.torque_limit: FloatArray = limits
         self.gravity: FloatArray = m.opt.gravity.astype(np.float64).copy()
+        del joint_ids
 
         # --- geom pairs checked by unexpected_contacts -----------------------------------
         pairs = self._candidate_pairs()
@@ -286,40 +253,93 @@ class HandModel:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_xml_string(cls, xml: str, source: str = "<string>") -> HandModel:
-        """Compile an MJCF string.
+    def from_xml_string(
+        cls,
+        xml: str,
+        source: str = "<string>",
+        assets: Mapping[str, bytes] | None = None,
+        **options: Any,
+    ) -> HandModel:
+        """Compile a self-contained MJCF string (its files given in ``assets``).
 
-        The string must be self-contained (no ``<include>``, no external mesh files), so that
-        :attr:`xml` alone rebuilds the same model.
+        Nothing is read from disk: files the XML names must be keys of ``assets``.
 
         Args:
             xml: MJCF text.
             source: how the model is named in error messages.
+            assets: bare file name -> bytes, for the meshes and textures the XML names.
+            **options: ``object_body``, ``contacts``, ``torque_limit``, ``keyframe``, passed
+                to :meth:`HandDescription.from_model`.
 
         Raises:
-            ModelError: the XML does not compile or lacks a required name.
+            ModelError: the XML does not compile or lacks what the planner needs.
         """
-        try:
-            model = mujoco.MjModel.from_xml_string(xml)
-        except ValueError as exc:
-            raise ModelError(f"model {source}: malformed MJCF: {_one_line(str(exc))}") from exc
-        return cls(model, xml, source)
+        src = ModelSource(xml=xml, assets=dict(assets or {}), source=source)
+        model = compile_model(src)
+        description = HandDescription.from_model(model, source, **options)
+        return cls(model, xml, source, src.assets, description)
 
     @classmethod
-    def from_xml_path(cls, path: str | Path) -> HandModel:
-        """Read and compile an MJCF file (self-contained, see :meth:`from_xml_string`).
+    def from_xml_path(cls, path: str | Path, **options: Any) -> HandModel:
+        """Read and compile an MJCF file; includes, ``meshdir`` and mesh files resolve.
+
+        The model is kept self-contained (:func:`reorient.model_io.load_mjcf`): :attr:`xml`
+        and :attr:`assets` alone rebuild it.
+
+        Args:
+            path: the MJCF file.
+            **options: see :meth:`from_xml_string`.
 
         Raises:
-            ModelError: missing, unreadable or malformed file, or a required name missing.
+            ModelError: missing, unreadable or malformed file, or a required part missing.
         """
-        p = Path(path)
-        if not p.is_file():
-            raise ModelError(f"model file {p}: not found")
-        try:
-            xml = p.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ModelError(f"model file {p}: cannot read: {_one_line(str(exc))}") from exc
-        return cls.from_xml_string(xml, source=f"file {p}")
+        src = load_mjcf(path)
+        return cls.from_xml_string(src.xml, src.source, src.assets, **options)
+
+    @classmethod
+    def from_plan_model(cls, model: Mapping[str, Any], source: str) -> HandModel:
+        """Rebuild the model a plan file embeds (its ``model`` section; see plan_file).
+
+        Reads ``xml``, the optional ``assets`` (base64), and the description's options
+        ``object_body``, ``contact_geoms``, ``torque_limit`` and ``keyframe``.
+
+        Raises:
+            ModelError: the section is malformed or the model does not compile.
+        """
+        xml = model.get("xml")
+        if not isinstance(xml, str):
+            raise ModelError(f"{source}: model.xml must be MJCF text")
+        assets = ModelSource.assets_from_json(model.get("assets"), source)
+        options: dict[str, Any] = {}
+        if isinstance(model.get("object_body"), str):
+            options["object_body"] = model["object_body"]
+        contacts = model.get("contact_geoms")
+        if isinstance(contacts, list) and all(isinstance(c, str) for c in contacts):
+            options["contacts"] = contacts
+        if model.get("torque_limit") is not None:
+            options["torque_limit"] = float(model["torque_limit"])
+        if isinstance(model.get("keyframe"), str):
+            options["keyframe"] = model["keyframe"]
+        return cls.from_xml_string(xml, source, assets, **options)
+
+    def plan_model(self) -> dict[str, Any]:
+        """The ``model`` section of a plan file: what :meth:`from_plan_model` reads back."""
+        desc = self.description
+        out: dict[str, Any] = {
+            "xml": self.xml,
+            "object_body": desc.object_body,
+            "object_geom": desc.object_geom,
+            "hand_joints": list(desc.joint_names),
+            "contact_geoms": list(desc.contact_geoms),
+        }
+        if self.assets:
+            out["assets"] = ModelSource(self.xml, self.assets).assets_to_json()
+        if desc.keyframe is not None and desc.keyframe != "init":
+            out["keyframe"] = desc.keyframe
+        given = {j.torque_limit for j in desc.joints if j.torque_limit_source == "--torque-limit"}
+        if given:
+            out["torque_limit"] = given.pop()
+        return out
 
     @classmethod
     def default(cls) -> HandModel:
@@ -666,16 +686,17 @@ class HandModel:
         of the perpendiculars from the sphere's centre onto each plate's face plane.
         """
         m = self.model
-        key = int(mujoco.mj_name2id(m, _OBJ.mjOBJ_KEY, INIT_KEYFRAME_NAME))
-        qpos = m.key_qpos[key] if key >= 0 else m.qpos0
+        key = self.description.keyframe
+        qpos = m.key_qpos[int(mujoco.mj_name2id(m, _OBJ.mjOBJ_KEY, key))] if key else m.qpos0
         q = qpos[self._hand_qpos_adr].astype(np.float64)
         R_base_object = quat_to_matrix(qpos[self._obj_quat])
         p_base_object = qpos[self._obj_pos].astype(np.float64)
         self.set_state(q, R_base_object, p_base_object)
-        points_in_base = np.empty((N_FINGERS, 3))
-        points_in_plate = np.empty((N_FINGERS, 3))
-        normals = np.empty((N_FINGERS, 3))
-        for i in range(N_FINGERS):
+        n = self.n_fingers
+        points_in_base = np.empty((n, 3))
+        points_in_plate = np.empty((n, 3))
+        normals = np.empty((n, 3))
+        for i in range(n):
             R_base_plate, p_base_plate = self.plate_pose(i)
             point = contact_point_on_plate(self, i)
             points_in_base[i] = point

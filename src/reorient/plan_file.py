@@ -3,7 +3,8 @@
 The schema (every field is written; SI units, radians except fields ending in ``_deg``)::
 
     { "format": "reorient-plan", "version": 1, "success": bool,
-      "model": {"xml", "object_body", "object_geom", "hand_joints", "contact_geoms"},
+      "model": {"xml", "object_body", "object_geom", "hand_joints", "contact_geoms",
+                optional "assets": {file name: base64}, "keyframe", "torque_limit"},
       "task": {"R_init", "x_init", "q_init", "R_goal", "x_goal", "phi_max_deg", "r_max",
                "segment_time", "sampler", "max_candidates", "seed"},
       "stats": {"candidates", "tree_nodes", "intermediate_subgoals", "connect_calls",
@@ -12,6 +13,10 @@ The schema (every field is written; SI units, radians except fields ending in ``
       "tree": [{"parent", "R", "x", "q"}, ...],     # every node, parent -1 for C_init
       "trajectory": {"t", "segment", "object_quat", "object_pos", "q", "qd", "qdd",
                      "contact_points", "contact_forces", "torques"} }
+
+The model is self-contained: ``xml`` names its mesh and texture files by bare names that are
+keys of ``assets`` (absent when the model names no file), so a plan file copied alone rebuilds
+it (:meth:`reorient.hand_model.HandModel.from_plan_model`).
 
 ``object_quat`` is (w, x, y, z) of the object frame in the base frame; ``contact_forces``
 are the forces of each finger ON the object, in the base frame; a segment's first
@@ -84,13 +89,7 @@ def plan_to_dict(plan: Plan) -> dict[str, Any]:
         "format": FORMAT,
         "version": VERSION,
         "success": bool(plan.success),
-        "model": {
-            "xml": hand.xml,
-            "object_body": hand.object_body_name,
-            "object_geom": hand.object_geom_name,
-            "hand_joints": list(hand.joint_names),
-            "contact_geoms": [hand.plate_geom_names[c.finger] for c in start.contacts],
-        },
+        "model": hand.plan_model(),
         "task": {
             "R_init": start.R_base_object.tolist(),
             "x_init": start.p_base_object.tolist(),

@@ -87,13 +87,64 @@ def add_planner_arguments(parser: argparse.ArgumentParser) -> None:
         type=Path,
         metavar="FILE.xml",
         default=None,
-        help="MJCF model (default: the packaged model of the paper's hand)",
+        help="MJCF model; includes, meshdir and meshes resolve, and the plan file embeds "
+        "what the model needs (default: the packaged model of the paper's hand)",
+    )
+    parser.add_argument(
+        "--object",
+        default=None,
+        metavar="BODY",
+        help="the object's body (default: the one body with a free joint)",
+    )
+    parser.add_argument(
+        "--contacts",
+        type=_contact_list,
+        default=None,
+        metavar="G1,G2,...",
+        help="contact geoms (or bodies with one colliding geom), one per finger (default: the "
+        "model's custom text 'reorient:contacts', else the geoms touching the object)",
+    )
+    parser.add_argument(
+        "--torque-limit",
+        type=_args.positive_float,
+        default=None,
+        metavar="N_M",
+        help="torque limit [N m] for joints whose model gives none (no forcerange)",
+    )
+    parser.add_argument(
+        "--keyframe",
+        default=None,
+        metavar="NAME",
+        help="keyframe holding the initial grasp (default: 'init' if present, else qpos0)",
     )
 
 
-def load_model(path: Path | None) -> HandModel:
-    """The model from ``--model`` or the packaged one."""
-    return HandModel.default() if path is None else HandModel.from_xml_path(path)
+def _contact_list(text: str) -> list[str]:
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise argparse.ArgumentTypeError(f"expected geom names separated by commas, got {text!r}")
+    return names
+
+
+def load_model(path: Path | None, args: argparse.Namespace | None = None) -> HandModel:
+    """The model from ``--model`` (with ``--object``, ``--contacts``, ``--torque-limit``,
+    ``--keyframe``) or the packaged one."""
+    options = {
+        key: value
+        for key, value in (
+            ("object_body", getattr(args, "object", None)),
+            ("contacts", getattr(args, "contacts", None)),
+            ("torque_limit", getattr(args, "torque_limit", None)),
+            ("keyframe", getattr(args, "keyframe", None)),
+        )
+        if value is not None
+    }
+    if path is None:
+        if not options:
+            return HandModel.default()
+        hand = HandModel.default()
+        return HandModel.from_xml_string(hand.xml, hand.source, **options)
+    return HandModel.from_xml_path(path, **options)
 
 
 def parameters_from_args(args: argparse.Namespace) -> PlannerParameters:
@@ -130,7 +181,7 @@ def summary(plan: Plan, out: Path | None) -> str:
 
 def plan_once(args: argparse.Namespace, out: Path | None) -> Plan:
     """Plan the task described by ``args`` (and write it to ``out``)."""
-    hand = load_model(args.model)
+    hand = load_model(args.model, args)
     task = paper_task(
         hand, np.asarray(args.goal_axis), math.radians(args.goal_angle), parameters_from_args(args)
     )

@@ -1,0 +1,578 @@
+"""The hand description: what a MuJoCo model is, read from the model itself (issue 12).
+
+This module is the one place that interprets a model's names. From any compiled MJCF model it
+finds, with as little user input as possible:
+
+* the **object**: the body with a free joint (or the body the user names), and its one
+  colliding geom;
+* the **contact geoms**: given by the user, or listed in the model's custom text
+  ``reorient:contacts`` (``<custom><text name="reorient:contacts" data="g1 g2 g3"/></custom>``),
+  or else the geoms that touch the object in the initial state (the keyframe asked for, the
+  keyframe ``init`` when the model has one, else ``qpos0``);
+* the **fingers**: the kinematic chain from the world to each contact geom's body, and the
+  hinge or slide joints on it, root to tip. ``q`` lists every chain's joints, finger by finger
+  (a joint shared by two chains, such as a wrist, appears once, in the first finger's block);
+* the **torque limit** of each joint: the joint's ``actuatorfrcrange``, else its actuator's
+  ``forcerange`` times the gear, else, for a motor (fixed gain, no bias), ``ctrlrange`` times
+  gain times gear, else the user's ``--torque-limit``; a clear error when none exists;
+* the **friction** of each contact pair by MuJoCo's own rule: an explicit ``<pair>`` wins;
+  otherwise the geom of higher ``priority`` gives its coefficients, and at equal priority
+  each coefficient is the larger of the two.
+
+Example (the paper's hand)::
+
+    desc = HandDescription.from_model(model, source="hand.xml")
+    desc.joint_names        # ('f0_j1', 'f0_j2', 'f0_j3', 'f1_j1', ...)
+    desc.fingers[0].contact_geom   # 'f0_plate'
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from reorient.errors import ModelError
+
+_OBJ = mujoco.mjtObj
+_JNT = mujoco.mjtJoint
+_JOINT_TRANSMISSIONS = (int(mujoco.mjtTrn.mjTRN_JOINT), int(mujoco.mjtTrn.mjTRN_JOINTINPARENT))
+_JOINT_TYPES = {
+    int(value): name.removeprefix("mjJNT_").lower()
+    for name, value in mujoco.mjtJoint.__members__.items()
+}
+
+#: Name of the model's custom text that lists the contact geoms (space or comma separated).
+CUSTOM_CONTACTS = "reorient:contacts"
+#: Name of the model's custom text that names the object body.
+CUSTOM_OBJECT = "reorient:object"
+#: Name of the keyframe used as the initial grasp when the user names none.
+DEFAULT_KEYFRAME = "init"
+#: A geom within this distance of the object in the initial state touches it [m].
+TOUCH_TOLERANCE = 1e-4
+
+_GEOM_TYPES = {
+    int(value): name.removeprefix("mjGEOM_").lower()
+    for name, value in mujoco.mjtGeom.__members__.items()
+}
+
+
+class ActuatorKind(enum.Enum):
+    """How an actuator turns ``ctrl`` into force (MuJoCo's gain and bias types)."""
+
+    MOTOR = "motor"  #: force = gain * ctrl
+    POSITION = "position"  #: force = kp * (ctrl - q) - kv * qd
+    GENERAL = "general"  #: any other gain/bias combination
+    NONE = "none"  #: the joint has no actuator
+
+
+@dataclass(frozen=True)
+class JointDescription:
+    """One actuated joint of the hand (an element of ``q``).
+
+    Attributes:
+        name: the joint's name in the model.
+        joint_id: MuJoCo joint id.
+        qpos_adr, dof_adr: its addresses in ``qpos`` and ``qvel``.
+        kind: ``"hinge"`` [rad] or ``"slide"`` [m].
+        range: (lower, upper) limits, (-inf, inf) when unlimited.
+        torque_limit: symmetric limit of the actuator torque (force for a slide) [N m] / [N].
+        torque_limit_source: where the limit comes from (``"joint actuatorfrcrange"``,
+            ``"actuator forcerange"``, ``"motor ctrlrange"``, ``"--torque-limit"``).
+        actuator: the name of the actuator driving the joint (``None`` if there is none).
+        actuator_id: its MuJoCo id (-1 if none).
+        actuator_kind: see :class:`ActuatorKind`.
+        gear: the actuator's gear (1 if none).
+    """
+
+    name: str
+    joint_id: int
+    qpos_adr: int
+    dof_adr: int
+    kind: str
+    range: tuple[float, float]
+    torque_limit: float
+    torque_limit_source: str
+    actuator: str | None
+    actuator_id: int
+    actuator_kind: ActuatorKind
+    gear: float
+
+
+@dataclass(frozen=True)
+class FingerDescription:
+    """One finger: a contact geom and the chain of joints that moves it.
+
+    Attributes:
+        index: position among the fingers (the contact's index everywhere).
+        contact_geom: the name of the geom that touches the object (or ``body:<name>#k``
+            for an unnamed geom).
+        contact_geom_id: its MuJoCo id.
+        contact_geom_type: MuJoCo's geom type name (``"box"``, ``"capsule"``, ...).
+        link_body: the name of the body carrying the contact geom.
+        link_body_id: its MuJoCo id.
+        joints: indices into :attr:`HandDescription.joints` of the chain's joints, root first.
+        friction: sliding friction coefficient of this geom against the object's geom.
+    """
+
+    index: int
+    contact_geom: str
+    contact_geom_id: int
+    contact_geom_type: str
+    link_body: str
+    link_body_id: int
+    joints: tuple[int, ...]
+    friction: float
+
+
+@dataclass(frozen=True)
+class HandDescription:
+    """A hand and its object, as found in a compiled model (see the module docstring).
+
+    Attributes:
+        source: how the model is named in messages.
+        object_body, object_body_id: the object's body.
+        object_joint, object_joint_id: its free joint.
+        object_geom, object_geom_id, object_geom_type: its one colliding geom.
+        joints: the hand's joints in the order of ``q``.
+        fingers: one per contact, in the order of the contacts.
+        palm_body: the deepest body every finger's chain passes through (``"world"`` when the
+            chains meet only at the world).
+        keyframe: the keyframe the initial state was read from, ``None`` for ``qpos0``.
+        contacts_from: how the contact geoms were found (``"given"``, ``"custom"``,
+            ``"touching"``).
+    """
+
+    source: str
+    object_body: str
+    object_body_id: int
+    object_joint: str
+    object_joint_id: int
+    object_geom: str
+    object_geom_id: int
+    object_geom_type: str
+    joints: tuple[JointDescription, ...]
+    fingers: tuple[FingerDescription, ...]
+    palm_body: str
+    keyframe: str | None
+    contacts_from: str
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """Names of the joints in the order of ``q``."""
+        return tuple(j.name for j in self.joints)
+
+    @property
+    def n_joints(self) -> int:
+        """Length of ``q``."""
+        return len(self.joints)
+
+    @property
+    def n_fingers(self) -> int:
+        """Number of contacts (one per finger)."""
+        return len(self.fingers)
+
+    @property
+    def contact_geoms(self) -> tuple[str, ...]:
+        """Names of the contact geoms, in the order of the fingers."""
+        return tuple(f.contact_geom for f in self.fingers)
+
+    def summary(self) -> str:
+        """A few readable lines: object, fingers with their joints, limits and friction."""
+        lines = [
+            f"object: body '{self.object_body}', {self.object_geom_type} geom "
+            f"'{self.object_geom}'",
+            f"contacts ({self.contacts_from}): {self.n_fingers}, joints: {self.n_joints}, "
+            f"palm: '{self.palm_body}'",
+        ]
+        for f in self.fingers:
+            joints = ", ".join(
+                f"{self.joints[j].name} (|tau| <= {self.joints[j].torque_limit:g})"
+                for j in f.joints
+            )
+            lines.append(
+                f"  finger {f.index}: {f.contact_geom_type} '{f.contact_geom}' on "
+                f"'{f.link_body}', mu {f.friction:g}; joints {joints}"
+            )
+        return "\n".join(lines)
+
+    @classmethod
+    def from_model(
+        cls,
+        model: mujoco.MjModel,
+        source: str = "<model>",
+        object_body: str | None = None,
+        contacts: Sequence[str] | None = None,
+        torque_limit: float | None = None,
+        keyframe: str | None = None,
+    ) -> HandDescription:
+        """Describe the hand and object of a compiled model.
+
+        Args:
+            model: the compiled model.
+            source: how the model is named in error messages.
+            object_body: the object's body; default the one body with a free joint (or the
+                model's custom text ``reorient:object``).
+            contacts: contact geoms by geom name, or by body name when the body has exactly
+                one colliding geom; default the custom text ``reorient:contacts``, else the
+                geoms touching the object in the initial state.
+            torque_limit: symmetric torque limit [N m] for joints whose model gives none.
+            keyframe: the keyframe holding the initial state; default ``init`` if present.
+
+        Raises:
+            ModelError: what is missing, naming what the model does have.
+        """
+        return _Reader(model, source).describe(object_body, contacts, torque_limit, keyframe)
+
+
+def _name(model: mujoco.MjModel, objtype: mujoco.mjtObj, idx: int) -> str | None:
+    return mujoco.mj_id2name(model, objtype, idx) or None
+
+
+def _listing(names: Sequence[str], limit: int = 12) -> str:
+    if not names:
+        return "none"
+    shown = ", ".join(f"'{n}'" for n in names[:limit])
+    return shown + (f", ... ({len(names)} in all)" if len(names) > limit else "")
+
+
+class _Reader:
+    """Reads one model; every method raises :class:`ModelError` naming what exists."""
+
+    def __init__(self, model: mujoco.MjModel, source: str) -> None:
+        self.m = model
+        self.source = source
+
+    def error(self, text: str) -> ModelError:
+        return ModelError(f"model {self.source}: {text}")
+
+    # ------------------------------------------------------------------ names
+    def body_name(self, b: int) -> str:
+        return _name(self.m, _OBJ.mjOBJ_BODY, b) or ("world" if b == 0 else f"<body {b}>")
+
+    def geom_name(self, g: int) -> str:
+        name = _name(self.m, _OBJ.mjOBJ_GEOM, g)
+        if name:
+            return name
+        b = int(self.m.geom_bodyid[g])
+        k = int(g - self.m.body_geomadr[b])
+        return f"body:{self.body_name(b)}#{k}"
+
+    def joint_name(self, j: int) -> str:
+        return _name(self.m, _OBJ.mjOBJ_JOINT, j) or f"<joint {j}>"
+
+    def colliding(self, g: int) -> bool:
+        return bool(self.m.geom_contype[g] or self.m.geom_conaffinity[g])
+
+    def custom_text(self, name: str) -> str | None:
+        idx = int(mujoco.mj_name2id(self.m, _OBJ.mjOBJ_TEXT, name))
+        if idx < 0:
+            return None
+        adr, size = int(self.m.text_adr[idx]), int(self.m.text_size[idx])
+        raw = bytes(self.m.text_data[adr : adr + size]).split(b"\0", 1)[0]
+        return raw.decode("utf-8", errors="replace")
+
+    # ------------------------------------------------------------------ object
+    def find_object(self, requested: str | None) -> tuple[int, int, int]:
+        m = self.m
+        free = [j for j in range(m.njnt) if int(m.jnt_type[j]) == int(_JNT.mjJNT_FREE)]
+        free_bodies = [self.body_name(int(m.jnt_bodyid[j])) for j in free]
+        requested = requested or self.custom_text(CUSTOM_OBJECT)
+        if requested:
+            b = int(mujoco.mj_name2id(m, _OBJ.mjOBJ_BODY, requested))
+            if b < 0:
+                names = [self.body_name(i) for i in range(1, m.nbody)]
+                raise self.error(f"no body '{requested}' (bodies: {_listing(names)})")
+            joints = [j for j in free if int(m.jnt_bodyid[j]) == b]
+            if not joints:
+                raise self.error(
+                    f"body '{requested}' has no free joint (bodies with one: "
+                    f"{_listing(free_bodies)})"
+                )
+            j = joints[0]
+        else:
+            if not free:
+                raise self.error("no body with a free joint: the object must have <freejoint/>")
+            if len(free) > 1:
+                raise self.error(
+                    f"{len(free)} bodies have a free joint ({_listing(free_bodies)}); "
+                    "name the object with --object"
+                )
+            j = free[0]
+            b = int(m.jnt_bodyid[j])
+        geoms = [
+            g
+            for g in range(int(m.body_geomadr[b]), int(m.body_geomadr[b] + m.body_geomnum[b]))
+            if self.colliding(g)
+        ]
+        if len(geoms) != 1:
+            raise self.error(
+                f"object '{self.body_name(b)}' must have exactly one colliding geom, it has "
+                f"{len(geoms)} ({_listing([self.geom_name(g) for g in geoms])})"
+            )
+        return b, j, geoms[0]
+
+    # ------------------------------------------------------------------ initial state
+    def initial_qpos(self, keyframe: str | None) -> tuple[np.ndarray, str | None]:
+        m = self.m
+        name = keyframe or DEFAULT_KEYFRAME
+        k = int(mujoco.mj_name2id(m, _OBJ.mjOBJ_KEY, name))
+        if k < 0:
+            if keyframe is not None:
+                keys = [_name(m, _OBJ.mjOBJ_KEY, i) or f"<key {i}>" for i in range(m.nkey)]
+                raise self.error(f"no keyframe '{keyframe}' (keyframes: {_listing(keys)})")
+            return m.qpos0.copy(), None
+        return m.key_qpos[k].copy(), name
+
+    # ------------------------------------------------------------------ contacts
+    def resolve_geom(self, name: str, object_body: int) -> int:
+        m = self.m
+        g = int(mujoco.mj_name2id(m, _OBJ.mjOBJ_GEOM, name))
+        if g < 0:
+            b = int(mujoco.mj_name2id(m, _OBJ.mjOBJ_BODY, name))
+            if b < 0:
+                named = [self.geom_name(i) for i in range(m.ngeom) if self.colliding(i)]
+                raise self.error(
+                    f"no geom or body '{name}' for a contact (colliding geoms: {_listing(named)})"
+                )
+            on_body = [
+                i
+                for i in range(int(m.body_geomadr[b]), int(m.body_geomadr[b] + m.body_geomnum[b]))
+                if self.colliding(i)
+            ]
+            if len(on_body) != 1:
+                raise self.error(
+                    f"body '{name}' has {len(on_body)} colliding geoms "
+                    f"({_listing([self.geom_name(i) for i in on_body])}); name the geom"
+                )
+            g = on_body[0]
+        if int(m.geom_bodyid[g]) == object_body:
+            raise self.error(f"contact geom '{name}' belongs to the object")
+        return g
+
+    def touching(self, object_geom: int, object_body: int, qpos: np.ndarray) -> list[int]:
+        m = self.m
+        d = mujoco.MjData(m)
+        d.qpos[:] = qpos
+        mujoco.mj_kinematics(m, d)
+        found: list[int] = []
+        closest: tuple[float, int] = (math.inf, -1)
+        for g in range(m.ngeom):
+            if int(m.geom_bodyid[g]) == object_body or not self.colliding(g):
+                continue
+            if int(m.body_weldid[m.geom_bodyid[g]]) == 0:
+                continue  # the world (a floor, a table) is not a finger
+            dist = float(mujoco.mj_geomDistance(m, d, g, object_geom, 1.0, None))
+            if dist <= TOUCH_TOLERANCE:
+                found.append(g)
+            elif dist < closest[0]:
+                closest = (dist, g)
+        if not found:
+            near = (
+                f"the closest is '{self.geom_name(closest[1])}' at {closest[0]:.4g} m"
+                if closest[1] >= 0
+                else "no other colliding geom"
+            )
+            raise self.error(
+                f"no geom touches the object in the initial state ({near}); pass --contacts, "
+                "or synthesize a grasp with `reorient grasp`"
+            )
+        return found
+
+    # ------------------------------------------------------------------ chains
+    def chain_joints(self, body: int, geom: int) -> list[int]:
+        """Joints from the world down to ``body``, root first."""
+        m = self.m
+        joints: list[int] = []
+        b = body
+        while b != 0:
+            first, count = int(m.body_jntadr[b]), int(m.body_jntnum[b])
+            for j in range(first + count - 1, first - 1, -1):
+                if int(m.jnt_type[j]) not in (int(_JNT.mjJNT_HINGE), int(_JNT.mjJNT_SLIDE)):
+                    raise self.error(
+                        f"contact geom '{self.geom_name(geom)}' is moved by "
+                        f"{_JOINT_TYPES.get(int(m.jnt_type[j]), 'a')} joint "
+                        f"'{self.joint_name(j)}': finger chains may only have hinge or slide "
+                        "joints"
+                    )
+                joints.append(j)
+            b = int(m.body_parentid[b])
+        if not joints:
+            raise self.error(
+                f"contact geom '{self.geom_name(geom)}' is on body '{self.body_name(body)}', "
+                "which no joint moves: a contact geom must be on a finger's kinematic chain"
+            )
+        return joints[::-1]
+
+    def palm(self, bodies: Sequence[int]) -> str:
+        m = self.m
+
+        def ancestors(b: int) -> list[int]:
+            out = [b]
+            while b != 0:
+                b = int(m.body_parentid[b])
+                out.append(b)
+            return out[::-1]
+
+        paths = [ancestors(b) for b in bodies]
+        common = 0
+        for level in zip(*paths, strict=False):
+            if len(set(level)) != 1:
+                break
+            common = level[0]
+        return self.body_name(common)
+
+    # ------------------------------------------------------------------ actuators
+    def joint_actuation(
+        self, j: int, fallback: float | None
+    ) -> tuple[float, str, str | None, int, ActuatorKind, float]:
+        m = self.m
+        acts = [
+            a
+            for a in range(m.nu)
+            if int(m.actuator_trntype[a]) in _JOINT_TRANSMISSIONS
+            and int(m.actuator_trnid[a, 0]) == j
+        ]
+        a = acts[0] if acts else -1
+        kind = ActuatorKind.NONE
+        gear = 1.0
+        if a >= 0:
+            gear = float(m.actuator_gear[a, 0])
+            gain = int(m.actuator_gaintype[a])
+            bias = int(m.actuator_biastype[a])
+            fixed = int(mujoco.mjtGain.mjGAIN_FIXED)
+            if gain == fixed and bias == int(mujoco.mjtBias.mjBIAS_NONE):
+                kind = ActuatorKind.MOTOR
+            elif (
+                gain == fixed
+                and bias == int(mujoco.mjtBias.mjBIAS_AFFINE)
+                and float(m.actuator_biasprm[a, 1]) == -float(m.actuator_gainprm[a, 0])
+            ):
+                kind = ActuatorKind.POSITION
+            else:
+                kind = ActuatorKind.GENERAL
+        aname = (_name(m, _OBJ.mjOBJ_ACTUATOR, a) or f"<actuator {a}>") if a >= 0 else None
+        limit, origin = math.inf, ""
+        if m.jnt_actfrclimited[j]:
+            lo, hi = (float(v) for v in m.jnt_actfrcrange[j])
+            limit, origin = min(-lo, hi), "joint actuatorfrcrange"
+        elif a >= 0 and m.actuator_forcelimited[a]:
+            lo, hi = (float(v) for v in m.actuator_forcerange[a])
+            limit, origin = abs(gear) * min(-lo, hi), "actuator forcerange"
+        elif a >= 0 and kind is ActuatorKind.MOTOR and m.actuator_ctrllimited[a]:
+            lo, hi = (float(v) for v in m.actuator_ctrlrange[a])
+            g0 = abs(float(m.actuator_gainprm[a, 0]))
+            limit, origin = abs(gear) * g0 * min(-lo, hi), "motor ctrlrange"
+        if not math.isfinite(limit):
+            if fallback is None:
+                what = (
+                    f"its actuator '{aname}' ({kind.value}) has no forcerange"
+                    if a >= 0
+                    else "no actuator drives it"
+                )
+                raise self.error(
+                    f"no torque limit for joint '{self.joint_name(j)}': {what} and the joint "
+                    "has no actuatorfrcrange; pass --torque-limit N_M"
+                )
+            limit, origin = float(fallback), "--torque-limit"
+        return limit, origin, aname, a, kind, gear
+
+    # ------------------------------------------------------------------ friction
+    def pair_friction(self, g1: int, g2: int) -> float:
+        m = self.m
+        for p in range(m.npair):
+            if {int(m.pair_geom1[p]), int(m.pair_geom2[p])} == {g1, g2}:
+                return float(m.pair_friction[p, 0])
+        p1, p2 = int(m.geom_priority[g1]), int(m.geom_priority[g2])
+        if p1 != p2:
+            return float(m.geom_friction[g1 if p1 > p2 else g2, 0])
+        return float(max(m.geom_friction[g1, 0], m.geom_friction[g2, 0]))
+
+    # ------------------------------------------------------------------ all
+    def describe(
+        self,
+        object_body: str | None,
+        contacts: Sequence[str] | None,
+        torque_limit: float | None,
+        keyframe: str | None,
+    ) -> HandDescription:
+        if torque_limit is not None and not (math.isfinite(torque_limit) and torque_limit > 0):
+            raise self.error(f"torque limit must be > 0 N m, got {torque_limit!r}")
+        m = self.m
+        ob, oj, og = self.find_object(object_body)
+        qpos, key = self.initial_qpos(keyframe)
+        if contacts:
+            geoms, how = [self.resolve_geom(c, ob) for c in contacts], "given"
+        else:
+            text = self.custom_text(CUSTOM_CONTACTS)
+            if text and text.replace(",", " ").split():
+                names = text.replace(",", " ").split()
+                geoms, how = [self.resolve_geom(c, ob) for c in names], "custom"
+            else:
+                geoms, how = self.touching(og, ob, qpos), "touching"
+        if len(set(geoms)) != len(geoms):
+            raise self.error(
+                f"a contact geom is listed twice ({_listing([self.geom_name(g) for g in geoms])})"
+            )
+        order: list[int] = []
+        chains: list[list[int]] = []
+        for g in geoms:
+            chain = self.chain_joints(int(m.geom_bodyid[g]), g)
+            if oj in chain:
+                raise self.error(f"contact geom '{self.geom_name(g)}' moves with the object")
+            chains.append(chain)
+            order.extend(j for j in chain if j not in order)
+        joints = []
+        for j in order:
+            limit, origin, aname, a, kind, gear = self.joint_actuation(j, torque_limit)
+            lo, hi = (float(v) for v in m.jnt_range[j])
+            if not m.jnt_limited[j]:
+                lo, hi = -math.inf, math.inf
+            joints.append(
+                JointDescription(
+                    name=self.joint_name(j),
+                    joint_id=j,
+                    qpos_adr=int(m.jnt_qposadr[j]),
+                    dof_adr=int(m.jnt_dofadr[j]),
+                    kind="hinge" if int(m.jnt_type[j]) == int(_JNT.mjJNT_HINGE) else "slide",
+                    range=(lo, hi),
+                    torque_limit=limit,
+                    torque_limit_source=origin,
+                    actuator=aname,
+                    actuator_id=a,
+                    actuator_kind=kind,
+                    gear=gear,
+                )
+            )
+        fingers = tuple(
+            FingerDescription(
+                index=i,
+                contact_geom=self.geom_name(g),
+                contact_geom_id=g,
+                contact_geom_type=_GEOM_TYPES.get(int(m.geom_type[g]), str(int(m.geom_type[g]))),
+                link_body=self.body_name(int(m.geom_bodyid[g])),
+                link_body_id=int(m.geom_bodyid[g]),
+                joints=tuple(order.index(j) for j in chain),
+                friction=self.pair_friction(g, og),
+            )
+            for i, (g, chain) in enumerate(zip(geoms, chains, strict=True))
+        )
+        return HandDescription(
+            source=self.source,
+            object_body=self.body_name(ob),
+            object_body_id=ob,
+            object_joint=self.joint_name(oj),
+            object_joint_id=oj,
+            object_geom=self.geom_name(og),
+            object_geom_id=og,
+            object_geom_type=_GEOM_TYPES.get(int(m.geom_type[og]), str(int(m.geom_type[og]))),
+            joints=tuple(joints),
+            fingers=fingers,
+            palm_body=self.palm([int(m.body_parentid[m.jnt_bodyid[c[0]]]) for c in chains]),
+            keyframe=key,
+            contacts_from=how,
+        )
