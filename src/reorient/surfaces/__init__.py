@@ -1,0 +1,60 @@
+"""Contact surfaces (charts with Montana's forms), their compiled kernels, closest points
+between placed surfaces, and the one constructor of a surface from a MuJoCo geom.
+
+* :mod:`reorient.surfaces.kernels`: kind codes, packed parameters and the compiled
+  kernels CONNECT's loop calls;
+* :mod:`reorient.surfaces.charts`: the :class:`Surface` base and the surfaces;
+* :mod:`reorient.surfaces.closest`: closest points of two placed surfaces (the geometric
+  re-projection of a contact);
+* :mod:`reorient.surfaces.geoms`: :func:`surface_from_geom`.
+
+See docs/surfaces.md.
+"""
+
+from reorient.surfaces.charts import (
+    Capsule,
+    Cylinder,
+    Ellipsoid,
+    Plane,
+    Sphere,
+    Surface,
+    SurfaceForms,
+)
+from reorient.surfaces.kernels import (
+    CAPSULE,
+    CYLINDER,
+    ELLIPSOID,
+    N_PARAMS,
+    PLANE,
+    SPHERE,
+    align_kernel,
+    chart_rates_kernel,
+    edge_kernel,
+    ellipsoid_foot_kernel,
+    forms_kernel,
+    needs_rechart_kernel,
+    project_kernel,
+)
+
+__all__ = [
+    "CAPSULE",
+    "CYLINDER",
+    "ELLIPSOID",
+    "N_PARAMS",
+    "PLANE",
+    "SPHERE",
+    "Capsule",
+    "Cylinder",
+    "Ellipsoid",
+    "Plane",
+    "Sphere",
+    "Surface",
+    "SurfaceForms",
+    "align_kernel",
+    "chart_rates_kernel",
+    "edge_kernel",
+    "ellipsoid_foot_kernel",
+    "forms_kernel",
+    "needs_rechart_kernel",
+    "project_kernel",
+]

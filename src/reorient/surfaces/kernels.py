@@ -1,0 +1,406 @@
+"""Compiled surface kernels: one implementation of every surface formula.
+
+Every surface is described by a kind code and a parameter vector of length
+:data:`N_PARAMS`, so that CONNECT's compiled loop (:mod:`reorient.contact_kinematics`,
+:mod:`reorient.kinematic_kernel`) can evaluate it without Python objects. The classes in
+:mod:`reorient.surfaces.charts` call these same kernels.
+
+Parameter vectors (unused entries are 0):
+
+* ``SPHERE``: radius r, then the chart rotation ``R_surface_chart`` row-major (9).
+* ``PLANE``: half extents (a, b) of the rectangle |u| <= a, |v| <= b.
+* ``CYLINDER``: radius r, half length h.
+* ``ELLIPSOID``: semi-axes (a, b, c) along the x, y, z axes of {S}, then the first two
+  columns of the chart rotation ``R_surface_chart`` (3 + 3); the third is their cross
+  product (so the 12 numbers of axes and rotation fit in 9).
+* ``CAPSULE``: radius r, half length h of the cylinder side (axis z), the chart code
+  (0: the meridian chart; +1 / -1: the tip chart at z = +h / -h), the tip chart's angle
+  alpha, the meridian chart's max latitude on the caps [rad], and cos of the tip chart's
+  max angle from the tip.
+
+The sphere, plane and cylinder branches are the original ones, unchanged (the paper's
+plans are hash-tested); new kinds were added as new branches.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+SPHERE, PLANE, CYLINDER, ELLIPSOID, CAPSULE = 0, 1, 2, 3, 4
+#: Length of every surface's parameter vector (the sphere's: radius and its 3x3 chart).
+N_PARAMS = 10
+
+#: Capsule chart codes (``params[2]``).
+CAPSULE_MERIDIAN, CAPSULE_TIP_TOP, CAPSULE_TIP_BOTTOM = 0.0, 1.0, -1.0
+
+#: Newton iterations of the ellipsoid's closest-point solve (it converges in < 10 from the
+#: safeguarded start for points within a semi-axis of the surface; the cap is for safety).
+ELLIPSOID_NEWTON_MAX = 60
+
+
+@njit(cache=True)
+def _ellipsoid_rotation(params: FloatArray, R: FloatArray) -> None:  # pragma: no cover
+    """R (3, 3) := the ellipsoid's chart rotation, its third column c0 x c1."""
+    for i in range(3):
+        R[i, 0] = params[3 + i]
+        R[i, 1] = params[6 + i]
+    R[0, 2] = R[1, 0] * R[2, 1] - R[2, 0] * R[1, 1]
+    R[1, 2] = R[2, 0] * R[0, 1] - R[0, 0] * R[2, 1]
+    R[2, 2] = R[0, 0] * R[1, 1] - R[1, 0] * R[0, 1]
+
+
+@njit(cache=True)
+def _capsule_tip_rotation(params: FloatArray, R: FloatArray) -> None:  # pragma: no cover
+    """R (3, 3) := the capsule tip chart's rotation: columns (s e_z, s (sin a, -cos a, 0),
+    (cos a, sin a, 0)) with s = +-1 the tip and a = alpha: the tip on the chart's equator at
+    longitude 0, the chart's poles on the seam circle."""
+    s = params[2]
+    ca, sa = math.cos(params[3]), math.sin(params[3])
+    R[0, 0], R[0, 1], R[0, 2] = 0.0, s * sa, ca
+    R[1, 0], R[1, 1], R[1, 2] = 0.0, -s * ca, sa
+    R[2, 0], R[2, 1], R[2, 2] = s, 0.0, 0.0
+
+
+@njit(cache=True)
+def _latlong_frame(
+    R: FloatArray, u: FloatArray, frame: FloatArray
+) -> tuple[float, float]:  # pragma: no cover - compiled
+    """frame := R F0(u), F0 the unit sphere's lat-long Gauss frame; returns (cos v, sin v)."""
+    cu, su = math.cos(u[0]), math.sin(u[0])
+    cv, sv = math.cos(u[1]), math.sin(u[1])
+    x0, x1, x2 = -su, cu, 0.0
+    y0, y1, y2 = -sv * cu, -sv * su, cv
+    z0, z1, z2 = cv * cu, cv * su, sv
+    for i in range(3):
+        a, b, c = R[i, 0], R[i, 1], R[i, 2]
+        frame[i, 0] = a * x0 + b * x1 + c * x2
+        frame[i, 1] = a * y0 + b * y1 + c * y2
+        frame[i, 2] = a * z0 + b * z1 + c * z2
+    return cv, sv
+
+
+@njit(cache=True)
+def _latlong_of(R: FloatArray, d: FloatArray, u: FloatArray) -> None:  # pragma: no cover
+    """u := (longitude, latitude) of the direction R^T d (d need not be unit)."""
+    m0 = R[0, 0] * d[0] + R[1, 0] * d[1] + R[2, 0] * d[2]
+    m1 = R[0, 1] * d[0] + R[1, 1] * d[1] + R[2, 1] * d[2]
+    m2 = R[0, 2] * d[0] + R[1, 2] * d[1] + R[2, 2] * d[2]
+    n = math.sqrt(m0 * m0 + m1 * m1 + m2 * m2)
+    u[0] = math.atan2(m1, m0)
+    u[1] = math.asin(max(-1.0, min(1.0, m2 / n)))
+
+
+@njit(cache=True)
+def forms_kernel(
+    kind: int,
+    params: FloatArray,
+    u: FloatArray,
+    point: FloatArray,
+    frame: FloatArray,
+    M: FloatArray,
+    K: FloatArray,
+    T: FloatArray,
+) -> None:  # pragma: no cover - compiled
+    """Fill point (3,), frame (3, 3), M (2, 2), K (2, 2), T (2,) of a surface at u."""
+    M[:, :] = 0.0
+    K[:, :] = 0.0
+    T[:] = 0.0
+    if kind == SPHERE:
+        r = params[0]
+        cu, su = math.cos(u[0]), math.sin(u[0])
+        cv, sv = math.cos(u[1]), math.sin(u[1])
+        x0, x1, x2 = -su, cu, 0.0
+        y0, y1, y2 = -sv * cu, -sv * su, cv
+        z0, z1, z2 = cv * cu, cv * su, sv
+        for i in range(3):
+            a, b, c = params[1 + 3 * i], params[2 + 3 * i], params[3 + 3 * i]
+            frame[i, 0] = a * x0 + b * x1 + c * x2
+            frame[i, 1] = a * y0 + b * y1 + c * y2
+            frame[i, 2] = a * z0 + b * z1 + c * z2
+            point[i] = r * frame[i, 2]
+        M[0, 0] = r * cv
+        M[1, 1] = r
+        K[0, 0] = 1.0 / r
+        K[1, 1] = 1.0 / r
+        T[0] = sv / (cv * r)
+    elif kind == PLANE:
+        point[0], point[1], point[2] = u[0], u[1], 0.0
+        frame[:, :] = 0.0
+        frame[0, 0] = frame[1, 1] = frame[2, 2] = 1.0
+        M[0, 0] = M[1, 1] = 1.0
+    elif kind == CYLINDER:
+        r = params[0]
+        cu, su = math.cos(u[0]), math.sin(u[0])
+        point[0], point[1], point[2] = r * cu, r * su, u[1]
+        frame[:, :] = 0.0
+        frame[0, 0], frame[1, 0] = -su, cu
+        frame[2, 1] = 1.0
+        frame[0, 2], frame[1, 2] = cu, su
+        M[0, 0] = r
+        M[1, 1] = 1.0
+        K[0, 0] = 1.0 / r
+    elif kind == ELLIPSOID:
+        _ellipsoid_forms(params, u, point, frame, M, K, T)
+    elif kind == CAPSULE:
+        _capsule_forms(params, u, point, frame, M, K, T)
+
+
+@njit(cache=True)
+def _ellipsoid_forms(
+    params: FloatArray, u: FloatArray, point: FloatArray, frame: FloatArray, M: FloatArray,
+    K: FloatArray, T: FloatArray,
+) -> None:  # pragma: no cover - compiled  # fmt: skip
+    """The ellipsoid in its normal (Gauss-map) chart; see :class:`Ellipsoid` for the math."""
+    R = np.empty((3, 3))
+    _ellipsoid_rotation(params, R)
+    cv, sv = _latlong_frame(R, u, frame)
+    d0, d1, d2 = params[0] * params[0], params[1] * params[1], params[2] * params[2]
+    n0, n1, n2 = frame[0, 2], frame[1, 2], frame[2, 2]
+    s2 = d0 * n0 * n0 + d1 * n1 * n1 + d2 * n2 * n2
+    s = math.sqrt(s2)
+    point[0], point[1], point[2] = d0 * n0 / s, d1 * n1 / s, d2 * n2 / s
+    x0, x1, x2 = frame[0, 0], frame[1, 0], frame[2, 0]
+    y0, y1, y2 = frame[0, 1], frame[1, 1], frame[2, 1]
+    e00 = d0 * x0 * x0 + d1 * x1 * x1 + d2 * x2 * x2
+    e01 = d0 * x0 * y0 + d1 * x1 * y1 + d2 * x2 * y2
+    e11 = d0 * y0 * y0 + d1 * y1 * y1 + d2 * y2 * y2
+    f0 = d0 * x0 * n0 + d1 * x1 * n1 + d2 * x2 * n2
+    f1 = d0 * y0 * n0 + d1 * y1 * n1 + d2 * y2 * n2
+    # W: the inverse of the shape operator in the (x, y) basis (principal radii).
+    w00 = (e00 - f0 * f0 / s2) / s
+    w01 = (e01 - f0 * f1 / s2) / s
+    w11 = (e11 - f1 * f1 / s2) / s
+    M[0, 0], M[0, 1] = w00 * cv, w01
+    M[1, 0], M[1, 1] = w01 * cv, w11
+    det = w00 * w11 - w01 * w01
+    K[0, 0], K[0, 1] = w11 / det, -w01 / det
+    K[1, 0], K[1, 1] = -w01 / det, w00 / det
+    tv = sv / cv
+    T[0], T[1] = tv * K[0, 0], tv * K[0, 1]
+
+
+@njit(cache=True)
+def _capsule_forms(
+    params: FloatArray, u: FloatArray, point: FloatArray, frame: FloatArray, M: FloatArray,
+    K: FloatArray, T: FloatArray,
+) -> None:  # pragma: no cover - compiled  # fmt: skip
+    """The capsule in its meridian chart or a tip chart; see :class:`Capsule`."""
+    r, h = params[0], params[1]
+    if params[2] == CAPSULE_MERIDIAN:
+        w = u[1]
+        on_cap = True
+        if w > h:
+            phi, zc = (w - h) / r, h
+        elif w < -h:
+            phi, zc = (w + h) / r, -h
+        else:
+            phi, zc = 0.0, w
+            on_cap = False
+        cu, su = math.cos(u[0]), math.sin(u[0])
+        cp, sp = math.cos(phi), math.sin(phi)
+        point[0], point[1], point[2] = r * cp * cu, r * cp * su, zc + r * sp
+        frame[0, 0], frame[1, 0], frame[2, 0] = -su, cu, 0.0
+        frame[0, 1], frame[1, 1], frame[2, 1] = -sp * cu, -sp * su, cp
+        frame[0, 2], frame[1, 2], frame[2, 2] = cp * cu, cp * su, sp
+        M[0, 0] = r * cp
+        M[1, 1] = 1.0
+        K[0, 0] = 1.0 / r
+        if on_cap:
+            K[1, 1] = 1.0 / r
+            T[0] = sp / (cp * r)
+    else:
+        R = np.empty((3, 3))
+        _capsule_tip_rotation(params, R)
+        cv, sv = _latlong_frame(R, u, frame)
+        for i in range(3):
+            point[i] = r * frame[i, 2]
+        point[2] += params[2] * h
+        M[0, 0] = r * cv
+        M[1, 1] = r
+        K[0, 0] = 1.0 / r
+        K[1, 1] = 1.0 / r
+        T[0] = sv / (cv * r)
+
+
+@njit(cache=True)
+def ellipsoid_foot_kernel(
+    axes: FloatArray, p: FloatArray, foot: FloatArray
+) -> float:  # pragma: no cover - compiled
+    """foot (3,) := the point of the ellipsoid x^2/a^2 + y^2/b^2 + z^2/c^2 = 1 nearest to p.
+
+    The foot is ``x_i = d_i p_i / (d_i + t)`` (d_i = axes_i^2), t the largest root of
+    ``F(t) = sum (axes_i p_i / (d_i + t))^2 - 1`` (the Lagrange condition of the nearest
+    point). F is convex and decreasing on t > -min d_i, so Newton from a start with
+    F >= 0 (``t0 = max_i(axes_i |p_i| - d_i)``) climbs monotonically to the root; the
+    iteration stops when a step no longer moves t (to round-off). Returns the signed
+    distance [m] (> 0 outside). Deep inside, on the shortest axis' mid-plane, the foot
+    is not unique; the one on the positive side of that axis is returned.
+    """
+    t = -math.inf
+    for i in range(3):
+        t = max(t, axes[i] * abs(p[i]) - axes[i] * axes[i])
+    dmin = min(axes[0] * axes[0], min(axes[1] * axes[1], axes[2] * axes[2]))
+    floor = -dmin * (1.0 - 1e-15)
+    floored = not t > floor
+    t = max(t, floor)
+    g = 0.0
+    for i in range(3):
+        g += (p[i] / axes[i]) ** 2
+    k = 0 if axes[0] <= min(axes[1], axes[2]) else (1 if axes[1] <= axes[2] else 2)
+    F0 = -1.0
+    for i in range(3):
+        F0 += (axes[i] * p[i] / (axes[i] * axes[i] + t)) ** 2
+    if floored and F0 < 0.0:
+        # Deep inside, on the shortest axis' mid-plane (p_k = 0): the foot is not unique
+        # (the medial sheet); take the one with x_k >= 0 (Eberly's degenerate case).
+        acc = 0.0
+        for i in range(3):
+            if i != k:
+                d = axes[i] * axes[i]
+                foot[i] = d * p[i] / (d - dmin)
+                acc += (foot[i] / axes[i]) ** 2
+        foot[k] = axes[k] * math.sqrt(max(0.0, 1.0 - acc))
+        return -math.sqrt(
+            (p[0] - foot[0]) ** 2 + (p[1] - foot[1]) ** 2 + (p[2] - foot[2]) ** 2
+        )
+    for _ in range(ELLIPSOID_NEWTON_MAX):
+        F = -1.0
+        dF = 0.0
+        for i in range(3):
+            q = axes[i] * p[i] / (axes[i] * axes[i] + t)
+            F += q * q
+            dF -= 2.0 * q * q / (axes[i] * axes[i] + t)
+        if dF == 0.0:
+            break
+        t_new = t - F / dF
+        if not t_new > t:  # monotone from the left: no progress means converged
+            break
+        t = t_new
+    for i in range(3):
+        d = axes[i] * axes[i]
+        foot[i] = d * p[i] / (d + t)
+    dist = math.sqrt(
+        (p[0] - foot[0]) ** 2 + (p[1] - foot[1]) ** 2 + (p[2] - foot[2]) ** 2
+    )
+    return dist if g >= 1.0 else -dist
+
+
+@njit(cache=True)
+def project_kernel(
+    kind: int, params: FloatArray, p: FloatArray, u: FloatArray
+) -> None:  # pragma: no cover
+    """u (2,) := chart coordinates of the surface point nearest to p (3,), in {S}."""
+    if kind == SPHERE:
+        d0 = params[1] * p[0] + params[4] * p[1] + params[7] * p[2]
+        d1 = params[2] * p[0] + params[5] * p[1] + params[8] * p[2]
+        d2 = params[3] * p[0] + params[6] * p[1] + params[9] * p[2]
+        n = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        u[0] = math.atan2(d1, d0)
+        u[1] = math.asin(max(-1.0, min(1.0, d2 / n)))
+    elif kind == PLANE:
+        u[0], u[1] = p[0], p[1]
+    elif kind == CYLINDER:
+        u[0], u[1] = math.atan2(p[1], p[0]), p[2]
+    elif kind == ELLIPSOID:
+        foot = np.empty(3)
+        ellipsoid_foot_kernel(params[0:3], p, foot)
+        for i in range(3):  # the outward normal at the foot, up to scale
+            foot[i] = foot[i] / (params[i] * params[i])
+        R = np.empty((3, 3))
+        _ellipsoid_rotation(params, R)
+        _latlong_of(R, foot, u)
+    elif kind == CAPSULE:
+        r, h = params[0], params[1]
+        if params[2] == CAPSULE_MERIDIAN:
+            qz = min(max(p[2], -h), h)
+            dz = p[2] - qz
+            u[0] = math.atan2(p[1], p[0])
+            u[1] = qz + r * math.atan2(dz, math.hypot(p[0], p[1]))
+        else:
+            R = np.empty((3, 3))
+            _capsule_tip_rotation(params, R)
+            d = np.empty(3)
+            d[0], d[1], d[2] = p[0], p[1], p[2] - params[2] * h
+            _latlong_of(R, d, u)
+
+
+@njit(cache=True)
+def align_kernel(
+    kind: int, params: FloatArray, n: FloatArray, u: FloatArray
+) -> None:  # pragma: no cover
+    """u (2,) := the chart point whose outward normal is n (unit, in {S}); u holds the guess.
+
+    Where the Gauss map is not invertible (plane; cylinder and capsule side along the
+    axis) the free coordinates keep their guessed values (clamped to the capsule's side).
+    """
+    if kind == SPHERE:
+        project_kernel(kind, params, n, u)
+    elif kind == CYLINDER:
+        u[0] = math.atan2(n[1], n[0])
+    elif kind == ELLIPSOID:
+        R = np.empty((3, 3))
+        _ellipsoid_rotation(params, R)
+        _latlong_of(R, n, u)
+    elif kind == CAPSULE:
+        r, h = params[0], params[1]
+        if params[2] == CAPSULE_MERIDIAN:
+            u[0] = math.atan2(n[1], n[0])
+            phi = math.atan2(n[2], math.hypot(n[0], n[1]))
+            if phi > 0.0:
+                u[1] = h + r * phi
+            elif phi < 0.0:
+                u[1] = -h + r * phi
+            else:
+                u[1] = min(max(u[1], -h), h)
+        else:
+            R = np.empty((3, 3))
+            _capsule_tip_rotation(params, R)
+            _latlong_of(R, n, u)
+
+
+@njit(cache=True)
+def edge_kernel(kind: int, params: FloatArray, u: FloatArray) -> float:  # pragma: no cover
+    """Distance [m] from u to the edge of the surface's bounded part (inf when unbounded)."""
+    if kind == PLANE:
+        return min(params[0] - abs(u[0]), params[1] - abs(u[1]))
+    if kind == CYLINDER:
+        return params[1] - abs(u[1])
+    return math.inf
+
+
+@njit(cache=True)
+def needs_rechart_kernel(
+    kind: int, params: FloatArray, u: FloatArray, chart_limit: float
+) -> bool:  # pragma: no cover - compiled
+    """True when u is near a singular point of its chart (or off a capsule tip chart).
+
+    For every chart except a capsule's tip chart this is ``|u[1]| > chart_limit`` (the
+    test the compiled loop makes today; ``chart_limit`` is :meth:`Surface.chart_limit`).
+    A capsule tip chart is left when the point is more than its max angle from the tip:
+    ``cos u cos v < params[5]`` (the angle from the tip is acos(cos u cos v)).
+    """
+    if kind == CAPSULE and params[2] != CAPSULE_MERIDIAN:
+        return math.cos(u[0]) * math.cos(u[1]) < params[5]
+    return abs(u[1]) > chart_limit
+
+
+@njit(cache=True)
+def chart_rates_kernel(
+    M: FloatArray, a0: float, a1: float
+) -> tuple[float, float]:  # pragma: no cover - compiled
+    """xi_dot := M^-1 a: chart rates from the tangent velocity a = M xi_dot (eq. (4)).
+
+    For a diagonal M (every orthogonal chart) this is exactly ``(a0 / M00, a1 / M11)``,
+    the division the compiled Montana kernel makes today, so orthogonal charts keep their
+    numbers bit for bit; a full M (the ellipsoid's normal chart) is solved by Cramer's rule.
+    """
+    if M[0, 1] == 0.0 and M[1, 0] == 0.0:
+        return a0 / M[0, 0], a1 / M[1, 1]
+    det = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
+    return (M[1, 1] * a0 - M[0, 1] * a1) / det, (M[0, 0] * a1 - M[1, 0] * a0) / det
