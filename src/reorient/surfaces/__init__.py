@@ -20,6 +20,13 @@ from reorient.surfaces.charts import (
     Surface,
     SurfaceForms,
 )
+from reorient.surfaces.closest import (
+    ClosestPoints,
+    PlacedSurface,
+    closest_points,
+    tangential_mismatch,
+)
+from reorient.surfaces.geoms import GeomSurface, surface_from_geom
 from reorient.surfaces.kernels import (
     CAPSULE,
     CYLINDER,
@@ -44,17 +51,23 @@ __all__ = [
     "PLANE",
     "SPHERE",
     "Capsule",
+    "ClosestPoints",
     "Cylinder",
     "Ellipsoid",
+    "GeomSurface",
+    "PlacedSurface",
     "Plane",
     "Sphere",
     "Surface",
     "SurfaceForms",
     "align_kernel",
     "chart_rates_kernel",
+    "closest_points",
     "edge_kernel",
     "ellipsoid_foot_kernel",
     "forms_kernel",
     "needs_rechart_kernel",
     "project_kernel",
+    "surface_from_geom",
+    "tangential_mismatch",
 ]
