@@ -38,7 +38,6 @@ from numpy.typing import NDArray
 from reorient.errors import ReorientError
 from reorient.surfaces.kernels import (
     CAPSULE,
-    CAPSULE_MERIDIAN,
     CYLINDER,
     ELLIPSOID,
     N_PARAMS,
@@ -402,8 +401,12 @@ class Capsule(Surface):
             self,
             "_params",
             _packed(
-                self.radius, self.half_length, self._CHARTS[self.chart], self.alpha,
-                self.max_latitude, math.cos(self.tip_max_angle),
+                self.radius,
+                self.half_length,
+                self._CHARTS[self.chart],
+                self.alpha,
+                self.max_latitude,
+                math.cos(self.tip_max_angle),
             ),  # fmt: skip
         )
 

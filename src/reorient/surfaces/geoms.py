@@ -57,9 +57,7 @@ def _geom_label(model: mujoco.MjModel, geom_id: int) -> str:
     return f"geom '{name}' (id {geom_id})" if name else f"geom id {geom_id}"
 
 
-def surface_from_geom(
-    model: mujoco.MjModel, geom_id: int, face: str | None = None
-) -> GeomSurface:
+def surface_from_geom(model: mujoco.MjModel, geom_id: int, face: str | None = None) -> GeomSurface:
     """The contact surface of geom ``geom_id`` (type and size from the model).
 
     Args:

@@ -266,9 +266,7 @@ def ellipsoid_foot_kernel(
                 foot[i] = d * p[i] / (d - dmin)
                 acc += (foot[i] / axes[i]) ** 2
         foot[k] = axes[k] * math.sqrt(max(0.0, 1.0 - acc))
-        return -math.sqrt(
-            (p[0] - foot[0]) ** 2 + (p[1] - foot[1]) ** 2 + (p[2] - foot[2]) ** 2
-        )
+        return -math.sqrt((p[0] - foot[0]) ** 2 + (p[1] - foot[1]) ** 2 + (p[2] - foot[2]) ** 2)
     for _ in range(ELLIPSOID_NEWTON_MAX):
         F = -1.0
         dF = 0.0
@@ -285,9 +283,7 @@ def ellipsoid_foot_kernel(
     for i in range(3):
         d = axes[i] * axes[i]
         foot[i] = d * p[i] / (d + t)
-    dist = math.sqrt(
-        (p[0] - foot[0]) ** 2 + (p[1] - foot[1]) ** 2 + (p[2] - foot[2]) ** 2
-    )
+    dist = math.sqrt((p[0] - foot[0]) ** 2 + (p[1] - foot[1]) ** 2 + (p[2] - foot[2]) ** 2)
     return dist if g >= 1.0 else -dist
 
 
