@@ -261,7 +261,11 @@ def test_capsule_tip_chart_is_the_cap_spheres_chart() -> None:
     for u in points("capsule_tip_top", 20, seed=7):
         f = cap.forms(u)
         R = np.column_stack(
-            ([0.0, 0.0, 1.0], [math.sin(0.4), -math.cos(0.4), 0.0], [math.cos(0.4), math.sin(0.4), 0])
+            (
+                [0.0, 0.0, 1.0],
+                [math.sin(0.4), -math.cos(0.4), 0.0],
+                [math.cos(0.4), math.sin(0.4), 0],
+            )
         )
         fs = Sphere(0.012, R).forms(u)
         np.testing.assert_allclose(f.point, fs.point + [0.0, 0.0, 0.01], atol=1e-16)
