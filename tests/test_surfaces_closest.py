@@ -21,6 +21,7 @@ import pytest
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
+from reorient.contact_kinematics import psi_from_frames
 from reorient.errors import ReorientError
 from reorient.surfaces import (
     Capsule,
@@ -30,6 +31,7 @@ from reorient.surfaces import (
     Plane,
     Sphere,
     closest_points,
+    contact_from_guess,
     surface_from_geom,
     tangential_mismatch,
 )
@@ -204,3 +206,102 @@ def test_unsupported_pairs_name_the_problem() -> None:
         closest_points(plane, PlacedSurface(Plane()))
     with pytest.raises(ReorientError, match="coincide"):
         closest_points(PlacedSurface(Sphere(0.01)), PlacedSurface(Capsule(0.01, 0.02)))
+
+
+# ------------------------------------------------------------- Newton re-projection
+
+OBJECTS = {
+    "sphere": Sphere(0.035, Rotation.random(random_state=20).as_matrix()),
+    "ellipsoid": Ellipsoid((0.03, 0.04, 0.02), Rotation.random(random_state=21).as_matrix()),
+    "capsule": Capsule(0.012, 0.02),
+}
+FINGERS = {
+    "plane": Plane(),
+    "sphere": Sphere(0.015),
+    "capsule": Capsule(0.012, 0.01),
+    "capsule_tip": Capsule(0.012, 0.01, "tip+", 0.5),
+    "ellipsoid": Ellipsoid((0.02, 0.012, 0.015)),
+}
+
+
+def _near_contact(obj_name: str, finger_name: str, gap: float, seed: int):  # type: ignore[no-untyped-def]
+    """An object and a finger placed ``gap`` apart, and their closest points."""
+    rng = np.random.default_rng(seed)
+    obj, finger = OBJECTS[obj_name], FINGERS[finger_name]
+    R_F = Rotation.random(random_state=rng.integers(2**31)).as_matrix()
+    if finger_name == "capsule_tip":
+        # Put the contact on the top cap, within the tip chart's domain.
+        u_F = rng.uniform(-0.6, 0.6, 2)
+    elif finger_name == "capsule":
+        u_F = np.array([rng.uniform(-3, 3), rng.uniform(-0.018, 0.018)])
+    elif finger_name == "plane":
+        u_F = rng.uniform(-0.01, 0.01, 2)
+    else:
+        u_F = np.array([rng.uniform(-3, 3), rng.uniform(-0.9, 0.9)])
+    fin = PlacedSurface(finger, R_F, rng.normal(size=3) * 0.01)
+    fF = finger.forms(u_F)
+    n_F = R_F @ fF.frame[:, 2]
+    # The object's support point along -n_F (its point with normal -n_F) placed gap above.
+    R_O = Rotation.random(random_state=rng.integers(2**31)).as_matrix()
+    probe = closest_points(PlacedSurface(Plane(), _frame_with_z(n_F)), PlacedSurface(obj, R_O))
+    p_O = fin.to_base(fF.point) + gap * n_F - probe.point_b
+    placed_obj = PlacedSurface(obj, R_O, p_O)
+    return placed_obj, fin, closest_points(placed_obj, fin)
+
+
+def _frame_with_z(z: FloatArray) -> FloatArray:
+    x = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
+    x /= np.linalg.norm(x)
+    return np.column_stack((x, np.cross(z, x), z))
+
+
+@pytest.mark.parametrize("obj_name", sorted(OBJECTS))
+@pytest.mark.parametrize("finger_name", sorted(FINGERS))
+def test_newton_re_projection_finds_the_closest_points(obj_name: str, finger_name: str) -> None:
+    """From a guess off by 0.05 of each chart's natural unit, Newton lands on the same
+    points as closest_points (an independent method) to round-off, in a few iterations."""
+    for seed, gap in ((1, 2e-4), (2, -2e-4), (3, 0.0)):
+        obj, fin, cp = _near_contact(obj_name, finger_name, gap, seed)
+        natural = [np.array([1.0, obj.surface.radius if isinstance(obj.surface, Capsule)
+                             and obj.surface.chart == "meridian" else 1.0]),
+                   np.array([1.0, fin.surface.radius if isinstance(fin.surface, Capsule)
+                             and fin.surface.chart == "meridian" else 1.0])]  # fmt: skip
+        if isinstance(fin.surface, Plane):
+            natural[1] = np.array([0.01, 0.01])
+        guess = np.concatenate((cp.u_a + 0.05 * natural[0], cp.u_b - 0.05 * natural[1], [0.3]))
+        sol = contact_from_guess(obj, fin, guess)
+        assert 0 < sol.iterations <= 8
+        assert sol.gap == pytest.approx(cp.distance, abs=1e-15)
+        np.testing.assert_allclose(obj.to_base(obj.surface.point(sol.eta[0:2])), cp.point_a,
+                                   atol=1e-14)  # fmt: skip
+        np.testing.assert_allclose(fin.to_base(fin.surface.point(sol.eta[2:4])), cp.point_b,
+                                   atol=1e-14)  # fmt: skip
+        F_O = obj.R_base_surface @ obj.surface.frame(sol.eta[0:2])
+        F_F = fin.R_base_surface @ fin.surface.frame(sol.eta[2:4])
+        assert sol.eta[4] == pytest.approx(psi_from_frames(F_O, F_F), abs=1e-15)
+
+
+def test_alternating_projections_diverge_for_a_finger_more_curved_than_the_object() -> None:
+    """The re-projection CONNECT uses for the paper's plates (the object's inverse Gauss
+    map, then the foot on the finger) grows an error by about rho_O / rho_F per pass
+    when the finger is more curved: it is exact for a plane, not for a fingertip."""
+    obj, fin, cp = _near_contact("ellipsoid", "capsule_tip", 1e-4, 4)
+    xi_O, xi_F = cp.u_a + 0.01, cp.u_b
+    errors = []
+    for _ in range(5):
+        n_F = fin.R_base_surface @ fin.surface.frame(xi_F)[:, 2]
+        xi_O = obj.surface.align_to_normal(xi_O, obj.R_base_surface.T @ -n_F)
+        p = obj.to_base(obj.surface.point(xi_O))
+        xi_F = fin.surface.project(fin.to_surface(p))
+        errors.append(float(np.linalg.norm(p - cp.point_a)))
+    assert errors[-1] > 2 * errors[0]
+    sol = contact_from_guess(obj, fin, np.concatenate((cp.u_a + 0.01, cp.u_b, [0.0])))
+    assert sol.iterations > 0
+
+
+def test_newton_flags_a_far_side_solution() -> None:
+    """r1 = 0 also holds with parallel normals; a guess on the far side is not a contact."""
+    obj, fin, cp = _near_contact("sphere", "plane", 1e-4, 5)
+    far_side = obj.surface.project(obj.to_surface(2 * obj.p_base_surface - cp.point_a))
+    sol = contact_from_guess(obj, fin, np.concatenate((far_side, cp.u_b, [0.0])))
+    assert sol.iterations == -1

@@ -22,8 +22,10 @@ from reorient.surfaces.charts import (
 )
 from reorient.surfaces.closest import (
     ClosestPoints,
+    ContactSolution,
     PlacedSurface,
     closest_points,
+    contact_from_guess,
     tangential_mismatch,
 )
 from reorient.surfaces.geoms import GeomSurface, surface_from_geom
@@ -36,6 +38,7 @@ from reorient.surfaces.kernels import (
     SPHERE,
     align_kernel,
     chart_rates_kernel,
+    contact_newton_kernel,
     edge_kernel,
     ellipsoid_foot_kernel,
     forms_kernel,
@@ -52,6 +55,7 @@ __all__ = [
     "SPHERE",
     "Capsule",
     "ClosestPoints",
+    "ContactSolution",
     "Cylinder",
     "Ellipsoid",
     "GeomSurface",
@@ -63,6 +67,8 @@ __all__ = [
     "align_kernel",
     "chart_rates_kernel",
     "closest_points",
+    "contact_from_guess",
+    "contact_newton_kernel",
     "edge_kernel",
     "ellipsoid_foot_kernel",
     "forms_kernel",

@@ -45,7 +45,7 @@ from scipy.optimize import brentq
 
 from reorient.errors import ReorientError
 from reorient.surfaces.charts import Capsule, Ellipsoid, Plane, Sphere, Surface
-from reorient.surfaces.kernels import ellipsoid_foot_kernel
+from reorient.surfaces.kernels import contact_newton_kernel, ellipsoid_foot_kernel
 
 FloatArray = NDArray[np.float64]
 
@@ -303,3 +303,39 @@ def tangential_mismatch(
     n = placed.R_base_surface @ placed.surface.frame(u_geo)[:, 2]
     d = p_pred - np.asarray(point_geometric, dtype=np.float64)
     return float(np.linalg.norm(d - (d @ n) * n))
+
+
+@dataclass(frozen=True)
+class ContactSolution:
+    """The geometric contact found from a guess by :func:`contact_from_guess`.
+
+    Attributes:
+        eta: shape (5,), (xi_O, xi_F, psi) of the geometric contact.
+        gap: signed normal distance [m] of the object's point above the finger's surface.
+        iterations: Newton iterations taken; -1 when it did not converge (eta is then the
+            best iterate).
+    """
+
+    eta: FloatArray
+    gap: float
+    iterations: int
+
+
+def contact_from_guess(
+    obj: PlacedSurface, finger: PlacedSurface, eta_guess: FloatArray, tol: float = 1e-13
+) -> ContactSolution:
+    """The geometric contact of two placed surfaces near ``eta_guess`` (5,), by Newton.
+
+    Works for any pair of charts (it needs only Montana's forms), so it is the re-projection
+    for pairs whose alternating projections do not converge (a finger more curved than the
+    object: the alternation's error grows by about rho_O / rho_F per pass). See
+    :func:`reorient.surfaces.kernels.contact_newton_kernel`; ``tol`` [m].
+    """
+    eta = np.array(eta_guess, dtype=np.float64)
+    gap, iterations = contact_newton_kernel(
+        obj.surface.kind, obj.surface.params(), np.ascontiguousarray(obj.R_base_surface),
+        np.ascontiguousarray(obj.p_base_surface, dtype=np.float64),
+        finger.surface.kind, finger.surface.params(), np.ascontiguousarray(finger.R_base_surface),
+        np.ascontiguousarray(finger.p_base_surface, dtype=np.float64), eta, float(tol),
+    )  # fmt: skip
+    return ContactSolution(eta, float(gap), int(iterations))

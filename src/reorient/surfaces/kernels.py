@@ -400,3 +400,181 @@ def chart_rates_kernel(
         return a0 / M[0, 0], a1 / M[1, 1]
     det = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
     return (M[1, 1] * a0 - M[0, 1] * a1) / det, (M[0, 0] * a1 - M[1, 0] * a0) / det
+
+
+@njit(cache=True)
+def _solve4(A: FloatArray, b: FloatArray, x: FloatArray) -> bool:  # pragma: no cover
+    """x := A^-1 b for a 4 x 4 A (Gaussian elimination, partial pivoting); False if singular."""
+    M = A.copy()
+    y = b.copy()
+    for col in range(4):
+        piv = col
+        for r in range(col + 1, 4):
+            if abs(M[r, col]) > abs(M[piv, col]):
+                piv = r
+        if abs(M[piv, col]) < 1e-300:
+            return False
+        if piv != col:
+            for k in range(4):
+                M[col, k], M[piv, k] = M[piv, k], M[col, k]
+            y[col], y[piv] = y[piv], y[col]
+        for r in range(col + 1, 4):
+            f = M[r, col] / M[col, col]
+            for k in range(col, 4):
+                M[r, k] -= f * M[col, k]
+            y[r] -= f * y[col]
+    for r in range(3, -1, -1):
+        acc = y[r]
+        for k in range(r + 1, 4):
+            acc -= M[r, k] * x[k]
+        x[r] = acc / M[r, r]
+    return True
+
+
+@njit(cache=True)
+def _placed_forms(
+    kind: int, params: FloatArray, R: FloatArray, p: FloatArray, u: FloatArray,
+    point: FloatArray, frame: FloatArray, M: FloatArray, K: FloatArray, T: FloatArray,
+    c: FloatArray, fr: FloatArray,
+) -> None:  # pragma: no cover - compiled  # fmt: skip
+    """Forms at u with point and frame mapped to {U} by (R, p) (c, fr: scratch)."""
+    forms_kernel(kind, params, u, c, fr, M, K, T)
+    for a in range(3):
+        acc = p[a]
+        for b in range(3):
+            acc += R[a, b] * c[b]
+            f = 0.0
+            for k in range(3):
+                f += R[a, k] * fr[k, b]
+            frame[a, b] = f
+        point[a] = acc
+
+
+#: Newton iterations of :func:`contact_newton_kernel` (quadratic: 3-5 from a predictor).
+CONTACT_NEWTON_MAX = 30
+
+
+@njit(cache=True)
+def contact_newton_kernel(
+    kind_O: int, params_O: FloatArray, R_O: FloatArray, p_O: FloatArray,
+    kind_F: int, params_F: FloatArray, R_F: FloatArray, p_F: FloatArray,
+    eta: FloatArray, tol: float,
+) -> tuple[float, int]:  # pragma: no cover - compiled  # fmt: skip
+    """Move eta (5,) in place to the geometric contact of two placed surfaces near it.
+
+    The object's surface (kind_O, params_O) sits at (R_O, p_O) in {U}, the finger's at
+    (R_F, p_F). Unknowns: the chart points xi_O = eta[0:2], xi_F = eta[2:4]. Equations, in
+    the tangent coordinates P_F = [x_F y_F] of the finger's frame:
+
+    * ``r1 = P_F^T (z_O + z_F) = 0`` (opposed normals),
+    * ``r2 = P_F^T (c_O - c_F) = 0`` (the points' difference along the normal).
+
+    Newton with the Jacobian from Montana's forms (``dc = P M dxi``, ``dz = P K M dxi``):
+    ``J = [[Q K_O M_O, K_F M_F], [Q M_O, -(I + gap K_F) M_F]]``, ``Q = P_F^T P_O``, gap the
+    signed normal distance (the derivative of P_F^T acting on ``gap z_F`` gives the
+    ``gap K_F`` term; on ``z_O + z_F``, which vanishes at the solution, it is dropped, which
+    keeps the convergence quadratic). A step that does not reduce the residual is halved
+    (up to 30 times). Stops when the residual (in metres, r1 scaled by the object's
+    smallest radius of curvature at the point) is below ``tol``. Then ``eta[4]`` := psi
+    from the two frames.
+
+    Returns (gap [m], iterations; -1 when J was singular, the residual did not fall below
+    tol, or the normals found are parallel instead of opposed (r1 = 0 on the far side of a
+    body, from a poor guess); eta then holds the best iterate).
+    """
+    cO = np.empty(3)
+    cF = np.empty(3)
+    FO = np.empty((3, 3))
+    FF = np.empty((3, 3))
+    MO = np.empty((2, 2))
+    KO = np.empty((2, 2))
+    TO = np.empty(2)
+    MF = np.empty((2, 2))
+    KF = np.empty((2, 2))
+    TF = np.empty(2)
+    c = np.empty(3)
+    fr = np.empty((3, 3))
+    J = np.empty((4, 4))
+    r = np.empty(4)
+    dx = np.empty(4)
+    u = np.empty(2)
+    trial = np.empty(5)
+    best = np.empty(5)
+    best[:] = eta
+
+    def residual(e: FloatArray) -> float:
+        u[0], u[1] = e[0], e[1]
+        _placed_forms(kind_O, params_O, R_O, p_O, u, cO, FO, MO, KO, TO, c, fr)
+        u[0], u[1] = e[2], e[3]
+        _placed_forms(kind_F, params_F, R_F, p_F, u, cF, FF, MF, KF, TF, c, fr)
+        rho = 1.0 / max(abs(KO[0, 0]) + abs(KO[1, 1]) + abs(KO[0, 1]), 1e-300)
+        worst = 0.0
+        for a in range(2):
+            s1 = 0.0
+            s2 = 0.0
+            for k in range(3):
+                s1 += FF[k, a] * (FO[k, 2] + FF[k, 2])
+                s2 += FF[k, a] * (cO[k] - cF[k])
+            r[a], r[2 + a] = s1, s2
+            worst = max(worst, abs(s1) * rho, abs(s2))
+        return worst
+
+    res = residual(eta)
+    iterations = 0
+    converged = res <= tol
+    while not converged and iterations < CONTACT_NEWTON_MAX:
+        iterations += 1
+        gap = 0.0
+        for k in range(3):
+            gap += (cO[k] - cF[k]) * FF[k, 2]
+        # Q = P_F^T P_O (2 x 2)
+        q00 = FF[0, 0] * FO[0, 0] + FF[1, 0] * FO[1, 0] + FF[2, 0] * FO[2, 0]
+        q01 = FF[0, 0] * FO[0, 1] + FF[1, 0] * FO[1, 1] + FF[2, 0] * FO[2, 1]
+        q10 = FF[0, 1] * FO[0, 0] + FF[1, 1] * FO[1, 0] + FF[2, 1] * FO[2, 0]
+        q11 = FF[0, 1] * FO[0, 1] + FF[1, 1] * FO[1, 1] + FF[2, 1] * FO[2, 1]
+        for a in range(2):
+            qa0 = q00 if a == 0 else q10
+            qa1 = q01 if a == 0 else q11
+            for b in range(2):
+                # (Q K_O M_O)[a, b], (Q M_O)[a, b]
+                km0 = KO[0, 0] * MO[0, b] + KO[0, 1] * MO[1, b]
+                km1 = KO[1, 0] * MO[0, b] + KO[1, 1] * MO[1, b]
+                J[a, b] = qa0 * km0 + qa1 * km1
+                J[2 + a, b] = qa0 * MO[0, b] + qa1 * MO[1, b]
+                kmF = KF[a, 0] * MF[0, b] + KF[a, 1] * MF[1, b]
+                J[a, 2 + b] = kmF
+                J[2 + a, 2 + b] = -(MF[a, b] + gap * kmF)
+        for a in range(4):
+            r[a] = -r[a]
+        if not _solve4(J, r, dx):
+            eta[:] = best
+            return gap, -1
+        step = 1.0
+        improved = False
+        for _ in range(30):
+            for a in range(4):
+                trial[a] = best[a] + step * dx[a]
+            trial[4] = best[4]
+            new_res = residual(trial)
+            if new_res < res:
+                improved = True
+                break
+            step *= 0.5
+        if not improved:
+            residual(best)
+            break
+        best[:] = trial
+        res = new_res
+        converged = res <= tol
+    eta[:] = best
+    residual(eta)
+    xy = FF[0, 0] * FO[0, 1] + FF[1, 0] * FO[1, 1] + FF[2, 0] * FO[2, 1]
+    xx = FF[0, 0] * FO[0, 0] + FF[1, 0] * FO[1, 0] + FF[2, 0] * FO[2, 0]
+    eta[4] = math.atan2(-xy, xx)
+    gap = 0.0
+    opposed = 0.0
+    for k in range(3):
+        gap += (cO[k] - cF[k]) * FF[k, 2]
+        opposed += FO[k, 2] * FF[k, 2]
+    # r1 = 0 also holds for parallel normals (the far side of a body): not a contact.
+    return gap, iterations if converged and opposed < 0.0 else -1
