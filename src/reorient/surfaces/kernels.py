@@ -39,6 +39,34 @@ N_PARAMS = 10
 #: Capsule chart codes (``params[2]``).
 CAPSULE_MERIDIAN, CAPSULE_TIP_TOP, CAPSULE_TIP_BOTTOM = 0.0, 1.0, -1.0
 
+
+@njit(cache=True)
+def _contact_residual(
+    kind_O: int, params_O: FloatArray, R_O: FloatArray, p_O: FloatArray,
+    kind_F: int, params_F: FloatArray, R_F: FloatArray, p_F: FloatArray, e: FloatArray,
+    u: FloatArray, c: FloatArray, fr: FloatArray, cO: FloatArray, FO: FloatArray,
+    MO: FloatArray, KO: FloatArray, TO: FloatArray, cF: FloatArray, FF: FloatArray,
+    MF: FloatArray, KF: FloatArray, TF: FloatArray, r: FloatArray,
+) -> float:  # pragma: no cover - compiled  # fmt: skip
+    """r (4,) := (r1, r2) of :func:`contact_newton_kernel` at eta = e, with both surfaces'
+    forms left in the scratch arrays; returns the residual's size [m]."""
+    u[0], u[1] = e[0], e[1]
+    _placed_forms(kind_O, params_O, R_O, p_O, u, cO, FO, MO, KO, TO, c, fr)
+    u[0], u[1] = e[2], e[3]
+    _placed_forms(kind_F, params_F, R_F, p_F, u, cF, FF, MF, KF, TF, c, fr)
+    rho = 1.0 / max(abs(KO[0, 0]) + abs(KO[1, 1]) + abs(KO[0, 1]), 1e-300)
+    worst = 0.0
+    for a in range(2):
+        s1 = 0.0
+        s2 = 0.0
+        for k in range(3):
+            s1 += FF[k, a] * (FO[k, 2] + FF[k, 2])
+            s2 += FF[k, a] * (cO[k] - cF[k])
+        r[a], r[2 + a] = s1, s2
+        worst = max(worst, abs(s1) * rho, abs(s2))
+    return worst
+
+
 #: Newton iterations of the ellipsoid's closest-point solve (it converges in < 10 from the
 #: safeguarded start for points within a semi-axis of the surface; the cap is for safety).
 ELLIPSOID_NEWTON_MAX = 60
@@ -65,6 +93,32 @@ def _capsule_tip_rotation(params: FloatArray, R: FloatArray) -> None:  # pragma:
     R[0, 0], R[0, 1], R[0, 2] = 0.0, s * sa, ca
     R[1, 0], R[1, 1], R[1, 2] = 0.0, -s * ca, sa
     R[2, 0], R[2, 1], R[2, 2] = s, 0.0, 0.0
+
+
+@njit(cache=True)
+def _ellipsoid_latlong_frame(
+    params: FloatArray, u: FloatArray, frame: FloatArray
+) -> tuple[float, float]:  # pragma: no cover - compiled
+    """frame := R F0(u) with the ellipsoid's chart rotation R read from params (no
+    allocation); returns (cos v, sin v)."""
+    cu, su = math.cos(u[0]), math.sin(u[0])
+    cv, sv = math.cos(u[1]), math.sin(u[1])
+    x0, x1 = -su, cu
+    y0, y1, y2 = -sv * cu, -sv * su, cv
+    z0, z1, z2 = cv * cu, cv * su, sv
+    a0, a1, a2 = params[3], params[4], params[5]
+    b0, b1, b2 = params[6], params[7], params[8]
+    c0, c1, c2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+    frame[0, 0] = a0 * x0 + b0 * x1
+    frame[1, 0] = a1 * x0 + b1 * x1
+    frame[2, 0] = a2 * x0 + b2 * x1
+    frame[0, 1] = a0 * y0 + b0 * y1 + c0 * y2
+    frame[1, 1] = a1 * y0 + b1 * y1 + c1 * y2
+    frame[2, 1] = a2 * y0 + b2 * y1 + c2 * y2
+    frame[0, 2] = a0 * z0 + b0 * z1 + c0 * z2
+    frame[1, 2] = a1 * z0 + b1 * z1 + c1 * z2
+    frame[2, 2] = a2 * z0 + b2 * z1 + c2 * z2
+    return cv, sv
 
 
 @njit(cache=True)
@@ -157,9 +211,7 @@ def _ellipsoid_forms(
     K: FloatArray, T: FloatArray,
 ) -> None:  # pragma: no cover - compiled  # fmt: skip
     """The ellipsoid in its normal (Gauss-map) chart; see :class:`Ellipsoid` for the math."""
-    R = np.empty((3, 3))
-    _ellipsoid_rotation(params, R)
-    cv, sv = _latlong_frame(R, u, frame)
+    cv, sv = _ellipsoid_latlong_frame(params, u, frame)
     d0, d1, d2 = params[0] * params[0], params[1] * params[1], params[2] * params[2]
     n0, n1, n2 = frame[0, 2], frame[1, 2], frame[2, 2]
     s2 = d0 * n0 * n0 + d1 * n1 * n1 + d2 * n2 * n2
@@ -215,12 +267,24 @@ def _capsule_forms(
             K[1, 1] = 1.0 / r
             T[0] = sp / (cp * r)
     else:
-        R = np.empty((3, 3))
-        _capsule_tip_rotation(params, R)
-        cv, sv = _latlong_frame(R, u, frame)
+        # R = [[0, s sa, ca], [0, -s ca, sa], [s, 0, 0]] (see _capsule_tip_rotation)
+        tip = params[2]
+        ca, sa = math.cos(params[3]), math.sin(params[3])
+        cu, su = math.cos(u[0]), math.sin(u[0])
+        cv, sv = math.cos(u[1]), math.sin(u[1])
+        x1 = cu
+        y0, y1, y2 = -sv * cu, -sv * su, cv
+        z0, z1, z2 = cv * cu, cv * su, sv
+        frame[0, 0], frame[1, 0], frame[2, 0] = tip * sa * x1, -tip * ca * x1, -tip * su
+        frame[0, 1] = tip * sa * y1 + ca * y2
+        frame[1, 1] = -tip * ca * y1 + sa * y2
+        frame[2, 1] = tip * y0
+        frame[0, 2] = tip * sa * z1 + ca * z2
+        frame[1, 2] = -tip * ca * z1 + sa * z2
+        frame[2, 2] = tip * z0
         for i in range(3):
             point[i] = r * frame[i, 2]
-        point[2] += params[2] * h
+        point[2] += tip * h
         M[0, 0] = r * cv
         M[1, 1] = r
         K[0, 0] = 1.0 / r
@@ -502,24 +566,10 @@ def contact_newton_kernel(
     best = np.empty(5)
     best[:] = eta
 
-    def residual(e: FloatArray) -> float:
-        u[0], u[1] = e[0], e[1]
-        _placed_forms(kind_O, params_O, R_O, p_O, u, cO, FO, MO, KO, TO, c, fr)
-        u[0], u[1] = e[2], e[3]
-        _placed_forms(kind_F, params_F, R_F, p_F, u, cF, FF, MF, KF, TF, c, fr)
-        rho = 1.0 / max(abs(KO[0, 0]) + abs(KO[1, 1]) + abs(KO[0, 1]), 1e-300)
-        worst = 0.0
-        for a in range(2):
-            s1 = 0.0
-            s2 = 0.0
-            for k in range(3):
-                s1 += FF[k, a] * (FO[k, 2] + FF[k, 2])
-                s2 += FF[k, a] * (cO[k] - cF[k])
-            r[a], r[2 + a] = s1, s2
-            worst = max(worst, abs(s1) * rho, abs(s2))
-        return worst
-
-    res = residual(eta)
+    res = _contact_residual(
+        kind_O, params_O, R_O, p_O, kind_F, params_F, R_F, p_F, eta, u, c, fr,
+        cO, FO, MO, KO, TO, cF, FF, MF, KF, TF, r,
+    )  # fmt: skip
     iterations = 0
     converged = res <= tol
     while not converged and iterations < CONTACT_NEWTON_MAX:
@@ -555,19 +605,24 @@ def contact_newton_kernel(
             for a in range(4):
                 trial[a] = best[a] + step * dx[a]
             trial[4] = best[4]
-            new_res = residual(trial)
+            new_res = _contact_residual(
+                kind_O, params_O, R_O, p_O, kind_F, params_F, R_F, p_F, trial, u, c, fr,
+                cO, FO, MO, KO, TO, cF, FF, MF, KF, TF, r,
+            )  # fmt: skip
             if new_res < res:
                 improved = True
                 break
             step *= 0.5
         if not improved:
-            residual(best)
+            _contact_residual(
+                kind_O, params_O, R_O, p_O, kind_F, params_F, R_F, p_F, best, u, c, fr,
+                cO, FO, MO, KO, TO, cF, FF, MF, KF, TF, r,
+            )  # fmt: skip
             break
         best[:] = trial
         res = new_res
         converged = res <= tol
-    eta[:] = best
-    residual(eta)
+    eta[:] = best  # the scratch forms are those of best (the last accepted iterate)
     xy = FF[0, 0] * FO[0, 1] + FF[1, 0] * FO[1, 1] + FF[2, 0] * FO[2, 1]
     xx = FF[0, 0] * FO[0, 0] + FF[1, 0] * FO[1, 0] + FF[2, 0] * FO[2, 0]
     eta[4] = math.atan2(-xy, xx)
