@@ -5,9 +5,9 @@ interpenetrating, plus the optimality conditions of the result itself.
 Tolerances: MuJoCo's convex solver stops at about ``ccd_tolerance`` (1e-12 in the model
 below; observed errors up to 1.1e-11 m, so the distances are compared to 1e-10 m and,
 for separated bodies, ours must be the smaller); its witness points are then accurate to about
-``sqrt(2 rho ccd_tolerance)`` (the distance is stationary in the points' tangential error,
-rho ~ 0.1 m the largest radius of curvature involved): 5e-7 m. Sphere and capsule pairs
-go through MuJoCo's closed-form colliders and agree to round-off.
+``sqrt(rho ccd_tolerance / 2)`` (the distance is stationary in the points' tangential
+error, rho ~ 0.1 m the largest radius of curvature involved): 2.2e-7 m (observed: 1.4e-8).
+Sphere and capsule pairs go through MuJoCo's closed-form colliders and agree to round-off.
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ CCD_TOL = 1e-12
 #: MuJoCo's GJK/EPA stops near, not always within, ccd_tolerance: up to 1.1e-11 m observed
 #: on these pairs (ours is then the smaller distance, see below).
 MJ_DIST_TOL = 1e-10
-POINT_TOL = math.sqrt(2 * 0.1 * CCD_TOL) * 0.5 + 1e-12  # 5e-7 m (see the module docstring)
+POINT_TOL = math.sqrt(0.1 * CCD_TOL / 2) + 1e-12  # 2.2e-7 m (see the module docstring)
 
 XML = """<mujoco><option ccd_tolerance="{tol}" ccd_iterations="1000"/><worldbody>
 <body name="a" mocap="true"><geom name="a" type="{ta}" size="{sa}"/></body>

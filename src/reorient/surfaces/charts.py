@@ -59,8 +59,9 @@ class SurfaceForms:
 
     Attributes:
         point: shape (3,), c(u) [m].
-        frame: shape (3, 3), columns (x, y, z) of the normalised Gauss frame.
-        metric: shape (2, 2), M [m].
+        frame: shape (3, 3), columns (x, y, z) of the contact frame, z the outward normal.
+        metric: shape (2, 2), M [m per chart unit]; diagonal for orthogonal charts, full
+            for the ellipsoid's normal chart.
         curvature: shape (2, 2), K [1/m].
         torsion: shape (2,), T [1/m].
     """
@@ -73,10 +74,11 @@ class SurfaceForms:
 
 
 class Surface(ABC):
-    """A smooth surface with an orthogonal chart, in its own frame {S}.
+    """A smooth surface with a chart and a contact frame field, in its own frame {S}.
 
     A concrete surface gives its kind code and parameter vector (:meth:`params`); the
-    forms, projections and edge distances are computed by the compiled kernels above.
+    forms, projections and edge distances are computed by the compiled kernels of
+    :mod:`reorient.surfaces.kernels`.
     """
 
     kind: ClassVar[int]
@@ -99,7 +101,7 @@ class Surface(ABC):
         return self.forms(u).point
 
     def frame(self, u: FloatArray) -> FloatArray:
-        """Normalised Gauss frame at u: shape (3, 3), columns (x, y, z = outward normal)."""
+        """Contact frame at u: shape (3, 3), columns (x, y, z = outward normal)."""
         return self.forms(u).frame
 
     def project(self, p_surface: FloatArray) -> FloatArray:
@@ -112,7 +114,8 @@ class Surface(ABC):
         """Chart point near ``u_guess`` whose outward normal is ``normal_surface`` (unit, in {S}).
 
         This inverts the Gauss map where it is invertible; where it is not (a plane, a
-        cylinder along its axis) the free coordinates keep their guessed values.
+        cylinder or the capsule's side along the axis) the free coordinates keep their
+        guessed values.
         """
         u = np.array(u_guess, dtype=np.float64)
         align_kernel(self.kind, self.params(), np.asarray(normal_surface, dtype=np.float64), u)
