@@ -259,8 +259,10 @@ def _frame_with_z(z: FloatArray) -> FloatArray:
 @pytest.mark.parametrize("finger_name", sorted(FINGERS))
 def test_newton_re_projection_finds_the_closest_points(obj_name: str, finger_name: str) -> None:
     """From a guess off by 0.05 of each chart's natural unit, Newton lands on the same
-    points as closest_points (an independent method) to round-off, in a few iterations."""
-    for seed, gap in ((1, 2e-4), (2, -2e-4), (3, 0.0)):
+    points as closest_points (an independent method) to round-off, in a few iterations
+    (quadratic convergence needs the Jacobian's gap K_F term: without it, 11-16 iterations
+    at a 5 mm gap)."""
+    for seed, gap in ((1, 2e-4), (2, -2e-4), (3, 0.0), (4, 5e-3)):
         obj, fin, cp = _near_contact(obj_name, finger_name, gap, seed)
         natural = [np.array([1.0, obj.surface.radius if isinstance(obj.surface, Capsule)
                              and obj.surface.chart == "meridian" else 1.0]),
@@ -270,7 +272,7 @@ def test_newton_re_projection_finds_the_closest_points(obj_name: str, finger_nam
             natural[1] = np.array([0.01, 0.01])
         guess = np.concatenate((cp.u_a + 0.05 * natural[0], cp.u_b - 0.05 * natural[1], [0.3]))
         sol = contact_from_guess(obj, fin, guess)
-        assert 0 < sol.iterations <= 8
+        assert 0 < sol.iterations <= 5
         assert sol.gap == pytest.approx(cp.distance, abs=1e-15)
         np.testing.assert_allclose(obj.to_base(obj.surface.point(sol.eta[0:2])), cp.point_a,
                                    atol=1e-14)  # fmt: skip
