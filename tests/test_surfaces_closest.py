@@ -307,3 +307,13 @@ def test_newton_flags_a_far_side_solution() -> None:
     far_side = obj.surface.project(obj.to_surface(2 * obj.p_base_surface - cp.point_a))
     sol = contact_from_guess(obj, fin, np.concatenate((far_side, cp.u_b, [0.0])))
     assert sol.iterations == -1
+
+
+def test_newton_flags_a_line_contact() -> None:
+    """A capsule's side lying flat on a plane touches along a segment: the contact point is
+    not unique, J is singular, and the solve says so instead of returning a point."""
+    R = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # axis along y
+    capsule = PlacedSurface(Capsule(0.012, 0.02), R, np.array([0.0, 0.0, 0.012 + 1e-4]))
+    plane = PlacedSurface(Plane())
+    guess = np.array([-math.pi / 2 + 0.01, 0.005, 0.0, -0.005, 0.0])
+    assert contact_from_guess(capsule, plane, guess).iterations == -1
