@@ -34,6 +34,7 @@ from reorient.surfaces import (
     contact_from_guess,
     surface_from_geom,
     tangential_mismatch,
+    tangential_mismatch_kernel,
 )
 
 FloatArray = NDArray[np.float64]
@@ -196,6 +197,12 @@ def test_tangential_mismatch_measures_only_the_tangential_offset() -> None:
     du = np.array([1e-6, -2e-6])
     step = float(np.linalg.norm(e.surface.forms(u).metric @ du))
     assert tangential_mismatch(e, u + du, point) == pytest.approx(step, rel=1e-4)
+    # The compiled kernel (from the two chart points) is the same metric.
+    for u_pred in (u + du, u - 3 * du, u + np.array([0.2, -0.1])):
+        compiled = tangential_mismatch_kernel(
+            surface.kind, surface.params(), e.R_base_surface, e.p_base_surface, u_pred, u
+        )
+        assert compiled == pytest.approx(tangential_mismatch(e, u_pred, point), rel=1e-12)
 
 
 def test_unsupported_pairs_name_the_problem() -> None:

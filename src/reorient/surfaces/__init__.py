@@ -44,6 +44,7 @@ from reorient.surfaces.kernels import (
     forms_kernel,
     needs_rechart_kernel,
     project_kernel,
+    tangential_mismatch_kernel,
 )
 
 __all__ = [
@@ -76,4 +77,5 @@ __all__ = [
     "project_kernel",
     "surface_from_geom",
     "tangential_mismatch",
+    "tangential_mismatch_kernel",
 ]

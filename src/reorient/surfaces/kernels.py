@@ -633,3 +633,36 @@ def contact_newton_kernel(
         opposed += FO[k, 2] * FF[k, 2]
     # r1 = 0 also holds for parallel normals (the far side of a body): not a contact.
     return gap, iterations if converged and opposed < 0.0 else -1
+
+
+@njit(cache=True)
+def tangential_mismatch_kernel(
+    kind: int, params: FloatArray, R: FloatArray, p: FloatArray, u_predicted: FloatArray,
+    u_geometric: FloatArray,
+) -> float:  # pragma: no cover - compiled  # fmt: skip
+    """Tangential distance [m] between a surface's points at u_predicted and u_geometric.
+
+    The surface sits at (R, p) in {U}; the difference of the two points is taken without
+    its component along the normal at the geometric point. With eta before and after the
+    re-projection (:func:`contact_newton_kernel`) this is the predictor's mismatch, the
+    metric CONNECT records per step.
+    """
+    c = np.empty(3)
+    fr = np.empty((3, 3))
+    M = np.empty((2, 2))
+    K = np.empty((2, 2))
+    T = np.empty(2)
+    pa = np.empty(3)
+    fa = np.empty((3, 3))
+    pb = np.empty(3)
+    fb = np.empty((3, 3))
+    _placed_forms(kind, params, R, p, u_predicted, pa, fa, M, K, T, c, fr)
+    _placed_forms(kind, params, R, p, u_geometric, pb, fb, M, K, T, c, fr)
+    dn = 0.0
+    for k in range(3):
+        dn += (pa[k] - pb[k]) * fb[k, 2]
+    acc = 0.0
+    for k in range(3):
+        t = pa[k] - pb[k] - dn * fb[k, 2]
+        acc += t * t
+    return math.sqrt(acc)
