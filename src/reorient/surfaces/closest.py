@@ -41,7 +41,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import brentq
 
 from reorient.errors import ReorientError
 from reorient.surfaces.charts import Capsule, Ellipsoid, Plane, Sphere, Surface
@@ -247,6 +246,9 @@ def _core_pair(
             elif g1 <= 0.0:
                 s = 1.0
             else:
+                # Imported here: scipy.optimize costs a noticeable share of the CLI's start.
+                from scipy.optimize import brentq
+
                 s = float(brentq(slope, 0.0, 1.0, xtol=1e-15, rtol=1e-15, maxiter=200))
             q = p0 + s * (p1 - p0)
             d, foot, nb = _ellipsoid_foot(axes, R, p, q)
