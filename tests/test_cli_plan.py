@@ -218,7 +218,7 @@ BAD_OPTIONS: list[tuple[str, list[str], tuple[str, ...]]] = [
     ("segment-time-0", ["--segment-time", "0"], ("segment-time",)),
     ("sampler-unknown", ["--sampler", "uniform"], ("sampler",)),
     ("seed-negative", ["--seed", "-1"], ("seed",)),
-    ("contacts-capsule", ["--contacts", "f0_link2,f1_plate,f2_plate"], ("f0_link2", "capsule")),
+    ("contacts-on-world", ["--contacts", "palm,f1_plate,f2_plate"], ("palm", "no joint moves")),
     ("contacts-unknown", ["--contacts", "thumb,f1_plate,f2_plate"], ("thumb", "f0_plate")),
     ("contacts-empty", ["--contacts", ","], ("contacts",)),
     ("object-unknown", ["--object", "cube"], ("cube", "object")),

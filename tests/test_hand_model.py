@@ -441,12 +441,21 @@ def test_model_without_torque_limits_needs_torque_limit() -> None:
     assert hand.torque_limit.tolist() == [2.5] * 9
 
 
-def test_unsupported_contact_geom_type_is_named() -> None:
+def test_unsupported_contact_geom_type_is_named(tmp_path: Path) -> None:
+    # A mesh geom on finger 0's third link as its contact: not a surface CONNECT can roll on.
+    (tmp_path / "tet.obj").write_text(
+        "v 0 0 0\nv 0.01 0 0\nv 0 0.01 0\nv 0 0 0.01\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n"
+    )
+    xml = ASSET.read_text().replace(
+        "<worldbody>", '<asset><mesh name="tet" file="tet.obj"/></asset><worldbody>', 1
+    )
+    xml = xml.replace(
+        '<geom name="f0_plate"', '<geom name="f0_tip" type="mesh" mesh="tet"/><geom name="f0_plate"'
+    )
+    (tmp_path / "hand.xml").write_text(xml)
     with pytest.raises(ModelError) as err:
-        HandModel.from_xml_string(
-            ASSET.read_text(), contacts=["f0_link2", "f1_plate", "f2_plate"]
-        )
-    _assert_one_line(err, "'f0_link2' is a capsule", "box-face")
+        HandModel.from_xml_path(tmp_path / "hand.xml", contacts=["f0_tip", "f1_plate", "f2_plate"])
+    _assert_one_line(err, "'f0_tip'", "is a mesh", "supported geom types", "capsule")
 
 
 def test_contact_geom_off_every_chain_is_named() -> None:

@@ -38,12 +38,20 @@ from numba import njit
 from numpy.typing import NDArray
 
 from reorient.surfaces import (
+    PLANE,
     Surface,
     SurfaceForms,
     align_kernel,
+    chart_rates_kernel,
     forms_kernel,
+    needs_rechart_kernel,
     project_kernel,
 )
+from reorient.surfaces.closest import PlacedSurface, contact_from_guess
+from reorient.surfaces.kernels import contact_newton_kernel
+
+#: Tolerance of the geometric re-projection of a curved finger's contact [m].
+NEWTON_TOLERANCE = 1e-12
 
 if TYPE_CHECKING:
     from reorient.hand_model import HandModel
@@ -247,7 +255,8 @@ def montana_kernel(
 
     With ``a = M_O xi_O_dot`` and ``b = M_F xi_F_dot``:
     ``(K_O + K~_F) a = (-w_y, w_x) - K~_F v_t``, ``b = R_psi (v_t + a)``,
-    ``psi_dot = w_z + T_O a + T_F b``, where ``K~_F = R_psi K_F R_psi``.
+    ``psi_dot = w_z + T_O a + T_F b``, where ``K~_F = R_psi K_F R_psi``; then
+    ``xi_O_dot = M_O^-1 a`` and ``xi_F_dot = M_F^-1 b``.
     """
     c, s = math.cos(psi), math.sin(psi)
     # R_psi = [[c, -s], [-s, -c]] (symmetric, its own inverse)
@@ -271,10 +280,10 @@ def montana_kernel(
     u0, u1 = v[0] + a0, v[1] + a1
     b0 = r00 * u0 + r01 * u1
     b1 = r01 * u0 + r11 * u1
-    out[0] = a0 / M_O[0, 0]
-    out[1] = a1 / M_O[1, 1]
-    out[2] = b0 / M_F[0, 0]
-    out[3] = b1 / M_F[1, 1]
+    # xi_dot = M^-1 (a, b): the plain division for a diagonal (orthogonal-chart) metric,
+    # bit for bit as before; a full metric (the ellipsoid's normal chart) is solved.
+    out[0], out[1] = chart_rates_kernel(M_O, a0, a1)
+    out[2], out[3] = chart_rates_kernel(M_F, b0, b1)
     out[4] = w[2] + T_O[0] * a0 + T_O[1] * a1 + T_F[0] * b0 + T_F[1] * b1
 
 
@@ -291,12 +300,24 @@ def eta_from_geometry(
     The object's point is the one whose normal opposes the plate's normal (the inverse
     Gauss map of the object's surface); the plate's point is the foot of the
     perpendicular from it; psi follows from the two frames. Alternating the two
-    projections converges in one pass for a plane fingertip and quickly for curved ones.
+    projections converges in one pass for a plane fingertip; a curved fingertip's contact is
+    solved by Newton on both chart points instead (the alternation diverges when the finger
+    is more curved than the object), and a contact it cannot find has an infinite gap.
     ``hand.set_state`` must be current.
     """
     R_base_SO, p_base_SO, R_base_SF, p_base_SF = surface_placements(
         hand, pair, R_base_object, p_base_object
     )
+    if pair.finger_surface.kind != PLANE:
+        solution = contact_from_guess(
+            PlacedSurface(pair.object_surface, R_base_SO, p_base_SO),
+            PlacedSurface(pair.finger_surface, R_base_SF, p_base_SF),
+            np.asarray(eta_guess, dtype=np.float64),
+            NEWTON_TOLERANCE,
+        )
+        if solution.iterations < 0:
+            return solution.eta, math.inf
+        return solution.eta, solution.gap
     xi_O = np.array(eta_guess[0:2], dtype=np.float64)
     xi_F = np.array(eta_guess[2:4], dtype=np.float64)
     for _ in range(iterations):
@@ -313,30 +334,58 @@ def eta_from_geometry(
     return np.array([xi_O[0], xi_O[1], xi_F[0], xi_F[1], psi]), gap
 
 
-def rechart_if_needed(pair: ContactPair, eta: FloatArray) -> tuple[ContactPair, FloatArray]:
-    """Change the object surface's chart when the contact nears a chart singularity.
+def _contact_frame_3(psi: float) -> FloatArray:
+    """R with ``[x_F y_F z_F] = [x_O y_O z_O] R`` (eq. (4)'s psi; symmetric, its own inverse)."""
+    c, s_ = math.cos(psi), math.sin(psi)
+    return np.array([[c, -s_, 0.0], [-s_, -c, 0.0], [0.0, 0.0, -1.0]])
 
-    The contact point and both frames are unchanged; xi_O and psi are re-expressed.
+
+def rechart_if_needed(pair: ContactPair, eta: FloatArray) -> tuple[ContactPair, FloatArray]:
+    """Change a surface's chart when the contact nears a singular point of it.
+
+    The object's surface and the finger's are tested (sphere and ellipsoid poles, a capsule's
+    tips); the contact point and both frames are unchanged, the chart coordinates and psi
+    are re-expressed in the new charts.
     """
-    surface = pair.object_surface
-    if not surface.needs_rechart(eta[0:2]):
+    obj, fin = pair.object_surface, pair.finger_surface
+    obj_due = obj.needs_rechart(eta[0:2])
+    fin_due = fin.needs_rechart(eta[2:4])
+    if not (obj_due or fin_due):
         return pair, eta
-    old_frame = surface.frame(eta[0:2])
-    new_surface, xi_new = surface.rechart(eta[0:2])
-    new_frame = new_surface.frame(xi_new)
-    # Express the finger's x axis (fixed) in the new object frame: psi changes by the
-    # angle between the old and new x axes of {Oi}.
-    R_psi3 = np.array(
-        [
-            [math.cos(eta[4]), -math.sin(eta[4]), 0.0],
-            [-math.sin(eta[4]), -math.cos(eta[4]), 0.0],
-            [0.0, 0.0, -1.0],
-        ]
-    )
-    R_S_Fi = old_frame @ R_psi3  # finger contact frame in {S_O} coordinates
-    psi_new = psi_from_frames(new_frame, R_S_Fi)
-    eta_new = np.array([xi_new[0], xi_new[1], eta[2], eta[3], psi_new])
-    return replace(pair, object_surface=new_surface), eta_new
+    eta_new = np.array(eta, dtype=np.float64)
+    new_pair = pair
+    if obj_due:
+        old_frame = obj.frame(eta[0:2])
+        new_surface, xi_new = obj.rechart(eta[0:2])
+        new_frame = new_surface.frame(xi_new)
+        # The finger's frame (fixed) expressed in {S_O}: psi changes by the angle between the
+        # old and new x axes of {Oi}.
+        R_S_Fi = old_frame @ _contact_frame_3(float(eta_new[4]))
+        eta_new[0:2] = xi_new
+        eta_new[4] = psi_from_frames(new_frame, R_S_Fi)
+        new_pair = replace(new_pair, object_surface=new_surface)
+    if fin_due:
+        old_frame = fin.frame(eta[2:4])
+        new_surface, xi_new = fin.rechart(eta[2:4])
+        new_frame = new_surface.frame(xi_new)
+        # The object's frame (fixed) expressed in {S_F}: [x_O y_O z_O] = F R_psi.
+        R_S_Oi = old_frame @ _contact_frame_3(float(eta_new[4]))
+        eta_new[2:4] = xi_new
+        eta_new[4] = psi_from_frames(R_S_Oi, new_frame)
+        new_pair = replace(new_pair, finger_surface=new_surface)
+    return new_pair, eta_new
+
+
+@njit(cache=True)
+def needs_rechart_at(
+    kinds: NDArray[np.int64], static: FloatArray, eta: FloatArray, chart_limits: FloatArray,
+    i: int,
+) -> bool:  # pragma: no cover - compiled  # fmt: skip
+    """True when contact i's object or finger chart point (in ``eta`` (5,)) nears a
+    singular point of its chart; ``chart_limits`` (n, 2) from :class:`ContactSystem`."""
+    return needs_rechart_kernel(
+        kinds[i, 0], static[i, 0:10], eta[0:2], chart_limits[i, 0]
+    ) or needs_rechart_kernel(kinds[i, 1], static[i, 22:32], eta[2:4], chart_limits[i, 1])
 
 
 # ---------------------------------------------------------------------------------------
@@ -580,8 +629,10 @@ def geometry_kernel(
 ) -> None:  # pragma: no cover - compiled  # fmt: skip
     """Move eta (in place) to the geometric contact near it; gaps := normal gaps [m].
 
-    The object's point is the one whose normal opposes the plate's (inverse Gauss map),
-    the plate's point the foot of the perpendicular from it; psi from the two frames.
+    For a plane finger the object's point is the one whose normal opposes the plate's
+    (inverse Gauss map), the plate's point the foot of the perpendicular from it; psi from
+    the two frames. A curved finger's contact is solved by Newton on both chart points
+    (``contact_newton_kernel``); a contact it cannot find gets an infinite gap.
     """
     n = eta.shape[0]
     R_SO = np.empty((3, 3))
@@ -605,6 +656,15 @@ def geometry_kernel(
     for i in range(n):
         _surface_frames(static, i, R, x, geom_xmat, geom_xpos, plate_geoms[i], R_plate,
                         R_SO, p_SO, R_SF, p_SF)  # fmt: skip
+        if kinds[i, 1] != PLANE:
+            # Curved finger: alternating projections diverge when the finger is more curved
+            # than the object; Newton on both chart points (docs/surfaces.md).
+            gap, its = contact_newton_kernel(
+                kinds[i, 0], static[i, 0:10], R_SO, p_SO, kinds[i, 1], static[i, 22:32],
+                R_SF, p_SF, eta[i], NEWTON_TOLERANCE,
+            )  # fmt: skip
+            gaps[i] = gap if its >= 0 else np.inf
+            continue
         for _ in range(iterations):
             forms_kernel(kinds[i, 1], static[i, 22:32], eta[i, 2:4], c, frF, M, K, T)
             _frame_point(R_SF, p_SF, frF, c, FF, pF)
@@ -720,8 +780,9 @@ class ContactSystem:
         ], dtype=np.float64)  # fmt: skip
         self.n_rows = sum(c.n_constraints for c in contacts)
         self.chart_limits = np.array(
-            [c.object_surface.chart_limit() for c in contacts], dtype=np.float64
-        )
+            [[c.object_surface.chart_limit(), c.finger_surface.chart_limit()] for c in contacts],
+            dtype=np.float64,
+        ).reshape(len(contacts), 2)
         # mj_jacBody of each contact's plate body, written by the compiled kernels: one
         # (3, nv) slab per contact, so any number of contacts per plate fits.
         nv = hand.model.nv

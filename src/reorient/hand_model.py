@@ -31,11 +31,12 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from reorient.errors import ModelError
+from reorient.errors import ModelError, ReorientError
 from reorient.hand_description import HandDescription
 from reorient.model_io import ModelSource, compile_model, load_mjcf
 from reorient.mujoco_native import NativeHand
 from reorient.so3 import quat_to_matrix
+from reorient.surfaces import surface_from_geom
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -131,27 +132,7 @@ class HandModel:
             [j.torque_limit for j in desc.joints], dtype=np.float64
         )
 
-        # --- what CONNECT supports today: box faces on a sphere, fingers alike ------------
-        for f in desc.fingers:
-            if f.contact_geom_type != "box":
-                raise ModelError(
-                    f"model {source}: contact geom '{f.contact_geom}' is a "
-                    f"{f.contact_geom_type}; CONNECT plans box-face (plate) contacts today "
-                    f"(contact geoms: {', '.join(desc.contact_geoms)})"
-                )
-        if desc.object_geom_type != "sphere":
-            raise ModelError(
-                f"model {source}: the object geom '{desc.object_geom}' is a "
-                f"{desc.object_geom_type}; CONNECT plans for a sphere object today"
-            )
-        sizes = {len(f.joints) for f in desc.fingers}
-        if sizes != {JOINTS_PER_FINGER} or desc.n_joints != JOINTS_PER_FINGER * desc.n_fingers:
-            raise ModelError(
-                f"model {source}: CONNECT plans for fingers of {JOINTS_PER_FINGER} joints of "
-                f"their own today; the fingers have {sorted(len(f.joints) for f in desc.fingers)}"
-            )
-
-        # --- plates ------------------------------------------------------------------------
+        # --- contact geoms ("plates" in the paper's hand) -----------------------------------
         self.plate_geom_names: tuple[str, ...] = desc.contact_geoms
         self.plate_geom_ids: IntArray = np.array(
             [f.contact_geom_id for f in desc.fingers], dtype=np.intp
@@ -159,12 +140,28 @@ class HandModel:
         self.plate_body_ids: IntArray = np.array(
             [f.link_body_id for f in desc.fingers], dtype=np.intp
         )
-        sizes_m = m.geom_size[self.plate_geom_ids]
-        if not np.allclose(sizes_m, sizes_m[0], rtol=0.0, atol=1e-12):
+        try:  # one line naming an unsupported geom type
+            for f in desc.fingers:
+                box = f.contact_geom_type == "box"
+                surface_from_geom(m, f.contact_geom_id, "+z" if box else None)
+            surface_from_geom(m, desc.object_geom_id)
+        except ReorientError as exc:
+            raise ModelError(f"model {source}: contact surface: {exc}") from None
+        if desc.object_geom_type not in ("sphere", "ellipsoid"):
             raise ModelError(
-                f"model {source}: the contact plates differ in size: {sizes_m.tolist()}"
+                f"model {source}: the object geom '{desc.object_geom}' is a "
+                f"{desc.object_geom_type}; CONNECT plans for a sphere or ellipsoid object"
             )
-        self.plate_half_size: FloatArray = sizes_m[0].astype(np.float64).copy()
+        boxes = [f.contact_geom_id for f in desc.fingers if f.contact_geom_type == "box"]
+        #: Half extents of the plate boxes (the paper's hand); zeros without box contacts.
+        self.plate_half_size: FloatArray = (
+            m.geom_size[boxes[0]].astype(np.float64).copy() if boxes else np.zeros(3)
+        )
+        if boxes and not np.allclose(m.geom_size[boxes], self.plate_half_size, atol=1e-12):
+            raise ModelError(
+                f"model {source}: the contact plates differ in size: "
+                f"{m.geom_size[boxes].tolist()}"
+            )
 
         # --- object ------------------------------------------------------------------------
         self.object_body_name = desc.object_body
@@ -191,7 +188,10 @@ class HandModel:
         self._obj_quat = slice(qadr + 3, qadr + 7)
         self._obj_lin = slice(dadr, dadr + 3)
         self._obj_ang = slice(dadr + 3, dadr + 6)
-        self.object_radius = float(m.geom_size[self.object_geom_id, 0])
+        #: The sphere's radius; for another object geom, its largest semi-axis [m].
+        self.object_radius = float(np.max(m.geom_size[self.object_geom_id, :3]))
+        if desc.object_geom_type == "sphere":
+            self.object_radius = float(m.geom_size[self.object_geom_id, 0])
         self.object_mass = float(m.body_mass[self.object_body_id])
         self.object_inertia: FloatArray = np.diag(m.body_inertia[self.object_body_id]).astype(
             np.float64
@@ -679,6 +679,23 @@ class HandModel:
         return (d.qfrc_inverse - external)[self._hand_dof_adr].copy()
 
     # ------------------------------------------------------------------ initial grasp
+    def _curved_contact(self, i: int) -> tuple[FloatArray, FloatArray]:
+        """Contact i of a curved contact geom in the current state, from ``mj_geomDistance``.
+
+        Returns the object's nearest point (base frame) [m] and the unit normal from the
+        finger into the object there (the finger surface's outward normal at its nearest
+        point).
+        """
+        g = int(self.plate_geom_ids[i])
+        fromto = np.zeros(6)
+        mujoco.mj_geomDistance(self.model, self.data, g, self.object_geom_id, 1.0, fromto)
+        geom = surface_from_geom(self.model, g)
+        R_geom, p_geom = self.plate_pose(i)
+        local = geom.R_geom_surface.T @ (R_geom.T @ (fromto[0:3] - p_geom) - geom.p_geom_surface)
+        u = geom.surface.project(local)
+        normal = R_geom @ geom.R_geom_surface @ geom.surface.frame(u)[:, 2]
+        return fromto[3:6].copy(), normal
+
     def initial_grasp(self) -> InitialGrasp:
         """The initial grasp C_init: keyframe ``init`` if the model has one, else qpos0.
 
@@ -698,6 +715,11 @@ class HandModel:
         normals = np.empty((n, 3))
         for i in range(n):
             R_base_plate, p_base_plate = self.plate_pose(i)
+            if int(m.geom_type[self.plate_geom_ids[i]]) != int(mujoco.mjtGeom.mjGEOM_BOX):
+                point, normals[i] = self._curved_contact(i)
+                points_in_base[i] = point
+                points_in_plate[i] = R_base_plate.T @ (point - p_base_plate)
+                continue
             point = contact_point_on_plate(self, i)
             points_in_base[i] = point
             points_in_plate[i] = R_base_plate.T @ (point - p_base_plate)

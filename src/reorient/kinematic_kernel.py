@@ -35,7 +35,12 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from reorient.contact_kinematics import condition_kernel, geometry_kernel, rates_kernel
+from reorient.contact_kinematics import (
+    condition_kernel,
+    geometry_kernel,
+    needs_rechart_at,
+    rates_kernel,
+)
 from reorient.mujoco_native import body_jacobians, closest_checked_pair, set_configuration
 from reorient.surfaces import edge_kernel
 
@@ -311,7 +316,7 @@ def run_kinematic_pass(
         t_end = t1
         pending = True
         for i in range(n):
-            if abs(y[nq + 5 * i + 1]) > chart_limit[i]:
+            if needs_rechart_at(kinds, static, y[nq + 5 * i : nq + 5 * i + 5], chart_limit, i):
                 clock[0] = t_end
                 io[2] = RESUME
                 return RECHART
