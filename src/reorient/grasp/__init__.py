@@ -1,0 +1,58 @@
+"""Initial grasps for any hand (issue 12, item 4): synthesis and the model file it is
+written to. See :mod:`reorient.grasp.synthesis` and :mod:`reorient.grasp.model_file`."""
+
+from reorient.grasp.model_file import (
+    DEFAULT_KEY,
+    ObjectGeom,
+    compile_spec,
+    grasp_model_xml,
+    open_spec,
+    replace_object_geom,
+)
+from reorient.grasp.synthesis import (
+    Grasp,
+    GraspContact,
+    GraspFailure,
+    GraspNotFound,
+    GraspSettings,
+    HoldProblem,
+    HoldSolution,
+    build_hold_problem,
+    checked_pairs,
+    contact_frame,
+    controls_for,
+    default_contact_geoms,
+    describe_for_grasp,
+    find_object,
+    object_normal,
+    solve_hold,
+    synthesize_grasp,
+    torque_bounds,
+)
+
+__all__ = [
+    "DEFAULT_KEY",
+    "Grasp",
+    "GraspContact",
+    "GraspFailure",
+    "GraspNotFound",
+    "GraspSettings",
+    "HoldProblem",
+    "HoldSolution",
+    "ObjectGeom",
+    "build_hold_problem",
+    "checked_pairs",
+    "compile_spec",
+    "contact_frame",
+    "controls_for",
+    "default_contact_geoms",
+    "describe_for_grasp",
+    "find_object",
+    "grasp_model_xml",
+    "object_normal",
+    "open_spec",
+    "replace_object_geom",
+    "solve_hold",
+    "synthesize_grasp",
+    "torque_bounds",
+]
