@@ -197,7 +197,9 @@ def grasp_model_xml(
     try:
         check = mujoco.MjModel.from_xml_string(xml)
     except ValueError as exc:
-        raise ModelError(f"model {source}: written MJCF does not load: {one_line(str(exc))}") from exc
+        raise ModelError(
+            f"model {source}: written MJCF does not load: {one_line(str(exc))}"
+        ) from exc
     k = int(mujoco.mj_name2id(check, mujoco.mjtObj.mjOBJ_KEY, key))
     if not (np.array_equal(check.key_qpos[k], qpos) and np.array_equal(check.key_ctrl[k], ctrl)):
         raise ModelError(f"model {source}: keyframe '{key}' does not round-trip through MJCF")

@@ -76,6 +76,8 @@ SUPPORTED_OBJECT_GEOMS = ("sphere", "ellipsoid", "capsule")
 #: Tolerance of MuJoCo's convex collider while synthesizing (the model's own is 1e-6).
 _CCD_TOLERANCE = 1e-11
 _CCD_ITERATIONS = 200
+#: Planned forces may use at least this share of mu (see :meth:`_Synthesizer.evaluate`).
+PLAN_FRICTION_FLOOR = 0.1
 #: Distances beyond this are not computed exactly (only "far") [m].
 _FAR = 1.0
 
@@ -340,9 +342,9 @@ def checked_pairs(model: mujoco.MjModel) -> list[tuple[int, int]]:
     return sorted(pairs)
 
 
-def object_normal(model: mujoco.MjModel, data: mujoco.MjData, geom: int, point: FloatArray) -> (
-    FloatArray
-):
+def object_normal(
+    model: mujoco.MjModel, data: mujoco.MjData, geom: int, point: FloatArray
+) -> FloatArray:
     """The outward unit normal of an object geom at (or near) a surface point, {B}.
 
     Sphere: ``(p - c) / |p - c|``; ellipsoid with semi-axes ``a``: the gradient of
@@ -543,9 +545,7 @@ def build_hold_problem(
     forces = build_contact_force_problem(
         points, frames, center, wrench, (ContactMode.ROLLING,) * len(points), mu, f_min=f_min
     )
-    torque_map = np.concatenate(
-        [jacobians[i].T @ frames[i] for i in range(len(points))], axis=1
-    )
+    torque_map = np.concatenate([jacobians[i].T @ frames[i] for i in range(len(points))], axis=1)
     return HoldProblem(forces, torque_map, tau0, lower, upper)
 
 
@@ -884,8 +884,9 @@ class _Synthesizer:
             else:
                 lo_k = mid
         # The least-norm forces lie on their cone's boundary: plan them in the cone of
-        # twice the least friction that holds (capped by the safety share).
-        planned = hold(min(s.friction_safety, 2.0 * hi_k))
+        # twice the least friction that holds (at least PLAN_FRICTION_FLOOR of mu, at most
+        # the safety share), so that they use little of the friction the grasp allows.
+        planned = hold(min(s.friction_safety, max(2.0 * hi_k, PLAN_FRICTION_FLOOR)))
         if not planned.feasible:
             return GraspFailure.NO_HOLD
         f_c = planned.forces_in_contact
