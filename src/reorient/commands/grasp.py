@@ -208,7 +208,7 @@ def run(args: argparse.Namespace) -> int:
         handle.write(xml)
     if args.json:
         print(json.dumps({"found": True, "out": str(out), "key": args.key, "seed": args.seed,
-                          "contacts": list(desc.contact_geoms), **grasp.to_json()}))  # fmt: skip
+                          "contact_geoms": list(desc.contact_geoms), **grasp.to_json()}))  # fmt: skip
     else:
         print(summary(grasp, desc, out, args.key, args.seed))
     sys.stdout.flush()

@@ -33,8 +33,9 @@ Method: random restarts drawn from the generator; each is a bounded nonlinear le
 (``scipy.optimize.least_squares``, analytic Jacobians) over ``(q, x)`` in two phases:
 
 1. residuals = contact distances ``d_i``, penalties ``max(0, 2 clearance - d_k)`` for every
-   other checked pair, the object centre minus the contacts' centroid (so that the fingers
-   surround the object) and a weak pull of ``q`` to the middle of its range;
+   other checked pair, the object centre minus the centroid of the contact geoms' centres
+   (so that the fingers surround the object) and a weak pull of ``q`` to the middle of its
+   range;
 2. from there, only the contact distances and the penalties, to tangency at machine level.
 
 The candidate is then accepted or rejected by the tests above (a failure reason per
@@ -57,7 +58,7 @@ import mujoco
 import numpy as np
 import quadprog
 from numpy.typing import NDArray
-from scipy.optimize import least_squares
+from scipy.optimize import least_squares, linprog
 
 from reorient.contact_forces import (
     build_contact_force_problem,
@@ -66,6 +67,7 @@ from reorient.contact_forces import (
 from reorient.contact_kinematics import ContactMode
 from reorient.errors import ModelError, ReorientError
 from reorient.hand_description import ActuatorKind, HandDescription
+from reorient.simulation import ContactParameters
 
 FloatArray = NDArray[np.float64]
 
@@ -78,6 +80,11 @@ _CCD_TOLERANCE = 1e-11
 _CCD_ITERATIONS = 200
 #: Planned forces may use at least this share of mu (see :meth:`_Synthesizer.evaluate`).
 PLAN_FRICTION_FLOOR = 0.1
+#: Disturbances beyond this many object weights are not looked for.
+QUALITY_CAP = 10.0
+#: Joint PD gains of :func:`simulate_hold` [N m/rad], [N m s/rad].
+HOLD_GAIN_P = 2.0
+HOLD_GAIN_D = 0.05
 #: Distances beyond this are not computed exactly (only "far") [m].
 _FAR = 1.0
 
@@ -90,6 +97,8 @@ class GraspFailure(enum.Enum):
     JOINT_RANGE = "a joint is outside its range"
     NOT_FORCE_CLOSURE = "no squeezing forces inside the friction cones (not force closure)"
     NO_HOLD = "no contact forces within the friction cones and torque limits hold the object"
+    WEAK = "resists too small a disturbance"
+    SLIPS = "the object moves in MuJoCo's simulation"
 
 
 @dataclass(frozen=True)
@@ -109,10 +118,17 @@ class GraspSettings:
             limit (and, for a position actuator, within that share of the force its
             ``ctrlrange`` allows at ``q``), in (0, 1].
         min_normal_force: least normal force of every contact [N].
-        centroid_weight: weight of "object centre = contacts' centroid" in phase 1 [1].
+        centroid_weight: weight of "object centre = centroid of the contact geoms" in phase 1.
         posture_weight: weight of "q in the middle of its range" in phase 1 [m].
         penalty_weight: weight of the clearance penalties [1].
         max_evaluations: residual evaluations per least-squares phase.
+        min_quality: least :attr:`Grasp.quality` (disturbance resisted, in object weights).
+        hold_seconds: the best grasps are simulated in MuJoCo this long (0: not at all),
+            with the contact options of ``reorient simulate`` (:func:`simulation_model`),
+            position or motor actuators applying the planned torques plus a joint PD
+            correction (:func:`simulate_hold`); one that
+        hold_distance: moves the object more than this [m], or
+        hold_angle_deg: turns it more than this [deg], is rejected.
     """
 
     restarts: int = 32
@@ -127,6 +143,10 @@ class GraspSettings:
     posture_weight: float = 0.002
     penalty_weight: float = 3.0
     max_evaluations: int = 200
+    min_quality: float = 0.2
+    hold_seconds: float = 1.0
+    hold_distance: float = 3e-3
+    hold_angle_deg: float = 3.0
 
     def __post_init__(self) -> None:
         checks: list[tuple[str, bool]] = [
@@ -139,6 +159,8 @@ class GraspSettings:
             ("torque_safety must be in (0, 1]", 0 < self.torque_safety <= 1),
             ("min_normal_force must be >= 0 N", self.min_normal_force >= 0),
             ("max_evaluations must be >= 10", self.max_evaluations >= 10),
+            ("min_quality must be >= 0", self.min_quality >= 0),
+            ("hold_seconds must be >= 0 s", self.hold_seconds >= 0),
         ]
         for message, ok in checks:
             if not ok:
@@ -194,6 +216,13 @@ class Grasp:
         friction_used: least share of ``mu`` with which the object can be held (bisection,
             torque bounds included); lower is a more robust grasp.
         torque_ratio: ``max_j |tau_j| / limit_j`` of the planned torques.
+        quality: the least, over the 12 directions of force (scale ``m |g|``) and moment
+            about c (scale ``m |g| r``, ``r`` the object geom's bounding radius), of the
+            largest disturbance added to gravity that forces in the reduced cones and
+            within the torque bounds still balance (a linear program per direction); in
+            object weights, capped at :data:`QUALITY_CAP`.
+        held: (distance [m], angle [deg]) the object moved in :func:`simulate_hold`
+            (NaN when not simulated).
         min_clearance: least distance of any other checked pair [m], and
         closest_pair: the names of that pair.
         restarts: restarts tried; accepted: how many were accepted;
@@ -215,10 +244,12 @@ class Grasp:
     wrench_residual: float
     friction_used: float
     torque_ratio: float
+    quality: float
     min_clearance: float
     closest_pair: tuple[str, str]
     restarts: int
     accepted: int
+    held: tuple[float, float] = (math.nan, math.nan)
     failures: dict[str, int] = field(default_factory=dict)
     wall_time_s: float = 0.0
 
@@ -252,6 +283,9 @@ class Grasp:
             "wrench_residual": self.wrench_residual,
             "friction_used": self.friction_used,
             "torque_ratio": self.torque_ratio,
+            "quality": self.quality,
+            "held_distance": self.held[0],
+            "held_angle_deg": self.held[1],
             "min_clearance": self.min_clearance,
             "closest_pair": list(self.closest_pair),
             "restarts": self.restarts,
@@ -606,6 +640,115 @@ def solve_hold(problem: HoldProblem, atol: float = 1e-8) -> HoldSolution:
     return HoldSolution(True, f, tau, residual, "solved")
 
 
+def disturbance_quality(problem: HoldProblem, scale: tuple[float, float]) -> float:
+    """The least disturbance, over 12 directions, that the grasp balances on top of ``w``.
+
+    For each direction ``e`` (plus and minus each force axis, scaled by ``scale[0]`` [N],
+    and each moment axis, scaled by ``scale[0] * scale[1]`` [N m]) the linear program
+
+        maximise eps  subject to  G x = w + eps e,  pyramid and margin rows,
+                                  lower <= tau0 + J_t x <= upper,  0 <= eps <= QUALITY_CAP
+
+    is solved with HiGHS (``scipy.optimize.linprog``); the result is the least ``eps``
+    (0 when the hold itself is infeasible).
+
+    Args:
+        problem: from :func:`build_hold_problem` (its cone is the one used).
+        scale: (weight [N], lever [m]).
+    """
+    fp = problem.forces
+    n = fp.P.shape[0]
+    A_ub = np.vstack(
+        (
+            np.hstack((fp.G_ineq, np.zeros((fp.G_ineq.shape[0], 1)))),
+            np.hstack((problem.torque_map, np.zeros((problem.tau0.size, 1)))),
+            np.hstack((-problem.torque_map, np.zeros((problem.tau0.size, 1)))),
+        )
+    )
+    b_ub = np.concatenate((fp.h_ineq, problem.upper - problem.tau0, problem.tau0 - problem.lower))
+    cost = np.zeros(n + 1)
+    cost[-1] = -1.0
+    bounds = [(None, None)] * n + [(0.0, QUALITY_CAP)]
+    weight, lever = scale
+    best = QUALITY_CAP
+    for axis in range(6):
+        for sign in (1.0, -1.0):
+            e = np.zeros(6)
+            e[axis] = sign * (weight if axis < 3 else weight * lever)
+            A_eq = np.hstack((fp.wrench_matrix, -e[:, None]))
+            result = linprog(cost, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=fp.b_eq,
+                             bounds=bounds, method="highs")  # fmt: skip
+            if result.status != 0:
+                return 0.0
+            best = min(best, float(result.x[-1]))
+    return best
+
+
+def simulation_model(
+    model: mujoco.MjModel, desc: HandDescription, contact: ContactParameters | None = None
+) -> mujoco.MjModel:
+    """A copy of ``model`` with the contact and integrator options ``reorient simulate`` uses.
+
+    :class:`reorient.simulation.ContactParameters` (defaults: stiff, critically damped
+    contacts, elliptic cones, no-slip iterations, 0.5 ms implicitfast steps) applied to the
+    options and to the contact geoms and the object geom.
+    """
+    c = contact or ContactParameters()
+    m = copy.deepcopy(model)
+    m.opt.timestep = c.timestep
+    m.opt.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{c.integrator.upper()}")
+    m.opt.cone = getattr(mujoco.mjtCone, f"mjCONE_{c.cone.upper()}")
+    m.opt.noslip_iterations = c.noslip_iterations
+    m.opt.impratio = c.impratio
+    for g in [*(f.contact_geom_id for f in desc.fingers), desc.object_geom_id]:
+        m.geom_condim[g] = c.condim
+        m.geom_solref[g] = c.solref
+        m.geom_solimp[g] = c.solimp
+        m.geom_margin[g] = c.margin
+        if c.friction is not None:
+            m.geom_friction[g, 0] = c.friction
+    return m
+
+
+def simulate_hold(
+    model: mujoco.MjModel,
+    desc: HandDescription,
+    grasp: Grasp,
+    seconds: float,
+    gain_p: float = HOLD_GAIN_P,
+    gain_d: float = HOLD_GAIN_D,
+) -> tuple[float, float]:
+    """Hold the grasp in MuJoCo's simulation; how far the object moved and turned.
+
+    From the grasp's ``qpos`` at rest, every step commands the actuators
+    (:func:`controls_for`) to apply ``tau + gain_p (q_grasp - q) - gain_d qdot``: the
+    planned torques plus a joint PD correction [N m/rad], [N m s/rad].
+
+    Args:
+        model: the model to simulate, e.g. from :func:`simulation_model`.
+        desc, grasp: the hand and its grasp; seconds: simulated time [s].
+
+    Returns:
+        (distance the object's position moved [m], angle it turned [deg]).
+    """
+    d = mujoco.MjData(model)
+    d.qpos[:] = grasp.qpos
+    mujoco.mj_forward(model, d)
+    qadr = np.array([j.qpos_adr for j in desc.joints], dtype=int)
+    dadr = np.array([j.dof_adr for j in desc.joints], dtype=int)
+    adr = int(model.jnt_qposadr[desc.object_joint_id])
+    x0 = d.qpos[adr : adr + 3].copy()
+    quat0 = d.qpos[adr + 3 : adr + 7].copy()
+    for _ in range(int(round(seconds / model.opt.timestep))):
+        force = grasp.torques + gain_p * (grasp.q - d.qpos[qadr]) - gain_d * d.qvel[dadr]
+        d.ctrl[:] = controls_for(model, desc, grasp.q, force)
+        mujoco.mj_step(model, d)
+    err = np.zeros(3)
+    mujoco.mju_subQuat(err, d.qpos[adr + 3 : adr + 7], quat0)
+    moved = float(np.linalg.norm(d.qpos[adr : adr + 3] - x0))
+    return moved, math.degrees(float(np.linalg.norm(err)))
+
+
 # ----------------------------------------------------------------------- the synthesizer
 
 
@@ -766,11 +909,11 @@ class _Synthesizer:
             n_c = len(self.contact_bodies)
             Jc = np.zeros((3, n_z))
             for i, b in enumerate(self.contact_bodies):
-                Jc += self.point_jacobian(st.p_finger[i], b) / n_c
+                Jc += self.point_jacobian(self.d.geom_xpos[self.contact_geoms[i]], b) / n_c
             Jx = np.zeros((3, n_z))
             Jx[:, self.n_q :] = np.eye(3)
             center = self.d.xipos[obj_body]
-            r_c = w_c * (center - st.p_finger.mean(axis=0))
+            r_c = w_c * (center - self.d.geom_xpos[self.contact_geoms].mean(axis=0))
             rows.extend(r_c.tolist())
             jrows.extend(list(w_c * (Jx - Jc)))
             w_q = s.posture_weight
@@ -876,6 +1019,16 @@ class _Synthesizer:
 
         if not hold(s.friction_safety).feasible:
             return GraspFailure.NO_HOLD
+        rbound = float(m.geom_rbound[self.obj_geom])
+        quality = disturbance_quality(
+            build_hold_problem(
+                st.p_object, frames, center, wrench, s.friction_safety * mu,
+                s.min_normal_force, jacs, tau0, lower, upper,
+            ),
+            scale=(self.mass * float(np.linalg.norm(m.opt.gravity)), rbound),
+        )  # fmt: skip
+        if quality < s.min_quality:
+            return GraspFailure.WEAK
         lo_k, hi_k = 0.0, s.friction_safety
         for _ in range(12):
             mid = 0.5 * (lo_k + hi_k)
@@ -924,6 +1077,7 @@ class _Synthesizer:
             wrench_residual=residual,
             friction_used=hi_k,
             torque_ratio=float(np.max(np.abs(planned.torques) / limits)),
+            quality=quality,
             min_clearance=float(min_clear),
             closest_pair=(_geom_name(m, closest[0]), _geom_name(m, closest[1]))
             if closest[0] >= 0
@@ -942,6 +1096,11 @@ def synthesize_grasp(
 ) -> Grasp:
     """Synthesize a grasp of the description's object by its contact geoms.
 
+    Restarts run until ``settings.enough`` candidates pass the static tests (or the
+    restarts run out); the candidates are then simulated in MuJoCo (when
+    ``hold_seconds > 0``), best :attr:`Grasp.quality` first, and the first that holds is
+    returned.
+
     Args:
         model: the compiled model (not modified: the synthesis works on a copy).
         desc: its hand description (contacts, joints, limits, friction).
@@ -950,17 +1109,16 @@ def synthesize_grasp(
         progress: called as ``progress(restart, restarts, accepted)`` after each restart.
 
     Returns:
-        The accepted grasp needing the least friction among those found.
+        The grasp (with ``restarts``, ``accepted``, ``failures``, ``held``, ``wall_time_s``).
 
     Raises:
-        GraspNotFound: no restart gave an accepted grasp (with the rejection counts).
+        GraspNotFound: no restart gave a grasp that passes (with the rejection counts).
         ModelError: the object's geom type is not supported.
     """
     s = settings or GraspSettings()
     started = time.perf_counter()
     syn = _Synthesizer(model, desc, s)
-    best: Grasp | None = None
-    accepted = 0
+    candidates: list[Grasp] = []
     failures: Counter[str] = Counter()
     tried = 0
     for k in range(s.restarts):
@@ -972,14 +1130,24 @@ def synthesize_grasp(
         if isinstance(outcome, GraspFailure):
             failures[outcome.value] += 1
         else:
-            accepted += 1
-            key = (outcome.friction_used, outcome.torque_ratio)
-            if best is None or key < (best.friction_used, best.torque_ratio):
-                best = outcome
+            candidates.append(outcome)
         if progress is not None:
-            progress(tried, s.restarts, accepted)
-        if accepted >= s.enough:
+            progress(tried, s.restarts, len(candidates))
+        if len(candidates) >= s.enough:
             break
+    candidates.sort(key=lambda g: (-g.quality, g.friction_used))
+    best: Grasp | None = None
+    held = (math.nan, math.nan)
+    physics = simulation_model(model, desc) if s.hold_seconds > 0 and candidates else model
+    for candidate in candidates:
+        if s.hold_seconds <= 0:
+            best = candidate
+            break
+        held = simulate_hold(physics, desc, candidate, s.hold_seconds)
+        if held[0] <= s.hold_distance and held[1] <= s.hold_angle_deg:
+            best = candidate
+            break
+        failures[GraspFailure.SLIPS.value] += 1
     if best is None:
         reasons = ", ".join(f"{v}x {k}" for k, v in failures.most_common())
         raise GraspNotFound(
@@ -991,7 +1159,8 @@ def synthesize_grasp(
     return replace(
         best,
         restarts=tried,
-        accepted=accepted,
+        accepted=len(candidates),
+        held=held,
         failures=dict(failures),
         wall_time_s=time.perf_counter() - started,
     )
