@@ -156,6 +156,9 @@ def summary(grasp: Grasp, desc: HandDescription, out: Path, key: str, seed: int)
     lines += [
         f"  least friction that holds   {100 * grasp.friction_used:.0f} % of mu",
         f"  largest torque              {100 * grasp.torque_ratio:.0f} % of its limit",
+        f"  resists                     {grasp.quality:.2f} object weights in any direction",
+        f"  held in MuJoCo for 1 s      moved {grasp.held[0] * 1e3:.3f} mm, turned "
+        f"{grasp.held[1]:.3f} deg",
         f"  clearance                   {grasp.min_clearance * 1e3:.2f} mm "
         f"({grasp.closest_pair[0]} / {grasp.closest_pair[1]})",
         f"  object at                   {np.array2string(grasp.object_position, precision=4)} m",
@@ -207,8 +210,8 @@ def run(args: argparse.Namespace) -> int:
     with atomic_open(out) as handle:
         handle.write(xml)
     if args.json:
-        print(json.dumps({"found": True, "out": str(out), "key": args.key, "seed": args.seed,
-                          "contact_geoms": list(desc.contact_geoms), **grasp.to_json()}))  # fmt: skip
+        head = {"found": True, "out": str(out), "key": args.key, "seed": args.seed}
+        print(json.dumps({**head, "contact_geoms": list(desc.contact_geoms), **grasp.to_json()}))
     else:
         print(summary(grasp, desc, out, args.key, args.seed))
     sys.stdout.flush()

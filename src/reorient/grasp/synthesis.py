@@ -16,7 +16,13 @@ object position ``x`` (the object keeps its initial orientation) such that
   ``torque_safety`` times the joint's limits (:func:`solve_hold`);
 * the grasp is force closure: internal (squeezing) forces exist in the same reduced cones
   with ``G f = 0`` and the grasp matrix has rank 6, so a single finger, or fingers that do
-  not surround the object, never count as a grasp.
+  not surround the object, never count as a grasp;
+* it resists a disturbance of at least ``min_quality`` object weights (and weight times
+  the object's radius as a moment) added to gravity in each of 12 directions, within the
+  same cones and torque bounds (:func:`disturbance_quality`, one linear program each);
+* it holds in MuJoCo's simulation for ``hold_seconds`` with the contact options of
+  ``reorient simulate``, the actuators applying the planned torques plus a joint PD
+  correction (:func:`simulate_hold`).
 
 Frames and conventions:
     * ``{B}``, the world frame of the model: positions, normals, forces, wrenches.
@@ -38,9 +44,11 @@ Method: random restarts drawn from the generator; each is a bounded nonlinear le
    range;
 2. from there, only the contact distances and the penalties, to tangency at machine level.
 
-The candidate is then accepted or rejected by the tests above (a failure reason per
-rejection), and among accepted grasps the one needing the smallest share of the friction
-(:attr:`Grasp.friction_used`, found by bisection on the cone) is returned.
+The candidate is then accepted or rejected by the static tests above (a failure reason per
+rejection); the accepted ones are simulated best :attr:`Grasp.quality` first, and the first
+that holds is returned. Its planned forces are the least-norm forces in the cone of 1.25
+times the least friction that holds (:attr:`Grasp.friction_used`, by bisection), so that they
+stay well inside the real cones.
 """
 
 from __future__ import annotations
@@ -78,8 +86,10 @@ SUPPORTED_OBJECT_GEOMS = ("sphere", "ellipsoid", "capsule")
 #: Tolerance of MuJoCo's convex collider while synthesizing (the model's own is 1e-6).
 _CCD_TOLERANCE = 1e-11
 _CCD_ITERATIONS = 200
-#: Planned forces may use at least this share of mu (see :meth:`_Synthesizer.evaluate`).
+#: Planned forces may use at least this share of mu (see ``_Synthesizer.evaluate``).
 PLAN_FRICTION_FLOOR = 0.1
+#: Planned forces lie in the cone of this many times the least friction that holds.
+PLAN_FRICTION_FACTOR = 1.25
 #: Disturbances beyond this many object weights are not looked for.
 QUALITY_CAP = 10.0
 #: Joint PD gains of :func:`simulate_hold` [N m/rad], [N m s/rad].
@@ -1037,9 +1047,11 @@ class _Synthesizer:
             else:
                 lo_k = mid
         # The least-norm forces lie on their cone's boundary: plan them in the cone of
-        # twice the least friction that holds (at least PLAN_FRICTION_FLOOR of mu, at most
-        # the safety share), so that they use little of the friction the grasp allows.
-        planned = hold(min(s.friction_safety, max(2.0 * hi_k, PLAN_FRICTION_FLOOR)))
+        # PLAN_FRICTION_FACTOR times the least friction that holds (at least
+        # PLAN_FRICTION_FLOOR of mu, at most the safety share), so that they use little
+        # more of the friction than the grasp must.
+        kappa_plan = min(s.friction_safety, max(PLAN_FRICTION_FACTOR * hi_k, PLAN_FRICTION_FLOOR))
+        planned = hold(kappa_plan)
         if not planned.feasible:
             return GraspFailure.NO_HOLD
         f_c = planned.forces_in_contact
