@@ -57,14 +57,30 @@ def _grasp_cli(argv: list[str]) -> tuple[int, str]:
     return code, out.getvalue()
 
 
+_WRITTEN: dict[str, tuple[Path, dict[str, Any]]] = {}
+
+
+def _write(name: str, folder: Path) -> tuple[Path, dict[str, Any]]:
+    """The grasp of seed 0 for object ``name``, written once per test session."""
+    if name not in _WRITTEN:
+        path = folder / f"{name}.xml"
+        argv = ["grasp", "--model", str(SCENE), "--torque-limit", str(TORQUE_LIMIT)]
+        code, text = _grasp_cli([*argv, *OBJECTS[name], "--out", str(path), "--json"])
+        assert code == 0, text
+        _WRITTEN[name] = (path, json.loads(text))
+    return _WRITTEN[name]
+
+
+@pytest.fixture(scope="module")
+def grasp_folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Where the seed-0 grasps are written."""
+    return tmp_path_factory.mktemp("grasps")
+
+
 @pytest.fixture(scope="module", params=sorted(OBJECTS))
-def written(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Any:
+def written(request: pytest.FixtureRequest, grasp_folder: Path) -> Any:
     """(object name, path of the written model, the --json result) for seed 0."""
-    path = tmp_path_factory.mktemp(request.param) / "grasp.xml"
-    argv = ["grasp", "--model", str(SCENE), "--torque-limit", str(TORQUE_LIMIT)]
-    code, text = _grasp_cli([*argv, *OBJECTS[request.param], "--out", str(path), "--json"])
-    assert code == 0, text
-    return request.param, path, json.loads(text)
+    return (request.param, *_write(request.param, grasp_folder))
 
 
 def _at_key(path: Path) -> tuple[mujoco.MjModel, mujoco.MjData]:
@@ -95,6 +111,10 @@ def test_contacts_touch_others_clear_joints_in_range(written: Any) -> None:
     model, data = _at_key(path)
     assert model.geom_type[_object_geom(model)] == getattr(mujoco.mjtGeom, f"mjGEOM_{name.upper()}")
     obj = _object_geom(model)
+    if name == "sphere":  # --object-geom sphere:0.035 --object-mass 0.1
+        assert model.geom_size[obj, 0] == 0.035 and model.body_mass[model.body("object").id] == 0.1
+    # The keyframe is the synthesized state, bit for bit.
+    assert np.array_equal(data.qpos, result["qpos"]) and np.array_equal(data.ctrl, result["ctrl"])
     tips = {_tip_geom(model, b) for b in TIPS}
     for g in tips:
         d = mujoco.mj_geomDistance(model, data, g, obj, 1.0, None)
@@ -236,10 +256,8 @@ def _simulate_hold(
     return moved, math.degrees(float(np.linalg.norm(err)))
 
 
-def test_same_seed_same_file_bit_for_bit(written: Any, tmp_path: Path) -> None:
-    name, path, _ = written
-    if name != "ellipsoid":
-        pytest.skip("one object is enough")
+def test_same_seed_same_file_bit_for_bit(grasp_folder: Path, tmp_path: Path) -> None:
+    path, _ = _write("ellipsoid", grasp_folder)
     again = tmp_path / "again.xml"
     argv = ["grasp", "--model", str(SCENE), "--torque-limit", str(TORQUE_LIMIT)]
     code, _ = _grasp_cli([*argv, "--out", str(again)])
