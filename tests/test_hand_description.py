@@ -70,6 +70,10 @@ def test_allegro_hand_chains_joints_and_limits() -> None:
     assert desc.joints[0].range == pytest.approx((-0.47, 0.47))
     # Friction: the object geom has priority 1 and friction 0.7.
     assert [f.friction for f in desc.fingers] == [0.7] * 4
+    # Unnamed geoms get names that read back as the same geoms.
+    again = HandDescription.from_model(model, "allegro", contacts=desc.contact_geoms,
+                                       torque_limit=0.7)  # fmt: skip
+    assert [f.contact_geom_id for f in again.fingers] == [f.contact_geom_id for f in desc.fingers]
 
 
 @needs_allegro

@@ -229,6 +229,11 @@ class HandDescription:
         return _Reader(model, source).describe(object_body, contacts, torque_limit, keyframe)
 
 
+def geom_label(model: mujoco.MjModel, g: int) -> str:
+    """A geom's name, or ``body:<body name>#<k>`` for the k-th geom of a body if unnamed."""
+    return _Reader(model, "").geom_name(g)
+
+
 def _name(model: mujoco.MjModel, objtype: mujoco.mjtObj, idx: int) -> str | None:
     return mujoco.mj_id2name(model, objtype, idx) or None
 
@@ -332,6 +337,12 @@ class _Reader:
     def resolve_geom(self, name: str, object_body: int) -> int:
         m = self.m
         g = int(mujoco.mj_name2id(m, _OBJ.mjOBJ_GEOM, name))
+        if g < 0 and name.startswith("body:") and "#" in name:
+            # The name this module gives an unnamed geom: body:<body>#<k>.
+            body, _, k = name[5:].rpartition("#")
+            b = int(mujoco.mj_name2id(m, _OBJ.mjOBJ_BODY, body))
+            if b >= 0 and k.isdigit() and int(k) < int(m.body_geomnum[b]):
+                g = int(m.body_geomadr[b]) + int(k)
         if g < 0:
             b = int(mujoco.mj_name2id(m, _OBJ.mjOBJ_BODY, name))
             if b < 0:

@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from reorient.errors import ModelError, ReorientError
-from reorient.hand_description import HandDescription
+from reorient.hand_description import HandDescription, geom_label
 from reorient.model_io import ModelSource, compile_model, load_mjcf
 from reorient.mujoco_native import NativeHand
 from reorient.so3 import quat_to_matrix
@@ -211,7 +211,7 @@ class HandModel:
 
         # --- geom pairs checked by unexpected_contacts -----------------------------------
         pairs = self._candidate_pairs()
-        self._geom_names: tuple[str, ...] = tuple(_names(m, _OBJ.mjOBJ_GEOM, m.ngeom))
+        self._geom_names: tuple[str, ...] = tuple(geom_label(m, g) for g in range(m.ngeom))
         self.checked_geom_pairs: tuple[tuple[str, str], ...] = tuple(
             (self._geom_names[g1], self._geom_names[g2]) for g1, g2 in pairs
         )
@@ -376,6 +376,12 @@ class HandModel:
                 p1 = int(m.body_weldid[m.body_parentid[b1]])
                 p2 = int(m.body_weldid[m.body_parentid[b2]])
                 if parent_filter and b1 != 0 and b2 != 0 and (b1 == p2 or b2 == p1):
+                    continue
+                # <exclude> names bodies (not their weld roots): Menagerie's Allegro excludes
+                # its fixed palm against the finger bases it overlaps.
+                r1, r2 = int(m.geom_bodyid[g1]), int(m.geom_bodyid[g2])
+                lo, hi = min(r1, r2), max(r1, r2)
+                if (lo << 16) + hi in excluded:
                     continue
                 lo, hi = min(b1, b2), max(b1, b2)
                 if (lo << 16) + hi in excluded:

@@ -23,6 +23,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 from typing import Any
+from xml.etree import ElementTree
 
 import mujoco
 
@@ -94,6 +95,47 @@ def _asset_path(base: Path, folder: str, file: str) -> Path:
     return (f if f.is_absolute() else base / f) / p
 
 
+_TEXTURE_FILES = (
+    "file", "fileright", "fileleft", "fileup", "filedown", "filefront", "fileback",
+)  # fmt: skip
+#: Deepest nesting of ``<include>`` followed.
+MAX_INCLUDE_DEPTH = 16
+
+
+def _parse(path: Path, where: str) -> ElementTree.Element:
+    try:
+        return ElementTree.parse(path).getroot()
+    except (ElementTree.ParseError, OSError) as exc:
+        raise ModelError(f"model {where}: cannot read {path}: {one_line(str(exc))}") from exc
+
+
+def _expanded_tree(path: Path, base: Path, where: str) -> ElementTree.Element:
+    """The MJCF tree of ``path`` with every ``<include>`` replaced by the included file's
+    children (MuJoCo resolves include paths against the main file's folder ``base``)."""
+    root = _parse(path, where)
+
+    def expand(element: ElementTree.Element, depth: int) -> None:
+        k = 0
+        while k < len(element):
+            child = element[k]
+            if child.tag == "include":
+                if depth >= MAX_INCLUDE_DEPTH:
+                    raise ModelError(f"model {where}: includes nested deeper than {depth}")
+                file = child.get("file", "")
+                sub = _parse(_asset_path(base, "", file), where)
+                expand(sub, depth + 1)
+                element.remove(child)
+                for j, grandchild in enumerate(list(sub)):
+                    element.insert(k + j, grandchild)
+                k += len(sub)
+            else:
+                expand(child, depth)
+                k += 1
+
+    expand(root, 0)
+    return root
+
+
 def load_mjcf(path: str | os.PathLike[str]) -> ModelSource:
     """Read an MJCF file with its includes and asset files into a :class:`ModelSource`.
 
@@ -148,27 +190,23 @@ def load_mjcf(path: str | os.PathLike[str]) -> ModelSource:
             owners[name] = resolved
         return name
 
-    for mesh in spec.meshes:
-        if mesh.file:
-            mesh.file = embed(spec.meshdir, mesh.file)
-    for hfield in spec.hfields:
-        if hfield.file:
-            hfield.file = embed(spec.meshdir, hfield.file)
-    for skin in spec.skins:
-        if skin.file:
-            skin.file = embed(spec.meshdir, skin.file)
-    for texture in spec.textures:
-        if texture.file:
-            texture.file = embed(spec.texturedir, texture.file)
-        cube = list(texture.cubefiles)
-        if any(cube):
-            texture.cubefiles = [embed(spec.texturedir, f) if f else "" for f in cube]
-    spec.meshdir = ""
-    spec.texturedir = ""
-    spec.assets = dict(assets)
-    try:
-        spec.compile()
-        xml = spec.to_xml()
-    except ValueError as exc:
-        raise ModelError(f"model {where}: malformed MJCF: {one_line(str(exc))}") from exc
+    # The text itself is rewritten (includes expanded, files renamed), never regenerated:
+    # MuJoCo's own writer (MjSpec.to_xml) rounds numbers to 6 significant digits.
+    root = _expanded_tree(p, base, where)
+    for element in root.iter():
+        tag = element.tag
+        if tag == "compiler":
+            for key in ("meshdir", "texturedir", "assetdir"):
+                element.attrib.pop(key, None)
+        elif tag in ("mesh", "hfield", "skin") and element.get("file"):
+            element.set("file", embed(spec.meshdir, element.get("file", "")))
+        elif tag == "texture":
+            for key in _TEXTURE_FILES:
+                if element.get(key):
+                    element.set(key, embed(spec.texturedir, element.get(key, "")))
+        elif tag == "model" and element.get("file"):
+            raise ModelError(f"model {where}: <model file=...> sub-models are not supported")
+    xml = ElementTree.tostring(root, encoding="unicode")
+    # The rewritten text must compile to the model MuJoCo builds from the file itself.
+    compile_model(ModelSource(xml=xml, assets=assets, source=where))
     return ModelSource(xml=xml, assets=assets, source=where)
