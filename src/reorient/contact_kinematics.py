@@ -496,6 +496,43 @@ def condition_kernel(J: FloatArray) -> float:  # pragma: no cover - compiled
     return math.sqrt(ev[-1] / ev[0])
 
 
+#: Columns of a contact's packed surfaces and placements in ``ContactSystem.static``; row 0
+#: continues with the null-space parameters (gain, speed scale, then per joint the range's
+#: middle and 1 / half-range^2).
+N_STATIC = 44
+
+
+@njit(cache=True)
+def nullspace_motion(
+    J: FloatArray, params: FloatArray, q: FloatArray, V: FloatArray, qd: FloatArray
+) -> None:  # pragma: no cover - compiled
+    """qd += (I - J^+ J) z: a motion that leaves eq. (6) satisfied (issue 12, item 5).
+
+    ``z = -k s grad h(q)`` descends the joint-limit cost ``h = 1/2 sum ((q - m) / r)^2``
+    (m the middle of each joint's range, r its half-width); ``s = |omega_O| + |v_O| / L``
+    is the object's speed (L the speed scale), so z vanishes where the object rests and
+    every segment still starts and ends at rest. ``params`` = row 0 of the packed static
+    array: ``params[N_STATIC]`` = k, ``[N_STATIC + 1]`` = L, then m and 1 / r^2 per joint.
+    """
+    nq = q.shape[0]
+    k = params[N_STATIC]
+    scale = params[N_STATIC + 1]
+    speed = math.sqrt(V[3] * V[3] + V[4] * V[4] + V[5] * V[5]) + math.sqrt(
+        V[0] * V[0] + V[1] * V[1] + V[2] * V[2]
+    ) / scale
+    if speed == 0.0:
+        return
+    z = np.empty(nq)
+    for a in range(nq):
+        mid = params[N_STATIC + 2 + a]
+        w = params[N_STATIC + 2 + nq + a]
+        z[a] = -k * speed * (q[a] - mid) * w
+    Jz = J @ z
+    correction = np.linalg.lstsq(J, Jz)[0]
+    for a in range(nq):
+        qd[a] += z[a] - correction[a]
+
+
 @njit(cache=True)
 def rates_kernel(
     kinds: NDArray[np.int64], static: FloatArray, R: FloatArray, x: FloatArray, V: FloatArray,
@@ -503,8 +540,14 @@ def rates_kernel(
     plate_geoms: NDArray[np.int64], plate_bodies: NDArray[np.int64],
     jacp_body: FloatArray, jacr_body: FloatArray, dofs: NDArray[np.int64], eta: FloatArray,
     out: FloatArray, J: FloatArray, jacp: FloatArray, want_condition: bool,
+    q: FloatArray | None = None,
 ) -> tuple[float, float]:  # pragma: no cover - compiled  # fmt: skip
     """Eqs. (3)-(6) for all contacts.
+
+    A redundant hand (more joints than constraint rows) takes the pseudo-inverse solution
+    of eq. (6) plus, when ``static[0, N_STATIC]`` (the null-space gain) is positive and
+    ``q`` is given, a joint-limit avoiding motion in the null space of J_A (see
+    :func:`nullspace_motion`).
 
     ``kinds`` (n, 3): object surface kind, finger surface kind, rolling flag; ``static``
     (n, 44): the two surfaces' parameters and placements (see :class:`ContactSystem`);
@@ -589,6 +632,8 @@ def rates_kernel(
             qd[:] = np.nan
     else:
         qd[:] = np.linalg.lstsq(J, rhs)[0]
+        if q is not None and m < nq and static.shape[1] > N_STATIC and static[0, N_STATIC] > 0:
+            nullspace_motion(J, static[0], q, V, qd)
     residual = 0.0
     for r in range(m):
         acc = -rhs[r]
@@ -779,6 +824,17 @@ class ContactSystem:
             )) for c in contacts
         ], dtype=np.float64)  # fmt: skip
         self.n_rows = sum(c.n_constraints for c in contacts)
+        gain = float(getattr(hand, "nullspace_gain", 0.0))
+        if gain > 0.0 and self.n_rows < hand.n_joints and len(contacts):
+            # Row 0 carries the null-space parameters (nullspace_motion); other rows pad.
+            lo, hi = hand.joint_range[:, 0], hand.joint_range[:, 1]
+            finite = np.isfinite(lo) & np.isfinite(hi) & (hi > lo)
+            mid = np.where(finite, 0.5 * (lo + hi), 0.0)
+            inv_r2 = np.where(finite, 1.0 / np.square(0.5 * np.where(finite, hi - lo, 1.0)), 0.0)
+            extra = np.concatenate(([gain, float(hand.object_radius)], mid, inv_r2))
+            pad = np.zeros((len(contacts), extra.size))
+            pad[0] = extra
+            self.static = np.hstack((self.static, pad))
         self.chart_limits = np.array(
             [[c.object_surface.chart_limit(), c.finger_surface.chart_limit()] for c in contacts],
             dtype=np.float64,
@@ -809,6 +865,7 @@ class ContactSystem:
             self.kinds, self.static, R, x, V, geom_xmat, geom_xpos, body_xpos,
             self.plate_geoms, self.plate_bodies, *self._finger_rows(jp, jr),
             hand.hand_dof_indices, eta, out, J, jacp, want_condition,
+            np.asarray(q, dtype=np.float64),
         )  # fmt: skip
         return KinematicRates(out, n, nq, J, float(residual), float(condition), jacp)
 

@@ -208,6 +208,9 @@ class HandModel:
         self.friction = mus.pop()
         self.gravity: FloatArray = m.opt.gravity.astype(np.float64).copy()
         del joint_ids
+        #: Gain of the null-space motion of a redundant hand (0: the paper's pseudo-inverse
+        #: solution; see reorient.contact_kinematics.nullspace_motion).
+        self.nullspace_gain = 0.0
 
         # --- geom pairs checked by unexpected_contacts -----------------------------------
         pairs = self._candidate_pairs()
@@ -251,6 +254,19 @@ class HandModel:
             self.data.qpos[self._obj_pos].copy(),
         )
 
+    def set_nullspace_gain(self, gain: float) -> None:
+        """Use the joint-limit avoiding null-space motion with this gain (0: pseudo-inverse).
+
+        Only hands with more joints than contact constraints have a null space; for the
+        paper's hand (9 joints, 9 rolling constraints) the gain changes nothing.
+
+        Raises:
+            ReorientError: a negative or non-finite gain.
+        """
+        if not (np.isfinite(gain) and gain >= 0.0):
+            raise ReorientError(f"null-space gain must be >= 0, got {gain!r}")
+        self.nullspace_gain = float(gain)
+
     # ------------------------------------------------------------------ construction
     @classmethod
     def from_xml_string(
@@ -269,15 +285,20 @@ class HandModel:
             source: how the model is named in error messages.
             assets: bare file name -> bytes, for the meshes and textures the XML names.
             **options: ``object_body``, ``contacts``, ``torque_limit``, ``keyframe``, passed
-                to :meth:`HandDescription.from_model`.
+                to :meth:`HandDescription.from_model`; ``nullspace_gain`` (see
+                :meth:`set_nullspace_gain`).
 
         Raises:
             ModelError: the XML does not compile or lacks what the planner needs.
         """
+        gain = options.pop("nullspace_gain", None)
         src = ModelSource(xml=xml, assets=dict(assets or {}), source=source)
         model = compile_model(src)
         description = HandDescription.from_model(model, source, **options)
-        return cls(model, xml, source, src.assets, description)
+        hand = cls(model, xml, source, src.assets, description)
+        if gain is not None:
+            hand.set_nullspace_gain(float(gain))
+        return hand
 
     @classmethod
     def from_xml_path(cls, path: str | Path, **options: Any) -> HandModel:

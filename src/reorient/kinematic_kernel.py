@@ -105,7 +105,8 @@ def evaluate(
     body_jacobians(model, data, plate_bodies, jp, jr)
     eta = y[nq:].reshape(n, 5)
     return rates_kernel(kinds, static, R, x, V, geom_xmat, geom_xpos, xpos, plate_geoms,
-                        plate_bodies, jp, jr, dofs, eta, out, J, jacp, want_condition)  # fmt: skip
+                        plate_bodies, jp, jr, dofs, eta, out, J, jacp, want_condition,
+                        y[:nq])  # fmt: skip
 
 
 @njit(cache=True)

@@ -144,7 +144,9 @@ class GraspSettings:
     restarts: int = 32
     enough: int = 4
     distance_tolerance: float = 1e-6
-    clearance: float = 1e-3
+    #: 4 mm: with 1 mm the Allegro's distal links touch the object after a few degrees of
+    #: rolling (2 of 8 goals of 30 deg found, 1000 candidates); with 4 mm 8 of 8 (docs/hands.md).
+    clearance: float = 4e-3
     joint_margin: float = 0.02
     friction_safety: float = 0.6
     torque_safety: float = 0.8
