@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from cli_helpers import run_cli
+from model_paths import ALLEGRO  # noqa: E402
 from reorient import cli
 from reorient.contact_forces import build_contact_force_problem, solve_contact_forces
 from reorient.contact_kinematics import ContactMode
@@ -33,7 +34,6 @@ from reorient.hand_description import HandDescription
 from reorient.model_io import compile_model, load_mjcf
 from reorient.simulation import ContactParameters
 
-ALLEGRO = Path(__file__).resolve().parents[2] / "shared" / "models" / "wonik_allegro"
 SCENE = ALLEGRO / "scene_right.xml"
 TIPS = ["ff_tip", "mf_tip", "rf_tip", "th_tip"]
 TORQUE_LIMIT = 0.7

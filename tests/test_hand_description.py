@@ -9,12 +9,12 @@ import mujoco
 import numpy as np
 import pytest
 
+from model_paths import ALLEGRO  # noqa: E402
 from reorient.errors import ModelError
 from reorient.hand_description import ActuatorKind, HandDescription
 from reorient.hand_model import HandModel
 from reorient.model_io import compile_model, load_mjcf
 
-ALLEGRO = Path(__file__).resolve().parents[2] / "shared" / "models" / "wonik_allegro"
 SCENE = ALLEGRO / "scene_right.xml"
 TIPS = ["ff_tip", "mf_tip", "rf_tip", "th_tip"]
 needs_allegro = pytest.mark.skipif(not SCENE.is_file(), reason=f"{SCENE} not present")

@@ -3,12 +3,11 @@ Allegro hand's fingertips and object, and one-line errors for everything else.""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import mujoco
 import numpy as np
 import pytest
 
+from model_paths import ALLEGRO_SCENE as ALLEGRO  # noqa: E402
 from reorient.configuration import plate_contact_pairs
 from reorient.errors import ReorientError
 from reorient.hand_model import HandModel
@@ -21,8 +20,6 @@ from reorient.surfaces import (
     surface_from_geom,
 )
 from reorient.surfaces.geoms import BOX_FACES
-
-ALLEGRO = Path("/work/shared/models/wonik_allegro/scene_right.xml")
 
 XML = """<mujoco><asset>
   <mesh name="tet" vertex="0 0 0  1 0 0  0 1 0  0 0 1"/>

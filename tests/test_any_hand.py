@@ -1,0 +1,117 @@
+"""CONNECT on a hand from MuJoCo Menagerie: Allegro's capsule fingertips on the ellipsoid.
+
+The grasp comes from ``reorient grasp`` (a real synthesis, seed 0); the checks are against
+geometry (MuJoCo's own ``mj_geomDistance``, the surfaces' implicit equations) and eq. (6).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from model_paths import ALLEGRO_SCENE as SCENE  # noqa: E402
+from reorient import cli, so3
+from reorient.configuration import initial_configuration
+from reorient.connect import ConnectResult, ConnectSettings, connect
+from reorient.hand_model import HandModel
+from reorient.subgoal_planner import PlannerParameters, generate_subgoal, paper_task
+
+pytestmark = pytest.mark.skipif(not SCENE.is_file(), reason=f"{SCENE} not present")
+SETTINGS = ConnectSettings(workspace_radius=0.03)
+
+
+@pytest.fixture(scope="module")
+def grasp_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("allegro") / "grasp.xml"
+    argv = ["grasp", "--model", str(SCENE), "--torque-limit", "0.7", "--seed", "0"]
+    assert cli.main([*argv, "--out", str(out)]) == 0
+    return out
+
+
+def _hand(grasp_file: Path, gain: float = 0.0) -> HandModel:
+    return HandModel.from_xml_path(
+        grasp_file, keyframe="grasp", torque_limit=0.7, nullspace_gain=gain
+    )
+
+
+def _turn(hand: HandModel, axis: tuple[float, float, float], deg: float) -> ConnectResult:
+    c = initial_configuration(hand)
+    R_B = c.R_base_object @ so3.exp_map(math.radians(deg) * np.asarray(axis, dtype=float))
+    return connect(hand, c, R_B, c.p_base_object, SETTINGS)
+
+
+def test_description_of_the_synthesized_grasp(grasp_file: Path) -> None:
+    hand = _hand(grasp_file)
+    desc = hand.description
+    assert desc.contacts_from == "touching" and desc.n_fingers == 4 and desc.n_joints == 16
+    assert [f.contact_geom_type for f in desc.fingers] == ["capsule"] * 4
+    assert desc.object_geom_type == "ellipsoid"
+
+
+def test_rolling_on_capsules_keeps_every_contact_on_both_surfaces(grasp_file: Path) -> None:
+    hand = _hand(grasp_file)
+    result = _turn(hand, (1.0, 0.0, 0.0), 15.0)
+    assert result.success, result.failure
+    s = result.samples
+    m, d = hand.model, mujoco.MjData(hand.model)
+    a, b, c = m.geom_size[hand.object_geom_id]
+    for k in range(len(s.t)):
+        hand.set_state(s.q[k], s.R_base_object[k], s.p_base_object[k])
+        d.qpos[:] = hand.data.qpos
+        mujoco.mj_kinematics(m, d)
+        for i, g in enumerate(hand.plate_geom_ids):
+            # MuJoCo's distance between the capsule and the ellipsoid: touching (the gap
+            # tolerance of CONNECT's drift correction, 10 um).
+            gap = mujoco.mj_geomDistance(m, d, int(g), hand.object_geom_id, 0.1, None)
+            assert abs(gap) < SETTINGS.gap_tolerance, (k, i, gap)
+            # The recorded point is on the ellipsoid (its implicit equation) ...
+            p = s.R_base_object[k].T @ (s.contact_points[k, i] - s.p_base_object[k])
+            assert abs((p[0] / a) ** 2 + (p[1] / b) ** 2 + (p[2] / c) ** 2 - 1.0) < 1e-9
+            # ... and on the capsule: at distance r from its axis segment.
+            R_g, p_g = d.geom_xmat[g].reshape(3, 3), d.geom_xpos[g]
+            local = R_g.T @ (s.contact_points[k, i] - p_g)
+            r, h = m.geom_size[g, 0], m.geom_size[g, 1]
+            axis_point = np.array([0.0, 0.0, np.clip(local[2], -h, h)])
+            assert abs(np.linalg.norm(local - axis_point) - r) < SETTINGS.gap_tolerance
+    assert result.worst["eq6_residual"] < SETTINGS.residual_tolerance
+    assert np.all(s.qd[0] == 0.0) and np.all(s.qd[-1] == 0.0)
+
+
+def _joint_limit_cost(hand: HandModel, q: np.ndarray) -> float:
+    lo, hi = hand.joint_range[:, 0], hand.joint_range[:, 1]
+    return float(np.sum(((q - 0.5 * (lo + hi)) / (0.5 * (hi - lo))) ** 2))
+
+
+def test_nullspace_motion_keeps_eq6_and_moves_away_from_joint_limits(grasp_file: Path) -> None:
+    plain = _turn(_hand(grasp_file, 0.0), (0.0, 1.0, 0.0), 15.0)
+    hand = _hand(grasp_file, 5.0)
+    steered = _turn(hand, (0.0, 1.0, 0.0), 15.0)
+    assert plain.success and steered.success
+    # Both satisfy eq. (6) (the null-space term adds nothing to J_A theta_dot) ...
+    assert steered.worst["eq6_residual"] < SETTINGS.residual_tolerance
+    # ... and start and end at rest (the term is scaled by the object's speed) ...
+    assert np.all(steered.samples.qd[0] == 0.0) and np.all(steered.samples.qd[-1] == 0.0)
+    # ... but the steered hand ends farther from its joint limits.
+    q_plain, q_steered = plain.samples.q[-1], steered.samples.q[-1]
+    assert not np.allclose(q_plain, q_steered)
+    assert _joint_limit_cost(hand, q_steered) < _joint_limit_cost(hand, q_plain)
+    # The object follows the same trajectory either way.
+    assert np.allclose(plain.samples.R_base_object, steered.samples.R_base_object, atol=1e-12)
+
+
+def test_a_30_degree_goal_is_planned_on_the_allegro_hand(grasp_file: Path) -> None:
+    hand = _hand(grasp_file)
+    task = paper_task(
+        hand,
+        goal_axis=(0.29, 0.7, 0.66),
+        goal_angle=math.radians(30.0),
+        parameters=PlannerParameters(r_max=0.01, max_candidates=1000, workspace_radius=0.03),
+    )
+    plan = generate_subgoal(task, np.random.default_rng(0), seed=0)
+    assert plan.success, plan.stats.failures
+    final = plan.segments[-1].samples.R_base_object[-1]
+    assert so3.rotation_angle(final.T @ task.R_base_goal) < 1e-9
