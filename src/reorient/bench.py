@@ -2,8 +2,9 @@
 
 Each trial plans the paper's task with seed ``i`` (i = 0..N-1), re-checks a found plan
 with :func:`reorient.validation.validate_plan_file`, and optionally executes it in
-MuJoCo's physics. Trials run in separate processes with ``jobs > 1`` (each process
-builds its own model; results do not depend on the number of processes).
+MuJoCo's physics. Trials run through :mod:`reorient.executor` (``jobs`` processes or Ray
+workers; each worker builds the model once, in :class:`TrialTask`; results do not depend on
+the backend or the number of workers).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from reorient.executor import run_tasks
+from reorient.executor import ExecutorOptions, run_tasks
 from reorient.hand_model import HandModel
 from reorient.plan_file import plan_from_dict, plan_to_dict
 from reorient.subgoal_planner import PlannerParameters, generate_subgoal, paper_task
@@ -60,15 +61,23 @@ SCENARIOS = {
 }
 
 
-def run_trial(scenario: Scenario, seed: int, simulate: bool = False) -> dict[str, Any]:
+def run_trial(
+    scenario: Scenario, seed: int, simulate: bool = False, hand: HandModel | None = None
+) -> dict[str, Any]:
     """Plan the paper's task once; validate (and simulate) a found plan.
+
+    Args:
+        scenario: the planner's parameters.
+        seed: the planner's seed.
+        simulate: also execute a found plan in MuJoCo.
+        hand: the paper's model to plan on (built here when None).
 
     Returns:
         A JSON-ready dict: scenario, seed, success, wall_time_s, candidates,
         intermediate_subgoals, tree_nodes, connect_calls, direct_connection, failures,
         valid (None when no plan), and the simulation figures when asked.
     """
-    hand = HandModel.default()
+    hand = hand if hand is not None else HandModel.default()
     task = paper_task(hand, parameters=scenario.parameters())
     plan = generate_subgoal(task, np.random.default_rng(seed), seed=seed)
     s = plan.stats
@@ -98,8 +107,38 @@ def run_trial(scenario: Scenario, seed: int, simulate: bool = False) -> dict[str
     return row
 
 
-def _trial(args: tuple[Scenario, int, bool]) -> dict[str, Any]:
-    return run_trial(*args)
+class TrialTask:
+    """The executor's task function for trials: ``task((scenario, seed, simulate))``.
+
+    A worker receives this object once and keeps it for all its tasks, so the paper's model
+    is built once per worker (lazily, at the first task) and never pickled with the object.
+    """
+
+    def __init__(self) -> None:
+        self._hand: HandModel | None = None
+
+    def __call__(self, args: TrialItem) -> dict[str, Any]:
+        if self._hand is None:
+            self._hand = HandModel.default()
+        return run_trial(*args, hand=self._hand)
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {}  # the model stays behind; each worker builds its own
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self._hand = None
+
+    def __repr__(self) -> str:
+        return "TrialTask()"
+
+
+#: One trial's task: (scenario, seed, simulate).
+TrialItem = tuple[Scenario, int, bool]
+
+
+def trial_items(scenario: Scenario, trials: int, simulate: bool) -> list[TrialItem]:
+    """The tasks of ``trials`` trials: seeds 0..trials-1."""
+    return [(scenario, seed, simulate) for seed in range(trials)]
 
 
 def run_trials(
@@ -108,10 +147,12 @@ def run_trials(
     jobs: int = 1,
     simulate: bool = False,
     progress: Callable[[int, int], None] | None = None,
+    *,
+    options: ExecutorOptions | None = None,
 ) -> list[dict[str, Any]]:
-    """Trials with seeds 0..trials-1, in ``jobs`` processes; rows sorted by seed."""
-    items = [(scenario, seed, simulate) for seed in range(trials)]
-    return run_tasks(_trial, items, jobs, progress)
+    """Trials with seeds 0..trials-1 on ``jobs`` workers of ``options``; rows sorted by seed."""
+    return run_tasks(TrialTask(), trial_items(scenario, trials, simulate), jobs, progress,
+                     options=options)  # fmt: skip
 
 
 def _mean(values: Iterable[float]) -> float:

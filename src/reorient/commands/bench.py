@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import time
 from pathlib import Path
@@ -19,6 +20,7 @@ from reorient.bench import (
     summarize,
 )
 from reorient.commands import _args
+from reorient.commands._executor import add_executor_arguments, executor_options_from_args
 from reorient.commands._progress import ProgressLine, bar, with_compile_notice
 from reorient.configuration import initial_configuration
 from reorient.connect import warm_up
@@ -45,6 +47,7 @@ def run(args: argparse.Namespace) -> int:
     report_dir = Path(args.report) if args.report else None
     if report_dir is not None and report_dir.exists() and not report_dir.is_dir():
         raise ReorientError(f"--report {report_dir} is not a folder")
+    options = executor_options_from_args(args)
     # Compile (or load) CONNECT's kernels here, once, before any worker process needs them.
     hand = HandModel.default()
     with_compile_notice(lambda: warm_up(hand, initial_configuration(hand)))
@@ -52,7 +55,9 @@ def run(args: argparse.Namespace) -> int:
     rows: list[dict[str, Any]] = []
     summaries: dict[str, dict[str, Any]] = {}
     elapsed: dict[str, float] = {}
-    for scenario in _scenarios(args):
+    for number, scenario in enumerate(_scenarios(args)):
+        if number > 0 and options.results_path is not None:  # later scenarios: the same file
+            options = dataclasses.replace(options, resume=True)
         started = time.perf_counter()
         label = scenario.name
 
@@ -60,7 +65,9 @@ def run(args: argparse.Namespace) -> int:
             progress.update(f"bench {label}: {bar(done, total)} trials", force=True)
 
         try:
-            result = run_trials(scenario, args.trials, args.jobs, args.simulate, show)
+            result = run_trials(
+                scenario, args.trials, args.jobs, args.simulate, show, options=options
+            )
         finally:
             progress.close()
         elapsed[scenario.name] = time.perf_counter() - started
@@ -68,7 +75,8 @@ def run(args: argparse.Namespace) -> int:
         summaries[scenario.name] = summarize(result)
     print(format_table(summaries, elapsed))
     print(
-        f"(jobs = {args.jobs}; wall times are per plan in one process, elapsed is for all trials)"
+        f"(jobs = {args.jobs}, backend {args.backend}; wall times are per plan in one process, "
+        "elapsed is for all trials)"
     )
     if json_path is not None:
         data = {
@@ -77,6 +85,7 @@ def run(args: argparse.Namespace) -> int:
             "summaries": summaries,
             "elapsed_s": elapsed,
             "jobs": args.jobs,
+            "backend": args.backend,
             "trials": rows,
         }
         with atomic_open(json_path) as handle:
@@ -112,4 +121,5 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     parser.add_argument("--simulate", action="store_true", help="execute found plans in MuJoCo")
     parser.add_argument("--json", type=Path, default=None, metavar="OUT.json")
     parser.add_argument("--report", type=Path, default=None, metavar="DIR")
+    add_executor_arguments(parser)
     parser.set_defaults(func=run)
