@@ -20,7 +20,7 @@ import numpy as np
 from reorient.executor import ExecutorOptions, run_tasks
 from reorient.hand_model import HandModel
 from reorient.plan_file import plan_from_dict, plan_to_dict
-from reorient.subgoal_planner import PlannerParameters, generate_subgoal, paper_task
+from reorient.subgoal_planner import PlannerParameters, Task, generate_subgoal, paper_task
 from reorient.validation import validate_plan_file
 
 #: The paper's section V results (20 trials, MATLAB on a 1.8 GHz Pentium IV).
@@ -79,10 +79,20 @@ def run_trial(
     """
     hand = hand if hand is not None else HandModel.default()
     task = paper_task(hand, parameters=scenario.parameters())
+    return {"scenario": scenario.name, **plan_row(task, seed, simulate)}
+
+
+def plan_row(task: Task, seed: int, simulate: bool = False) -> dict[str, Any]:
+    """Plan ``task`` with ``seed``; validate (and simulate) a found plan.
+
+    Returns:
+        A JSON-ready dict: seed, success, wall_time_s, candidates, intermediate_subgoals,
+        tree_nodes, connect_calls, direct_connection, failures, valid (None when no plan),
+        and with ``simulate`` the simulation's final errors, slip, penetration and dropped.
+    """
     plan = generate_subgoal(task, np.random.default_rng(seed), seed=seed)
     s = plan.stats
     row: dict[str, Any] = {
-        "scenario": scenario.name,
         "seed": seed,
         "success": plan.success,
         "wall_time_s": s.wall_time_s,
