@@ -520,6 +520,7 @@ def plot_parameters(spec: SweepSpec, summary: dict[str, Any], out_dir: Path) -> 
         ax2.set_ylim(bottom=0)
         for ax in (ax1, ax2):
             ax.set_xticks(x, labels)
+            ax.set_xlim(-0.5, len(x) - 0.5)
             ax.set_xlabel(key)
             ax.grid(alpha=0.3)
         fig.suptitle(f"{spec.name}: {key} ({len(spec.seeds)} seeds per grid point)")
