@@ -15,7 +15,7 @@ from reorient.commands._progress import ProgressLine, bar, with_compile_notice
 from reorient.configuration import initial_configuration
 from reorient.connect import warm_up
 from reorient.errors import ReorientError
-from reorient.executor import execute
+from reorient.executor import execute, require_ray
 from reorient.hand_model import HandModel
 from reorient.sweep import (
     SweepTask,
@@ -43,6 +43,8 @@ def _json_ready(value: Any) -> Any:
 
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``reorient sweep``; exit 0 when every task finished, 1 when some failed."""
+    if args.backend == "ray":
+        require_ray()  # before anything is read or written
     spec = load_spec(args.spec)
     out_dir = Path(args.out)
     if out_dir.exists() and not out_dir.is_dir():

@@ -1,0 +1,173 @@
+"""The executor's Ray backend against a real local Ray instance (``ray.init(num_cpus=2)``).
+
+Ray is in the ``test`` extra; the instance starts once for this module (a few seconds).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from cli_helpers import run_cli
+from executor_tasks import calls, task
+
+from reorient.bench import SCENARIOS, Scenario, TrialTask, run_trials, trial_items
+from reorient.executor import ExecutorOptions, TaskStatus, execute, run_tasks
+
+TESTS_DIR = Path(__file__).parent
+RAY = ExecutorOptions(backend="ray")
+
+
+@pytest.fixture(scope="module")
+def ray_instance() -> Iterator[Any]:
+    """A local Ray instance with 2 CPUs whose workers can import the tests' task module."""
+    ray = pytest.importorskip("ray")
+    path = os.pathsep.join(p for p in (str(TESTS_DIR), os.environ.get("PYTHONPATH")) if p)
+    ray.init(
+        num_cpus=2,
+        include_dashboard=False,
+        runtime_env={"env_vars": {"PYTHONPATH": path}},
+    )
+    yield ray
+    ray.shutdown()
+
+
+def _counts(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The rows less their wall times (the counts are deterministic, the times are not)."""
+    return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]
+
+
+def test_same_counts_as_local_on_the_papers_task(ray_instance: Any) -> None:
+    scenario = Scenario("haar-500", sampler="haar", max_candidates=500)
+    local = run_trials(scenario, 4, jobs=1)
+    items = trial_items(scenario, 4, False)
+    report = execute(TrialTask(), items, 2, options=RAY)
+    assert report.backend == "ray" and report.workers == 2
+    assert all(o.ok for o in report.outcomes)
+    assert _counts([o.result for o in report.outcomes]) == _counts(local)  # type: ignore[misc]
+    assert any(r["success"] for r in local)  # the comparison covers found plans too
+
+
+def test_a_raising_task_is_recorded_and_the_rest_complete(ray_instance: Any) -> None:
+    items = [(v, "raise" if v == 1 else "ok", "") for v in range(5)]
+    report = execute(task, items, 2, options=RAY)
+    assert [o.ok for o in report.outcomes] == [True, False, True, True, True]
+    assert report.outcomes[1].error == "ValueError: value 1 is bad"
+    assert report.outcomes[1].attempts == 1
+    assert [o.result["square"] for o in report.outcomes if o.ok] == [0, 4, 9, 16]
+    # results computed on Ray workers, not here
+    assert os.getpid() not in {o.result["pid"] for o in report.outcomes if o.ok}
+
+
+def test_a_task_over_its_timeout_is_retried_then_recorded(
+    ray_instance: Any, tmp_path: Path
+) -> None:
+    items = [(v, "hang" if v == 0 else "ok", str(tmp_path)) for v in range(3)]
+    report = execute(task, items, 2, options=ExecutorOptions(backend="ray", task_timeout=2.0,
+                                                             retries=1))  # fmt: skip
+    hung = report.outcomes[0]
+    assert hung.status is TaskStatus.FAILED
+    assert hung.error == "timed out after 2 s"
+    assert hung.attempts == 2 and calls(tmp_path, 0) == 2
+    assert report.outcomes[1].ok and report.outcomes[2].ok
+    assert report.retried == 1
+
+
+def test_a_dead_worker_is_replaced_and_its_task_retried(ray_instance: Any, tmp_path: Path) -> None:
+    items = [(v, "die" if v == 2 else "ok", str(tmp_path)) for v in range(4)]
+    report = execute(task, items, 2, options=ExecutorOptions(backend="ray", retries=1))
+    dead = report.outcomes[2]
+    assert dead.status is TaskStatus.FAILED and dead.error is not None
+    assert dead.error.startswith("worker died")
+    assert dead.attempts == 2 and calls(tmp_path, 2) == 2
+    assert [o.ok for o in report.outcomes] == [True, True, False, True]
+
+
+def test_resume_skips_finished_tasks(ray_instance: Any, tmp_path: Path) -> None:
+    marks = tmp_path / "marks"
+    marks.mkdir()
+    results = tmp_path / "r.jsonl"
+    items = [(v, "ok", str(marks)) for v in range(6)]
+    run_tasks(task, items[:3], 2, options=ExecutorOptions(backend="ray", results_path=results))
+    assert calls(marks) == 3
+    resumed = execute(
+        task, items, 2, options=ExecutorOptions(backend="ray", results_path=results, resume=True)
+    )
+    assert calls(marks) == 6  # only the three new tasks ran
+    assert [o.resumed for o in resumed.outcomes] == [True] * 3 + [False] * 3
+    assert [o.result["square"] for o in resumed.outcomes] == [v * v for v in range(6)]
+
+
+def test_sweep_on_ray_gives_the_local_table(
+    ray_instance: Any, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    spec = tmp_path / "spec.toml"
+    spec.write_text(
+        'seeds = 2\n[grid]\nsampler = ["paper", "haar"]\nmax_candidates = 150\n'
+    )
+    code_local, _, err = run_cli(["sweep", str(spec), "--out", str(tmp_path / "l")], capsys)
+    assert code_local == 0, err
+    code_ray, out, err = run_cli(
+        ["sweep", str(spec), "--out", str(tmp_path / "r"), "--backend", "ray", "--jobs", "2"],
+        capsys,
+    )
+    assert code_ray == 0, err
+    assert "on 2 ray workers" in out
+    local = json.loads((tmp_path / "l" / "summary.json").read_text())
+    ray = json.loads((tmp_path / "r" / "summary.json").read_text())
+    for summary in (local, ray):
+        for point in summary["points"]:
+            point["summary"].pop("median_wall_time_s")
+    assert ray["points"] == local["points"]
+    assert ray["backend"] == "ray" and local["backend"] == "local"
+
+
+def test_bench_with_the_ray_backend(
+    ray_instance: Any, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out_json = tmp_path / "bench.json"
+    code, out, err = run_cli(
+        ["bench", "--trials", "2", "--sampler", "haar", "--backend", "ray", "--jobs", "2",
+         "--json", str(out_json)],
+        capsys,
+    )  # fmt: skip
+    assert code == 0, err
+    data = json.loads(out_json.read_text())
+    assert data["backend"] == "ray" and len(data["trials"]) == 2
+    local = run_trials(SCENARIOS["haar"], 2)
+    assert _counts(data["trials"]) == _counts(
+        [{**r, "scenario": data["trials"][0]["scenario"]} for r in local]
+    )
+
+
+def test_missing_ray_is_one_line_and_exit_2(tmp_path: Path) -> None:
+    """Without the ray package (its import blocked) --backend ray fails before any work."""
+    code = (
+        "import sys; sys.modules['ray'] = None\n"
+        "from reorient.cli import main\n"
+        "sys.exit(main(sys.argv[1:]))\n"
+    )
+    for argv in (
+        ["bench", "--trials", "1", "--backend", "ray"],
+        ["sweep", str(tmp_path / "none.toml"), "--backend", "ray"],
+    ):
+        if argv[0] == "sweep":
+            (tmp_path / "none.toml").write_text("seeds = 1\n")
+            argv += ["--out", str(tmp_path / "out")]
+        proc = subprocess.run(
+            [sys.executable, "-c", code, *argv], capture_output=True, text=True, timeout=120
+        )
+        assert proc.returncode == 2, proc.stderr
+        assert proc.stdout == ""
+        lines = proc.stderr.strip().splitlines()
+        assert lines == [
+            f"reorient {argv[0]}: error: the ray backend needs the ray package: "
+            "pip install 'reorient[ray]'"
+        ]
+    assert not (tmp_path / "out" / "results.jsonl").exists()
