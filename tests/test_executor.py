@@ -16,8 +16,8 @@ import time
 from pathlib import Path
 
 import pytest
-from executor_tasks import calls, task
 
+from executor_tasks import calls, task
 from reorient.errors import ReorientError
 from reorient.executor import (
     ExecutorOptions,
@@ -153,11 +153,12 @@ def test_results_file_and_resume_skip_finished_tasks(tmp_path: Path) -> None:
 def test_resume_refuses_a_file_of_another_task_function(tmp_path: Path) -> None:
     results = tmp_path / "r.jsonl"
     results.write_text(json.dumps({"reorient_results": 1, "function": "other:thing"}) + "\n")
+    options = ExecutorOptions(results_path=results, resume=True)
     with pytest.raises(ReorientError, match="holds tasks of other:thing"):
-        execute(task, [(0, "ok", "")], 1, options=ExecutorOptions(results_path=results, resume=True))
+        execute(task, [(0, "ok", "")], 1, options=options)
     results.write_text("not json\n")
     with pytest.raises(ReorientError, match="is not a reorient results file"):
-        execute(task, [(0, "ok", "")], 1, options=ExecutorOptions(results_path=results, resume=True))
+        execute(task, [(0, "ok", "")], 1, options=options)
 
 
 @pytest.mark.parametrize(

@@ -14,9 +14,9 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+
 from cli_helpers import run_cli
 from executor_tasks import calls, task
-
 from reorient.bench import SCENARIOS, Scenario, TrialTask, run_trials, trial_items
 from reorient.executor import ExecutorOptions, TaskStatus, execute, run_tasks
 
