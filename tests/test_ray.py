@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -171,3 +172,22 @@ def test_missing_ray_is_one_line_and_exit_2(tmp_path: Path) -> None:
             "pip install 'reorient[ray]'"
         ]
     assert not (tmp_path / "out" / "results.jsonl").exists()
+
+
+def test_an_address_where_nothing_listens_is_one_line_and_exit_2(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    pytest.importorskip("ray")
+    with socket.socket() as sock:  # a free port on this machine, closed again
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    for address in (f"127.0.0.1:{port}", f"ray://127.0.0.1:{port}"):
+        code, out, err = run_cli(
+            ["bench", "--trials", "1", "--backend", "ray", "--address", address], capsys
+        )
+        assert code == 2 and out == ""
+        assert err.strip().splitlines() == [
+            f"reorient bench: error: cannot reach Ray at {address}: Connection refused "
+            f"(is {'the Ray Client server' if address.startswith('ray') else 'ray start --head'}"
+            " running there?)"
+        ]

@@ -700,9 +700,41 @@ class _RayWorker:
             return "error", _describe_exception(exc), time.perf_counter() - t0
 
 
+#: Seconds to wait for a Ray head's port to accept a connection before giving up.
+RAY_CONNECT_TIMEOUT_S = 10.0
+
+
+def check_ray_reachable(address: str, timeout: float = RAY_CONNECT_TIMEOUT_S) -> None:
+    """Fail fast, in one line, when ``HOST:PORT`` or ``ray://HOST:PORT`` accepts no connection.
+
+    (Ray itself keeps retrying an unreachable head for a minute or more.) ``auto`` is left to
+    Ray, which finds the cluster started on this machine or says that there is none.
+
+    Raises:
+        ReorientError: nothing listens there, or the host does not resolve.
+    """
+    import socket
+
+    if address == "auto":
+        return
+    host, _, port = address.removeprefix("ray://").rpartition(":")
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout):
+            pass
+    except OSError as exc:
+        hint = "ray start --head" if not address.startswith("ray://") else "the Ray Client server"
+        raise ReorientError(
+            f"cannot reach Ray at {address}: {exc.strerror or exc} (is {hint} running there?)"
+        ) from None
+
+
 @contextlib.contextmanager
 def _ray_session(ray: Any, opts: ExecutorOptions, jobs: int) -> Iterator[None]:
-    """Use the running Ray instance, or connect/start one for the call and shut it down."""
+    """Use the running Ray instance, or connect/start one for the call and shut it down.
+
+    A caller that initialized Ray itself (``ray.init(...)``) keeps its instance: the address
+    of the options is then not used.
+    """
     if ray.is_initialized():
         yield
         return
@@ -713,7 +745,10 @@ def _ray_session(ray: Any, opts: ExecutorOptions, jobs: int) -> Iterator[None]:
         if opts.address is None:
             ray.init(**kwargs)
         else:
+            check_ray_reachable(opts.address)
             ray.init(address=opts.address, log_to_driver=True)
+    except ReorientError:
+        raise
     except Exception as exc:
         where = opts.address or "a new local instance"
         raise ReorientError(f"cannot start Ray ({where}): {_describe_exception(exc)}") from None

@@ -16,7 +16,13 @@ from pathlib import Path
 from reorient.atomic_io import check_writable
 from reorient.commands import _args
 from reorient.errors import ReorientError
-from reorient.executor import BACKENDS, ExecutorOptions, check_ray_address, require_ray
+from reorient.executor import (
+    BACKENDS,
+    ExecutorOptions,
+    check_ray_address,
+    check_ray_reachable,
+    require_ray,
+)
 
 
 def _nonnegative_int(text: str) -> int:
@@ -101,7 +107,8 @@ def executor_options_from_args(
 
     Raises:
         ReorientError: --address without --backend ray, --resume without a results file,
-            an unwritable results file, or --backend ray without the ray package.
+            an unwritable results file, --backend ray without the ray package, or a Ray
+            address where nothing listens.
     """
     path = results_path if results_path is not None else getattr(args, "results", None)
     if path is not None:
@@ -113,6 +120,8 @@ def executor_options_from_args(
         raise ReorientError("--resume needs --results FILE.jsonl")
     if args.backend == "ray":
         require_ray()
+        if args.address is not None:
+            check_ray_reachable(args.address)
     return ExecutorOptions(
         backend=args.backend,
         address=args.address,
