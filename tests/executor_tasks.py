@@ -7,6 +7,7 @@ per call (so a test counts how often a task really ran), then does ``action``.
 from __future__ import annotations
 
 import os
+import threading
 import time
 import uuid
 from pathlib import Path
@@ -17,7 +18,7 @@ Item = tuple[int, str, str]
 
 
 def task(item: Item) -> dict[str, Any]:
-    """``{"value", "square", "pid"}`` after ``action``: ok, raise, hang, die, or sleep."""
+    """``{"value", "square", "pid"}`` after ``action``: ok, raise, hang, die, sleep, unpicklable."""
     value, action, marker_dir = item
     if marker_dir:
         (Path(marker_dir) / f"{value}-{uuid.uuid4().hex}").touch()
@@ -29,6 +30,8 @@ def task(item: Item) -> dict[str, Any]:
         os._exit(7)
     if action == "sleep":
         time.sleep(0.5)
+    if action == "unpicklable":
+        return {"value": value, "lock": threading.Lock()}  # cannot be sent back
     return {"value": value, "square": value * value, "pid": os.getpid()}
 
 

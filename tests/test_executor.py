@@ -85,6 +85,14 @@ def test_a_raising_task_is_recorded_and_the_rest_complete(jobs: int, tmp_path: P
         run_tasks(task, items, jobs)
 
 
+def test_a_result_that_cannot_be_sent_back_is_recorded() -> None:
+    items = [(0, "unpicklable", ""), (1, "ok", "")]
+    report = execute(task, items, 2)
+    assert report.outcomes[0].status is TaskStatus.FAILED
+    assert "cannot pickle" in (report.outcomes[0].error or "")
+    assert report.outcomes[1].ok
+
+
 def test_a_task_over_its_timeout_is_retried_then_recorded(tmp_path: Path) -> None:
     items = [(v, "hang" if v == 1 else "ok", str(tmp_path)) for v in range(4)]
     options = ExecutorOptions(task_timeout=1.0, retries=2)

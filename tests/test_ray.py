@@ -66,6 +66,14 @@ def test_a_raising_task_is_recorded_and_the_rest_complete(ray_instance: Any) -> 
     assert os.getpid() not in {o.result["pid"] for o in report.outcomes if o.ok}
 
 
+def test_a_result_that_cannot_be_sent_back_is_recorded(ray_instance: Any) -> None:
+    report = execute(task, [(0, "unpicklable", ""), (1, "ok", "")], 2, options=RAY)
+    assert report.outcomes[0].status is TaskStatus.FAILED
+    assert report.outcomes[0].attempts == 1  # not retried: the worker is fine
+    assert "pickle" in (report.outcomes[0].error or "")
+    assert report.outcomes[1].ok
+
+
 def test_a_task_over_its_timeout_is_retried_then_recorded(
     ray_instance: Any, tmp_path: Path
 ) -> None:

@@ -773,7 +773,7 @@ def _run_ray(
     func: Callable[[Any], Any], work: _Work, jobs: int, opts: ExecutorOptions, record: _Record
 ) -> tuple[int, float]:
     ray = require_ray()
-    from ray.exceptions import RayError
+    from ray.exceptions import RayError, RayTaskError
 
     t_start = time.perf_counter()
     if not work:
@@ -836,6 +836,9 @@ def _run_ray(
                     if slot.ref in ready_set:
                         try:
                             kind, payload, elapsed = ray.get(slot.ref)
+                        except RayTaskError as exc:  # e.g. a result Ray cannot serialize
+                            cause = getattr(exc, "cause", None) or exc
+                            kind, payload, elapsed = "error", _describe_exception(cause), 0.0
                         except RayError as exc:  # the actor died (or was lost with its node)
                             reason = f"worker died ({type(exc).__name__})"
                             if not _fault(attempts, task, reason, now - slot.started, record):
