@@ -41,3 +41,31 @@ def calls(marker_dir: Path, value: int | None = None) -> int:
     if value is None:
         return len(names)
     return sum(1 for n in names if n.split("-")[0] == str(value))
+
+
+#: How often a :class:`CountingTask` was unpickled in this process.
+UNPICKLED = 0
+
+
+class CountingTask:
+    """A task object like ``TrialTask``: reports how often this process unpickled one."""
+
+    def __init__(self) -> None:
+        self.model: object | None = None
+        self.builds = 0
+
+    def __call__(self, value: int) -> dict[str, Any]:
+        if self.model is None:  # "the model", built at the first task of this worker
+            self.model = object()
+            self.builds += 1
+        return {"value": value, "pid": os.getpid(), "unpickled": UNPICKLED,
+                "builds": self.builds}  # fmt: skip
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        global UNPICKLED
+        UNPICKLED += 1
+        self.model = None
+        self.builds = 0

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from executor_tasks import calls, task
+from executor_tasks import CountingTask, calls, task
 from reorient.errors import ReorientError
 from reorient.executor import (
     ExecutorOptions,
@@ -65,6 +65,16 @@ def test_results_in_item_order_same_for_any_number_of_processes() -> None:
     assert {r["pid"] for r in one} == {os.getpid()}
     assert os.getpid() not in {r["pid"] for r in two}
     assert len({r["pid"] for r in two}) <= 2
+
+
+def test_the_task_function_reaches_each_worker_once() -> None:
+    """Sent once per worker (not per task), so a model built at its first task is reused."""
+    rows = run_tasks(CountingTask(), list(range(8)), 2)
+    assert [r["value"] for r in rows] == list(range(8))
+    assert {r["unpickled"] for r in rows} == {1}
+    assert {r["builds"] for r in rows} == {1}
+    one = run_tasks(CountingTask(), list(range(3)), 1)  # in this process: not pickled at all
+    assert {r["builds"] for r in one} == {1}
 
 
 @pytest.mark.parametrize("jobs", [1, 2])

@@ -17,7 +17,7 @@ from typing import Any
 import pytest
 
 from cli_helpers import run_cli
-from executor_tasks import calls, task
+from executor_tasks import CountingTask, calls, task
 from reorient.bench import SCENARIOS, Scenario, TrialTask, run_trials, trial_items
 from reorient.executor import ExecutorOptions, TaskStatus, execute, run_tasks
 
@@ -53,6 +53,13 @@ def test_same_counts_as_local_on_the_papers_task(ray_instance: Any) -> None:
     assert all(o.ok for o in report.outcomes)
     assert _counts([o.result for o in report.outcomes]) == _counts(local)  # type: ignore[misc]
     assert any(r["success"] for r in local)  # the comparison covers found plans too
+
+
+def test_the_task_function_reaches_each_worker_once(ray_instance: Any) -> None:
+    rows = run_tasks(CountingTask(), list(range(8)), 2, options=RAY)
+    assert [r["value"] for r in rows] == list(range(8))
+    assert {r["builds"] for r in rows} == {1}  # one model per worker, whatever the tasks
+    assert len({r["pid"] for r in rows}) <= 2
 
 
 def test_a_raising_task_is_recorded_and_the_rest_complete(ray_instance: Any) -> None:

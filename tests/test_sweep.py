@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import pickle
 import signal
 import subprocess
 import sys
@@ -14,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from cli_helpers import run_cli
-from reorient.bench import plan_row
+from reorient.bench import Scenario, TrialTask, plan_row
 from reorient.errors import ReorientError
 from reorient.hand_model import HandModel
 from reorient.subgoal_planner import PlannerParameters, paper_task
@@ -146,6 +147,25 @@ def test_a_spec_model_file_is_shipped_as_text(tmp_path: Path) -> None:
     assert clone.models == task.models
     with pytest.raises(ReorientError, match="model 'other' is not in this sweep"):
         clone.hand("other")
+
+
+def test_task_objects_keep_their_model_and_never_pickle_it() -> None:
+    spec = parse_spec({"grid": {"max_candidates": 5}})
+    sweep_task = SweepTask(load_models(spec))
+    (point,) = expand(spec)
+    sweep_task(point)
+    hand = sweep_task.hand("paper")
+    sweep_task(point)
+    assert sweep_task.hand("paper") is hand  # built once, reused by later tasks
+    clone = pickle.loads(pickle.dumps(sweep_task))
+    assert clone._hands == {} and clone.models == sweep_task.models
+    trial_task = TrialTask()
+    trial_task((Scenario("tiny", max_candidates=5), 0, False))
+    built = trial_task._hand
+    trial_task((Scenario("tiny", max_candidates=5), 1, False))
+    assert built is not None and trial_task._hand is built
+    assert pickle.loads(pickle.dumps(trial_task))._hand is None
+    assert len(pickle.dumps(trial_task)) < 200
 
 
 def _count_table(summary: dict) -> list[tuple]:  # type: ignore[type-arg]
