@@ -29,6 +29,7 @@ RAY = ExecutorOptions(backend="ray")
 def ray_instance() -> Iterator[Any]:
     """A local Ray instance with 2 CPUs whose workers can import the tests' task module."""
     ray = pytest.importorskip("ray")
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # no reports from tests
     path = os.pathsep.join(p for p in (str(TESTS_DIR), os.environ.get("PYTHONPATH")) if p)
     ray.init(
         num_cpus=2,

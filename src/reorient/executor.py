@@ -738,6 +738,9 @@ def _ray_session(ray: Any, opts: ExecutorOptions, jobs: int) -> Iterator[None]:
     if ray.is_initialized():
         yield
         return
+    # No usage reports to Ray's servers from an instance started here (a user's own setting
+    # of the variable wins).
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": True}
     if opts.address is None:
         kwargs["num_cpus"] = jobs
