@@ -223,3 +223,20 @@ def test_a_sweep_killed_halfway_and_resumed_gives_the_same_table(
     resumed = json.loads((out_dir / "summary.json").read_text())
     assert _count_table(resumed) == _count_table(whole)
     assert resumed["by_parameter"].keys() == whole["by_parameter"].keys()
+
+
+def test_bench_results_file_and_resume(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    results = tmp_path / "bench.jsonl"
+    argv = ["bench", "--trials", "3", "--sampler", "haar", "--max-candidates", "300",
+            "--jobs", "2", "--results", str(results)]  # fmt: skip
+    code, _, err = run_cli([*argv, "--json", str(tmp_path / "a.json")], capsys)
+    assert code == 0, err
+    assert len(results.read_text().splitlines()) == 1 + 3
+    code, _, err = run_cli([*argv, "--json", str(tmp_path / "b.json")], capsys)
+    assert code == 2 and "pass --resume" in err
+    code, _, err = run_cli([*argv, "--resume", "--json", str(tmp_path / "b.json")], capsys)
+    assert code == 0, err
+    a = json.loads((tmp_path / "a.json").read_text())
+    b = json.loads((tmp_path / "b.json").read_text())
+    assert b["trials"] == a["trials"]  # the resumed rows, times included, as first written
+    assert len(results.read_text().splitlines()) == 1 + 3
