@@ -134,17 +134,19 @@ def test_bad_command_lines_are_one_line_and_exit_2(
 
 
 def test_a_spec_model_file_is_shipped_as_text(tmp_path: Path) -> None:
-    """A model given by file name is read in the parent; workers get its MJCF text."""
+    """A model given by file name is read in the parent; workers get it as text."""
     model = tmp_path / "hand.xml"
     model.write_text(HandModel.default().xml)
     spec = parse_spec({"grid": {"model": ["hand.xml", "paper"]}}, base_dir=tmp_path)
     models = load_models(spec)
     assert [n for n, _ in models] == ["hand.xml", "paper"]
-    assert dict(models)["hand.xml"] == model.read_text()
+    assert json.loads(dict(models)["hand.xml"])["xml"] == model.read_text()
     task = SweepTask(models)
-    clone = type(task).__new__(type(task))
-    clone.__setstate__(task.__getstate__())
+    clone = pickle.loads(pickle.dumps(task))
     assert clone.models == task.models
+    rebuilt = clone.hand("hand.xml")  # from the text alone
+    assert rebuilt.xml == model.read_text()
+    assert rebuilt.model.nq == HandModel.default().model.nq
     with pytest.raises(ReorientError, match="model 'other' is not in this sweep"):
         clone.hand("other")
 

@@ -20,15 +20,17 @@ A sweep is described by a TOML file::
 :func:`expand` turns it into one :class:`SweepPoint` per grid point and seed (the grid's
 product in the order of :data:`GRID_KEYS`, seeds innermost). :class:`SweepTask` plans one
 point (GENERATE_SUBGOAL on the paper's task with the point's parameters, then
-``reorient validate``'s checks, optionally the simulation); it carries the models' MJCF
-text, so workers on other machines need no model files, and builds each model once per
-worker. :func:`summarize` groups the rows by grid point and by each parameter.
+``reorient validate``'s checks, optionally the simulation); it carries the models as text
+(MJCF with included files and assets), so workers on other machines need no model files,
+and builds each model once per worker. :func:`summarize` groups the rows by grid point and
+by each parameter.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import itertools
+import json
 import math
 import statistics
 import sys
@@ -275,10 +277,12 @@ def expand(spec: SweepSpec) -> list[SweepPoint]:
 
 
 def load_models(spec: SweepSpec) -> tuple[tuple[str, str], ...]:
-    """The MJCF text of every model of ``spec``, each checked by building its task once.
+    """Every model of ``spec``, self-contained, each checked by building its task once.
 
     Returns:
-        ``((name, xml), ...)`` for :class:`SweepTask`.
+        ``((name, model_json), ...)`` for :class:`SweepTask`: the JSON text of the model's
+        plan-file section (MJCF with its included files and assets,
+        :meth:`HandModel.plan_model`), which rebuilds it anywhere.
 
     Raises:
         ReorientError: a missing or malformed model file, or a model the paper's task
@@ -292,7 +296,7 @@ def load_models(spec: SweepSpec) -> tuple[tuple[str, str], ...]:
             path = Path(name) if Path(name).is_absolute() else Path(spec.base_dir) / name
             hand = HandModel.from_xml_path(path)
         paper_task(hand)  # the initial grasp and the goal exist on this model
-        out.append((name, hand.xml))
+        out.append((name, json.dumps(hand.plan_model(), sort_keys=True)))
     return tuple(out)
 
 
@@ -317,11 +321,11 @@ def planner_parameters(point: SweepPoint) -> PlannerParameters:
 class SweepTask:
     """The executor's task function of a sweep: ``task(point) -> row``.
 
-    Carries the models' MJCF text (sent once to each worker); builds each model once per
+    Carries the models as text (sent once to each worker); builds each model once per
     worker, at its first task, and never pickles a built model.
 
     Args:
-        models: ``((name, xml), ...)`` from :func:`load_models`.
+        models: ``((name, model_json), ...)`` from :func:`load_models`.
     """
 
     def __init__(self, models: Sequence[tuple[str, str]]) -> None:
@@ -332,11 +336,11 @@ class SweepTask:
         """The built model ``name`` (built at the first call in this process)."""
         hand = self._hands.get(name)
         if hand is None:
-            xml = dict(self.models).get(name)
-            if xml is None:
+            text = dict(self.models).get(name)
+            if text is None:
                 known = ", ".join(n for n, _ in self.models)
                 raise ReorientError(f"model {name!r} is not in this sweep; it has {known}")
-            hand = HandModel.from_xml_string(xml, source=f"sweep model {name}")
+            hand = HandModel.from_plan_model(json.loads(text), source=f"sweep model {name}")
             self._hands[name] = hand
         return hand
 
