@@ -84,9 +84,10 @@ def main() -> None:
               f"{r['throughput_plans_per_s']:>10.2f}{r['speedup_over_1_worker']:>9.2f}x"
               f"{r['sum_plan_wall_time_s']:>17.1f} s{100 * r['busy']:>6.0f}%")  # fmt: skip
     print("plans/s excludes the start-up; speed-up is over 1 worker of the same backend;")
-    print("busy: the workers' share of the time spent inside plans (sum of plan times over")
-    print("workers x elapsed): the rest is dispatch, model set-up and the last plans' tail.")
-    print("On a machine shared with other work a plan itself takes longer with 2 workers.")
+    print("busy: the share of the workers' time spent inside GENERATE_SUBGOAL (sum of plan")
+    print("times over workers x elapsed); the rest is validating found plans, dispatch, model")
+    print("set-up and the last plans' tail. On a machine shared with other work a plan itself")
+    print("takes longer with 2 workers: compare the sums of plan times.")
     if args.json:
         args.json.write_text(json.dumps({"ray_init_s": ray_init_s, "same_plans": same,
                                          "rows": rows}, indent=1))  # fmt: skip
