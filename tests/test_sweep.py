@@ -225,6 +225,14 @@ def test_a_sweep_killed_halfway_and_resumed_gives_the_same_table(
     resumed = json.loads((out_dir / "summary.json").read_text())
     assert _count_table(resumed) == _count_table(whole)
     assert resumed["by_parameter"].keys() == whole["by_parameter"].keys()
+    # Resuming a finished sweep runs nothing; --json prints the same summary for programs.
+    code, out, err = run_cli(
+        ["sweep", str(spec), "--out", str(out_dir), "--resume", "--json"], capsys
+    )
+    assert code == 0, err
+    data = json.loads(out)
+    assert (data["tasks"], data["resumed"], data["failed"]) == (8, 8, 0)
+    assert _count_table(data) == _count_table(whole)
 
 
 def test_bench_results_file_and_resume(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
