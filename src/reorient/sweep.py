@@ -77,7 +77,7 @@ def available_strategies() -> tuple[str, ...]:
     """The planner's strategies: those it declares, else only the paper's."""
     import reorient.subgoal_planner as planner
 
-    return tuple(getattr(planner, "STRATEGIES", ("paper",)))
+    return tuple(getattr(planner, "STRATEGY_NAMES", ("paper",)))
 
 
 @dataclass(frozen=True)
