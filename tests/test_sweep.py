@@ -12,13 +12,14 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from cli_helpers import run_cli
-from reorient.bench import Scenario, TrialTask, plan_row
+from reorient.bench import Scenario, TrialTask
 from reorient.errors import ReorientError
 from reorient.hand_model import HandModel
-from reorient.subgoal_planner import PlannerParameters, paper_task
+from reorient.subgoal_planner import PlannerParameters, generate_subgoal, paper_task
 from reorient.sweep import (
     COUNT_COLUMNS,
     GRID_KEYS,
@@ -74,13 +75,16 @@ def test_a_point_plans_like_the_planner_itself() -> None:
     spec = parse_spec({"seeds": [3], "grid": grid})
     (point,) = expand(spec)
     row = SweepTask(load_models(spec))(point)
-    hand = HandModel.default()
-    task = paper_task(hand, goal_angle=math.radians(20),
+    task = paper_task(HandModel.default(), goal_angle=math.radians(20),
                       parameters=PlannerParameters(phi_max=math.radians(25), sampler="haar",
                                                    max_candidates=300))  # fmt: skip
-    direct = plan_row(task, 3)
-    for key in ("success", "candidates", "connect_calls", "tree_nodes", "failures", "valid"):
-        assert row[key] == direct[key]
+    plan = generate_subgoal(task, np.random.default_rng(3), seed=3)
+    assert plan.success and row["success"]
+    s = plan.stats
+    assert (row["candidates"], row["connect_calls"], row["tree_nodes"], row["failures"]) == (
+        s.candidates, s.connect_calls, s.tree_nodes, s.failures)  # fmt: skip
+    assert row["intermediate_subgoals"] == s.intermediate_subgoals
+    assert row["valid"] is True
     assert {k: row[k] for k in GRID_KEYS} == point.parameters()
 
 

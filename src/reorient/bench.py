@@ -20,7 +20,13 @@ import numpy as np
 from reorient.executor import ExecutorOptions, run_tasks
 from reorient.hand_model import HandModel
 from reorient.plan_file import plan_from_dict, plan_to_dict
-from reorient.subgoal_planner import PlannerParameters, Task, generate_subgoal, paper_task
+from reorient.subgoal_planner import (
+    PAPER_GOAL_ANGLE,
+    PAPER_GOAL_AXIS,
+    PlannerParameters,
+    generate_subgoal,
+    paper_task,
+)
 from reorient.validation import validate_plan_file
 
 #: The paper's section V results (20 trials, MATLAB on a 1.8 GHz Pentium IV).
@@ -62,7 +68,11 @@ SCENARIOS = {
 
 
 def run_trial(
-    scenario: Scenario, seed: int, simulate: bool = False, hand: HandModel | None = None
+    scenario: Scenario,
+    seed: int,
+    simulate: bool = False,
+    hand: HandModel | None = None,
+    goal: tuple[tuple[float, float, float], float] | None = None,
 ) -> dict[str, Any]:
     """Plan the paper's task once; validate (and simulate) a found plan.
 
@@ -70,7 +80,8 @@ def run_trial(
         scenario: the planner's parameters.
         seed: the planner's seed.
         simulate: also execute a found plan in MuJoCo.
-        hand: the paper's model to plan on (built here when None).
+        hand: the model to plan on (the paper's, built here, when None).
+        goal: (axis, angle [rad]) of R_goal relative to C_init; the paper's when None.
 
     Returns:
         A JSON-ready dict: scenario, seed, success, wall_time_s, candidates,
@@ -78,21 +89,12 @@ def run_trial(
         valid (None when no plan), and the simulation figures when asked.
     """
     hand = hand if hand is not None else HandModel.default()
-    task = paper_task(hand, parameters=scenario.parameters())
-    return {"scenario": scenario.name, **plan_row(task, seed, simulate)}
-
-
-def plan_row(task: Task, seed: int, simulate: bool = False) -> dict[str, Any]:
-    """Plan ``task`` with ``seed``; validate (and simulate) a found plan.
-
-    Returns:
-        A JSON-ready dict: seed, success, wall_time_s, candidates, intermediate_subgoals,
-        tree_nodes, connect_calls, direct_connection, failures, valid (None when no plan),
-        and with ``simulate`` the simulation's final errors, slip, penetration and dropped.
-    """
+    axis, angle = goal if goal is not None else (PAPER_GOAL_AXIS, PAPER_GOAL_ANGLE)
+    task = paper_task(hand, axis, angle, parameters=scenario.parameters())
     plan = generate_subgoal(task, np.random.default_rng(seed), seed=seed)
     s = plan.stats
     row: dict[str, Any] = {
+        "scenario": scenario.name,
         "seed": seed,
         "success": plan.success,
         "wall_time_s": s.wall_time_s,
@@ -115,6 +117,10 @@ def plan_row(task: Task, seed: int, simulate: bool = False) -> dict[str, Any]:
                         "max_slip_speed_m_s", "max_penetration_m", "dropped"):  # fmt: skip
                 row[key] = sim[key]
     return row
+
+
+#: One trial's task: (scenario, seed, simulate).
+TrialItem = tuple[Scenario, int, bool]
 
 
 class TrialTask:
@@ -140,10 +146,6 @@ class TrialTask:
 
     def __repr__(self) -> str:
         return "TrialTask()"
-
-
-#: One trial's task: (scenario, seed, simulate).
-TrialItem = tuple[Scenario, int, bool]
 
 
 def trial_items(scenario: Scenario, trials: int, simulate: bool) -> list[TrialItem]:

@@ -20,7 +20,8 @@ A sweep is described by a TOML file::
 :func:`expand` turns it into one :class:`SweepPoint` per grid point and seed (the grid's
 product in the order of :data:`GRID_KEYS`, seeds innermost). :class:`SweepTask` plans one
 point (GENERATE_SUBGOAL on the paper's task with the point's parameters, then
-``reorient validate``'s checks, optionally the simulation); it carries the models as text
+``reorient validate``'s checks, optionally the simulation: :func:`reorient.bench.run_trial`
+with the point's goal and model); it carries the models as text
 (MJCF with included files and assets), so workers on other machines need no model files,
 and builds each model once per worker. :func:`summarize` groups the rows by grid point and
 by each parameter.
@@ -39,16 +40,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from reorient.bench import plan_row
+from reorient.bench import Scenario, run_trial
 from reorient.errors import ReorientError
 from reorient.hand_model import HandModel
 from reorient.sampling import ROTATION_METHODS
-from reorient.subgoal_planner import (
-    DEFAULT_MAX_CANDIDATES,
-    PAPER_GOAL_AXIS,
-    PlannerParameters,
-    paper_task,
-)
+from reorient.subgoal_planner import DEFAULT_MAX_CANDIDATES, PAPER_GOAL_AXIS, paper_task
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -303,19 +299,24 @@ def load_models(spec: SweepSpec) -> tuple[tuple[str, str], ...]:
 # ---------------------------------------------------------------------------- the task
 
 
-def planner_parameters(point: SweepPoint) -> PlannerParameters:
-    """GENERATE_SUBGOAL's parameters of a sweep point (strategy passed when supported)."""
+def scenario_of(point: SweepPoint) -> Scenario:
+    """The bench :class:`~reorient.bench.Scenario` of a sweep point's planner parameters.
+
+    The strategy is passed when the scenario (the planner) has one; otherwise only the
+    paper's is accepted.
+    """
     kwargs: dict[str, Any] = {
-        "phi_max": math.radians(point.phi_max_deg),
+        "name": point.model,
         "r_max": point.r_max,
-        "max_candidates": point.max_candidates,
         "sampler": point.sampler,
+        "phi_max_deg": point.phi_max_deg,
+        "max_candidates": point.max_candidates,
     }
-    if "strategy" in {f.name for f in dataclasses.fields(PlannerParameters)}:
+    if "strategy" in {f.name for f in dataclasses.fields(Scenario)}:
         kwargs["strategy"] = point.strategy
     elif point.strategy != "paper":
         raise ReorientError(f"strategy {point.strategy!r} is not available; available: paper")
-    return PlannerParameters(**kwargs)
+    return Scenario(**kwargs)
 
 
 class SweepTask:
@@ -345,14 +346,11 @@ class SweepTask:
         return hand
 
     def __call__(self, point: SweepPoint) -> dict[str, Any]:
-        hand = self.hand(point.model)
-        task = paper_task(
-            hand,
-            goal_axis=point.goal_axis,
-            goal_angle=math.radians(point.goal_angle_deg),
-            parameters=planner_parameters(point),
-        )
-        return {**point.parameters(), **plan_row(task, point.seed, point.simulate)}
+        goal = (point.goal_axis, math.radians(point.goal_angle_deg))
+        row = run_trial(scenario_of(point), point.seed, point.simulate,
+                        hand=self.hand(point.model), goal=goal)  # fmt: skip
+        row.pop("scenario")
+        return {**point.parameters(), **row}
 
     def __getstate__(self) -> dict[str, Any]:
         return {"models": self.models}
