@@ -32,20 +32,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from reorient import so3
+from reorient import plan_schema, so3
 from reorient.atomic_io import atomic_open
 from reorient.errors import PlanFileError
 from reorient.subgoal_planner import Plan
 
 FloatArray = NDArray[np.float64]
 
-FORMAT = "reorient-plan"
-VERSION = 1
-
-TRAJECTORY_FIELDS = (
-    "t", "segment", "object_quat", "object_pos", "q", "qd", "qdd",
-    "contact_points", "contact_forces", "torques",
-)  # fmt: skip
+FORMAT = plan_schema.FORMAT
+VERSION = plan_schema.VERSION
+TRAJECTORY_FIELDS = plan_schema.TRAJECTORY_FIELDS
 
 
 def _node(R: FloatArray, x: FloatArray, q: FloatArray) -> dict[str, Any]:
@@ -180,132 +176,27 @@ class PlanFile:
         return int(self.t.size)
 
 
-def _require(mapping: Any, keys: tuple[str, ...], where: str) -> None:
-    if not isinstance(mapping, dict):
-        raise PlanFileError(f"{where} must be a JSON object")
-    missing = [k for k in keys if k not in mapping]
-    if missing:
-        raise PlanFileError(f"{where} is missing {', '.join(missing)}")
+def read_plan(path: str | os.PathLike[str], *, check_model: bool = True) -> PlanFile:
+    """Read and check a plan file (every field, see :mod:`reorient.plan_schema`).
 
+    A plan file is data from anywhere: it is read only if it is a regular file of bounded
+    size, and every field's type, shape, range and consistency is checked, as is its
+    embedded model (self-contained, compiled from the string alone, its names the file's).
 
-def _array(traj: dict[str, Any], name: str, shape_tail: tuple[int, ...], n: int) -> FloatArray:
-    try:
-        arr = np.asarray(traj[name], dtype=np.float64)
-    except (TypeError, ValueError):
-        raise PlanFileError(f"trajectory.{name} is not a numeric array") from None
-    if n == 0:
-        return arr.reshape((0, *shape_tail)) if arr.size == 0 else arr
-    if (
-        arr.ndim != 1 + len(shape_tail)
-        or arr.shape[0] != n
-        or (
-            shape_tail
-            and any(s != -1 and s != a for s, a in zip(shape_tail, arr.shape[1:], strict=True))
-        )
-    ):
-        raise PlanFileError(
-            f"trajectory.{name} has shape {arr.shape}, expected ({n}, ...{shape_tail})"
-        )
-    if not np.all(np.isfinite(arr)):
-        raise PlanFileError(f"trajectory.{name} has non-finite values")
-    return arr
-
-
-def _field_array(value: Any, shape: tuple[int, ...], name: str) -> FloatArray:
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise PlanFileError(f"{name} is not a numeric array") from None
-    if arr.shape != shape or not np.all(np.isfinite(arr)):
-        raise PlanFileError(f"{name} must be finite with shape {shape}, got shape {arr.shape}")
-    return arr
-
-
-def read_plan(path: str | os.PathLike[str]) -> PlanFile:
-    """Read and check a plan file.
+    Args:
+        path: the plan file.
+        check_model: also compile the embedded model and cross-check its names.
 
     Raises:
-        PlanFileError: the file is missing, unreadable, not JSON (e.g. truncated), not a
-            ``reorient-plan``, of another version, or lacks a field of the schema.
+        PlanFileError: the file is missing, unreadable, not a regular file, not JSON (e.g.
+            truncated), not a ``reorient-plan``, of another version, or breaks the schema;
+            the message names the field.
     """
-    p = Path(path)
-    try:
-        text = p.read_text()
-    except FileNotFoundError:
-        raise PlanFileError(f"plan file {str(p)!r} does not exist") from None
-    except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
-        raise PlanFileError(f"cannot read plan file {str(p)!r}: {exc.__class__.__name__}") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise PlanFileError(
-            f"plan file {str(p)!r} is not valid JSON (truncated?): {exc.msg} at line {exc.lineno}"
-        ) from None
-    return plan_from_dict(data, str(p))
+    data, name = plan_schema.read_plan_json(path)
+    return plan_from_dict(data, name, check_model=check_model)
 
 
-def plan_from_dict(data: Any, name: str = "plan") -> PlanFile:
+def plan_from_dict(data: Any, name: str = "plan", *, check_model: bool = True) -> PlanFile:
     """Check a plan's JSON dict against the schema and wrap it as a :class:`PlanFile`."""
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise PlanFileError(f"{name!r} is not a {FORMAT} file")
-    if data.get("version") != VERSION:
-        raise PlanFileError(
-            f"{name!r} has {FORMAT} version {data.get('version')!r}; expected {VERSION}"
-        )
-    _require(data, ("success", "model", "task", "stats", "subgoals", "tree", "trajectory"), "plan")
-    _require(data["model"], ("xml", "object_body", "object_geom", "hand_joints", "contact_geoms"),
-             "model")  # fmt: skip
-    task_keys = ("R_init", "x_init", "q_init", "R_goal", "x_goal", "phi_max_deg", "r_max",
-                 "segment_time", "sampler", "max_candidates", "seed")  # fmt: skip
-    _require(data["task"], task_keys, "task")
-    stats_keys = ("candidates", "tree_nodes", "intermediate_subgoals", "connect_calls",
-                  "failures", "direct_connection", "wall_time_s")  # fmt: skip
-    _require(data["stats"], stats_keys, "stats")
-    _require(data["trajectory"], TRAJECTORY_FIELDS, "trajectory")
-    if not isinstance(data["success"], bool):
-        raise PlanFileError(f"success must be true or false, got {data['success']!r}")
-    model = data["model"]
-    if not isinstance(model["xml"], str):
-        raise PlanFileError("model.xml must be a string of MJCF")
-    for key in ("hand_joints", "contact_geoms"):
-        if not isinstance(model[key], list) or not all(isinstance(v, str) for v in model[key]):
-            raise PlanFileError(f"model.{key} must be a list of names")
-    nq = len(model["hand_joints"])
-    nc = len(model["contact_geoms"])
-    task = data["task"]
-    for key, shape in (("R_init", (3, 3)), ("x_init", (3,)), ("q_init", (nq,)),
-                       ("R_goal", (3, 3)), ("x_goal", (3,))):  # fmt: skip
-        _field_array(task[key], shape, f"task.{key}")
-    for key in ("phi_max_deg", "r_max", "segment_time"):
-        if isinstance(task[key], bool) or not isinstance(task[key], (int, float)):
-            raise PlanFileError(f"task.{key} must be a number, got {task[key]!r}")
-    if not task["segment_time"] > 0:
-        raise PlanFileError(f"task.segment_time must be > 0, got {task['segment_time']!r}")
-    for key, entries in (("subgoals", data["subgoals"]), ("tree", data["tree"])):
-        if not isinstance(entries, list) or not entries:
-            raise PlanFileError(f"{key} must be a non-empty list")
-        for i, node in enumerate(entries):
-            _require(node, ("R", "x", "q") + (("parent",) if key == "tree" else ()), f"{key}[{i}]")
-            _field_array(node["R"], (3, 3), f"{key}[{i}].R")
-            _field_array(node["x"], (3,), f"{key}[{i}].x")
-            _field_array(node["q"], (nq,), f"{key}[{i}].q")
-    traj = data["trajectory"]
-    n = len(traj["t"]) if isinstance(traj["t"], list) else -1
-    if n < 0:
-        raise PlanFileError("trajectory.t must be a list")
-    if n == 0 and any(len(traj[k]) for k in TRAJECTORY_FIELDS if isinstance(traj[k], list)):
-        raise PlanFileError("trajectory.t is empty but other trajectory arrays are not")
-    return PlanFile(
-        data=data,
-        success=data["success"],
-        t=_array(traj, "t", (), n),
-        segment=_array(traj, "segment", (), n).astype(np.int64),
-        object_quat=_array(traj, "object_quat", (4,), n),
-        object_pos=_array(traj, "object_pos", (3,), n),
-        q=_array(traj, "q", (nq,), n),
-        qd=_array(traj, "qd", (nq,), n),
-        qdd=_array(traj, "qdd", (nq,), n),
-        contact_points=_array(traj, "contact_points", (nc, 3), n),
-        contact_forces=_array(traj, "contact_forces", (nc, 3), n),
-        torques=_array(traj, "torques", (nq,), n),
-    )
+    arrays = plan_schema.check_plan_dict(data, name, check_model=check_model)
+    return PlanFile(data=data, success=bool(data["success"]), **arrays)
