@@ -19,3 +19,11 @@ class ModelError(ReorientError):
 
 class PlanFileError(ReorientError):
     """A missing, truncated, malformed or wrong-version plan file."""
+
+
+class Terminated(BaseException):  # noqa: N818 - named after the signal, like KeyboardInterrupt
+    """SIGTERM, raised in the main thread so that context managers unwind (the CLI exits 143).
+
+    A :class:`BaseException`, like :class:`KeyboardInterrupt`: ``except Exception`` does
+    not swallow it; temporary files and folders are removed and worker pools stopped.
+    """

@@ -665,13 +665,13 @@ def _trajectory(
     t = out["t"]
     dt = np.diff(t)
     same = steps == 0
-    bad_t = (same & (dt <= 0.0)) | (~same & (dt < 0.0))
+    slack = TIME_SLACK * dT + 1e-12  # a segment's first time repeats the last, up to rounding
+    bad_t = (same & (dt <= 0.0)) | (~same & (dt < -slack))
     if np.any(bad_t):
         k = int(np.argmax(bad_t)) + 1
         r.fail(f"trajectory.t[{k}]", "greater than the previous time within a segment (and "
                "not smaller across segments)", float(t[k]))  # fmt: skip
     local = t - segment * dT
-    slack = TIME_SLACK * dT + 1e-12
     outside = (local < -slack) | (local > dT + slack)
     if np.any(outside):
         k = int(np.argmax(outside))

@@ -37,7 +37,7 @@ import math  # noqa: E402
 import xml.etree.ElementTree as ET  # noqa: E402
 from collections.abc import Callable, Iterator, Sequence  # noqa: E402
 from contextlib import contextmanager  # noqa: E402
-from dataclasses import dataclass  # noqa: E402
+from dataclasses import dataclass, replace  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import IO, Any  # noqa: E402
 
@@ -49,7 +49,7 @@ from matplotlib.ticker import MaxNLocator  # noqa: E402
 from numpy.typing import ArrayLike, NDArray  # noqa: E402
 
 from reorient import so3  # noqa: E402
-from reorient.atomic_io import atomic_write, check_writable  # noqa: E402
+from reorient.atomic_io import atomic_folder, atomic_write, check_writable  # noqa: E402
 from reorient.errors import ReorientError  # noqa: E402
 from reorient.hand_model import HandModel  # noqa: E402
 from reorient.plan_file import PlanFile, read_plan  # noqa: E402
@@ -1152,23 +1152,25 @@ def build_report(
     path = Path(plan_path)
     plan = read_plan(path)
     hand = HandModel.from_xml_string(plan.model["xml"], source=f"embedded in {path}")
-    folder = prepare_out_dir(out_dir)
-    figures, notes = _write_snapshots(plan, folder)
-    for name, title, caption, make in _figure_specs(plan, hand):
-        target = folder / name
-        width, height = _save_figure(make(), target)
-        figures.append(FigureFile(name, target, width, height, title, caption))
-    if simulate and plan.success and plan.n_samples:
-        figures.append(_simulation_figure(plan, folder))
-    validated: list[CheckResult] = []
-    own: list[CheckResult] = []
-    if plan.success and plan.n_samples:
-        validated = validation_checks(plan, path) or []
-        own = trajectory_checks(plan, hand)
-    index = folder / "index.html"
-    _write_text(index, _plan_page(plan, path, figures, (validated, own), notes, hand))
-    return ReportResult(index, tuple(figures), tuple(validated + own), bool(validated),
-                        tuple(notes))
+    final = Path(out_dir)
+    with atomic_folder(final) as folder:  # a temporary folder, moved into place at the end
+        figures, notes = _write_snapshots(plan, folder)
+        for name, title, caption, make in _figure_specs(plan, hand):
+            target = folder / name
+            width, height = _save_figure(make(), target)
+            figures.append(FigureFile(name, target, width, height, title, caption))
+        if simulate and plan.success and plan.n_samples:
+            figures.append(_simulation_figure(plan, folder))
+        validated: list[CheckResult] = []
+        own: list[CheckResult] = []
+        if plan.success and plan.n_samples:
+            validated = validation_checks(plan, path) or []
+            own = trajectory_checks(plan, hand)
+        _write_text(folder / "index.html",
+                    _plan_page(plan, path, figures, (validated, own), notes, hand))
+    moved = [replace(f, path=final / f.name) for f in figures]
+    return ReportResult(final / "index.html", tuple(moved), tuple(validated + own),
+                        bool(validated), tuple(notes))
 
 
 def _simulation_figure(plan: PlanFile, folder: Path) -> FigureFile:

@@ -14,11 +14,10 @@ from pathlib import Path
 import numpy as np
 
 from reorient import sampling
-from reorient.atomic_io import check_writable
+from reorient.atomic_io import atomic_folder, check_folder, check_writable
 from reorient.commands import _args
 from reorient.commands.plan import EXIT_NOT_FOUND, add_planner_arguments, plan_once, summary
 from reorient.commands.sample import render_axes_png, save_bytes
-from reorient.report import prepare_out_dir
 
 #: (file name, axis method) of each sampling picture written into DIR.
 FIGURES = (("fig5_latlong.png", "latlong"), ("fig6_lambert.png", "lambert"))
@@ -42,27 +41,34 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
 
 
 def run(args: argparse.Namespace) -> int:
-    """Body of ``reorient run``; returns the exit code."""
-    folder: Path = args.out
-    prepare_out_dir(folder)
-    paths = [check_writable(folder / name) for name, _ in FIGURES]
-    plan_path = check_writable(folder / "plan.json")
-    for path, (_, method) in zip(paths, FIGURES, strict=True):
-        points = sampling.sample_axes(method, np.random.default_rng(SEED), N_POINTS)
-        save_bytes(path, render_axes_png(points, method))
-    print(f"wrote Fig. 5 and Fig. 6 ({N_POINTS} points, seed {SEED}): "
-          + ", ".join(str(p) for p in paths))  # fmt: skip
-    plan = plan_once(args, plan_path)
-    print(summary(plan, plan_path))
-    from reorient.plan_file import read_plan
-    from reorient.validation import format_checks, validate_plan_file
+    """Body of ``reorient run``; returns the exit code.
 
-    if plan.success:
-        checks = validate_plan_file(read_plan(plan_path))
-        print(format_checks(checks))
-        print(f"validate: {sum(c.passed for c in checks)}/{len(checks)} checks passed")
-    from reorient.report import write_report
+    Everything is written into a temporary folder and moved into ``--out`` at the end
+    (:func:`reorient.atomic_io.atomic_folder`): an error or an interrupt leaves ``--out``
+    as it was.
+    """
+    final: Path = args.out
+    check_folder(final)
+    with atomic_folder(final) as folder:
+        paths = [check_writable(folder / name) for name, _ in FIGURES]
+        plan_path = check_writable(folder / "plan.json")
+        for path, (_, method) in zip(paths, FIGURES, strict=True):
+            points = sampling.sample_axes(method, np.random.default_rng(SEED), N_POINTS)
+            save_bytes(path, render_axes_png(points, method))
+        print(f"wrote Fig. 5 and Fig. 6 ({N_POINTS} points, seed {SEED}): "
+              + ", ".join(str(final / p.name) for p in paths))  # fmt: skip
+        plan = plan_once(args, plan_path)
+        print(summary(plan, final / plan_path.name))
+        from reorient.plan_file import read_plan
+        from reorient.validation import format_checks, validate_plan_file
 
-    page = write_report(plan_path, folder / "report")
+        if plan.success:
+            checks = validate_plan_file(read_plan(plan_path))
+            print(format_checks(checks))
+            print(f"validate: {sum(c.passed for c in checks)}/{len(checks)} checks passed")
+        from reorient.report import build_report
+
+        build_report(plan_path, folder / "report")
+    page = final / "report" / "index.html"
     print(f"report: open file://{page.resolve()}")
     return 0 if plan.success else EXIT_NOT_FOUND
