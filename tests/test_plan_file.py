@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from reorient import plan_file, so3
-from reorient.errors import PlanFileError
+from reorient.errors import PlanFileError, ReorientError
 from reorient.plan_file import TRAJECTORY_FIELDS, plan_to_dict, read_plan, write_plan
 from reorient.subgoal_planner import Plan, Task, generate_subgoal
 
@@ -274,12 +274,23 @@ def _half_dump_then(exc: BaseException) -> Any:
     return dump
 
 
-@pytest.mark.parametrize("exc", [KeyboardInterrupt(), OSError("disk full"), RuntimeError("x")])
+@pytest.mark.parametrize(
+    ("exc", "raised"),
+    [
+        (KeyboardInterrupt(), KeyboardInterrupt),
+        (OSError("disk full"), ReorientError),  # an OS error becomes the one-line error
+        (RuntimeError("x"), RuntimeError),
+    ],
+)
 def test_interrupted_write_leaves_no_file_and_no_temp_file(
-    paper_plan: Plan, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, exc: BaseException
+    paper_plan: Plan,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    exc: BaseException,
+    raised: type[BaseException],
 ) -> None:
     monkeypatch.setattr(plan_file.json, "dump", _half_dump_then(exc))
-    with pytest.raises(type(exc)):
+    with pytest.raises(raised):
         write_plan(tmp_path / "plan.json", paper_plan)
     assert list(tmp_path.iterdir()) == []
 

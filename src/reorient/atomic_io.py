@@ -53,7 +53,7 @@ def _shown(path: str | os.PathLike[str]) -> str:
 
 
 def _reason(exc: OSError) -> str:
-    return exc.strerror or exc.__class__.__name__
+    return exc.strerror or str(exc) or exc.__class__.__name__
 
 
 def resolve_output(path: str | os.PathLike[str]) -> Path:

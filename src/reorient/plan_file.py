@@ -18,6 +18,13 @@ are the forces of each finger ON the object, in the base frame; a segment's firs
 sample repeats the previous segment's last time. A failed search has
 ``"success": false``, its stats and tree, ``subgoals`` = [C_init] and an empty
 trajectory. Files are written atomically.
+
+Determinism: the same seed, parameters and model give the same plan bit for bit; the file
+differs only in ``stats.wall_time_s``, which ``write_plan(..., timing=False)`` (``reorient
+plan --no-timing``) writes as null, making the file identical byte for byte.
+
+Reading is the other way round: a plan file is untrusted data, checked field by field by
+:mod:`reorient.plan_schema` before any command uses it.
 """
 
 from __future__ import annotations
@@ -68,8 +75,15 @@ def _trajectory(plan: Plan) -> dict[str, list[Any]]:
     return out
 
 
-def plan_to_dict(plan: Plan) -> dict[str, Any]:
-    """The plan as a JSON-ready dict in the ``reorient-plan`` v1 schema."""
+def plan_to_dict(plan: Plan, *, timing: bool = True) -> dict[str, Any]:
+    """The plan as a JSON-ready dict in the ``reorient-plan`` v1 schema.
+
+    Args:
+        plan: the search's result.
+        timing: write ``stats.wall_time_s``; False writes null there, and then the same
+            plan (same seed, same parameters, same model) gives the same dict, and file,
+            byte for byte: the wall time is the only field that depends on the machine.
+    """
     hand = plan.task.hand
     task = plan.task
     params = task.parameters
@@ -107,7 +121,7 @@ def plan_to_dict(plan: Plan) -> dict[str, Any]:
             "connect_calls": stats.connect_calls,
             "failures": dict(stats.failures),
             "direct_connection": stats.direct_connection,
-            "wall_time_s": stats.wall_time_s,
+            "wall_time_s": stats.wall_time_s if timing else None,
         },
         "subgoals": [_node(c.R_base_object, c.p_base_object, c.q) for c in chain_nodes],
         "tree": [
@@ -121,9 +135,15 @@ def plan_to_dict(plan: Plan) -> dict[str, Any]:
     }
 
 
-def write_plan(path: str | os.PathLike[str], plan: Plan) -> Path:
-    """Write ``plan`` to ``path`` atomically (temporary file, then rename)."""
-    data = plan_to_dict(plan)
+def write_plan(path: str | os.PathLike[str], plan: Plan, *, timing: bool = True) -> Path:
+    """Write ``plan`` to ``path`` atomically (temporary file, then rename).
+
+    Args:
+        path: the output file (a symlink's target is written; see :mod:`reorient.atomic_io`).
+        plan: the search's result.
+        timing: see :func:`plan_to_dict`; False makes the file reproducible byte for byte.
+    """
+    data = plan_to_dict(plan, timing=timing)
     with atomic_open(path, "w") as handle:
         json.dump(data, handle, allow_nan=False)
         handle.write("\n")

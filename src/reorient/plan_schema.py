@@ -560,7 +560,7 @@ def check_plan_dict(data: Any, name: str = "plan", *, check_model: bool = True) 
 
     # --- subgoals and tree -------------------------------------------------------------
     subgoals = _nodes(r, data["subgoals"], "subgoals", limits.MAX_SUBGOALS, nq, False)
-    tree = _nodes(r, data["tree"], "tree", limits.MAX_TREE_NODES, nq, True)
+    tree = _nodes(r, data["tree"], "tree", int(limits.MAX_TREE_NODES), nq, True)
     parents = [node["parent"] for node in tree]
     if parents[0] != -1 or isinstance(parents[0], bool):
         r.fail("tree[0].parent", "-1 (C_init is the root)", parents[0])

@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from reorient import limits
 from reorient.atomic_io import atomic_open, check_writable
 from reorient.bench import (
     PAPER_RESULTS,
@@ -99,16 +100,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "beside the paper's numbers (success rate, wall time, candidates, intermediate "
         "subgoals, direct connection).",
     )
-    parser.add_argument("--trials", type=_args.positive_int, default=20, help="default 20")
-    parser.add_argument("--r-max", type=_args.nonnegative_float, default=0.03, metavar="M")
+    parser.add_argument("--trials", type=_args.trials, default=20,
+                        help=_args.help_with("default 20", limits.TRIALS))
+    parser.add_argument("--r-max", type=_args.r_max, default=0.03, metavar="M",
+                        help=_args.help_with("default 0.03 m", limits.R_MAX))
     parser.add_argument("--sampler", choices=ROTATION_METHODS, default="paper")
-    parser.add_argument("--max-candidates", type=_args.positive_int, default=2000, metavar="N")
+    parser.add_argument("--max-candidates", type=_args.max_candidates, default=2000, metavar="N",
+                        help=_args.help_with("default 2000", limits.MAX_CANDIDATES))
     parser.add_argument(
         "--all-scenarios",
         action="store_true",
         help="run the paper's task, the paper's r_max = 0.005 m scenario and the haar sampler",
     )
-    parser.add_argument("--jobs", type=_args.positive_int, default=1, help="processes")
+    parser.add_argument("--jobs", type=_args.jobs, default=1,
+                        help=_args.help_with("processes (default 1)", limits.JOBS))
     parser.add_argument("--simulate", action="store_true", help="execute found plans in MuJoCo")
     parser.add_argument("--json", type=Path, default=None, metavar="OUT.json")
     parser.add_argument("--report", type=Path, default=None, metavar="DIR")

@@ -10,12 +10,14 @@ from pathlib import Path
 
 import numpy as np
 
+from reorient import limits
 from reorient.atomic_io import check_writable
 from reorient.commands import _args
 from reorient.commands._progress import ProgressLine, with_compile_notice
 from reorient.connect import warm_up
 from reorient.hand_model import HandModel
 from reorient.plan_file import write_plan
+from reorient.plan_schema import check_model_values
 from reorient.sampling import ROTATION_METHODS
 from reorient.subgoal_planner import (
     DEFAULT_MAX_CANDIDATES,
@@ -36,45 +38,50 @@ def add_planner_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--goal-axis",
         nargs=3,
-        type=_args.finite_float,
+        type=_args.goal_axis_component,
         metavar=("X", "Y", "Z"),
         default=list(PAPER_GOAL_AXIS),
-        help="equivalent axis of the goal rotation (default: the paper's [-0.5, 0.5, sqrt(0.5)])",
+        help=_args.help_with("equivalent axis of the goal rotation, not all zero (default: the "
+                             "paper's [-0.5, 0.5, sqrt(0.5)]); each component",
+                             limits.GOAL_AXIS_COMPONENT),
     )
     parser.add_argument(
         "--goal-angle",
-        type=_args.angle_deg,
+        type=_args.goal_angle_deg,
         metavar="DEG",
         default=math.degrees(PAPER_GOAL_ANGLE),
-        help="goal angle (default 30)",
+        help=_args.help_with("goal angle (default 30)", limits.GOAL_ANGLE_DEG),
     )
     parser.add_argument(
         "--phi-max",
-        type=_args.angle_deg,
+        type=_args.phi_max_deg,
         metavar="DEG",
         default=30.0,
-        help="largest candidate rotation per subgoal (default 30)",
+        help=_args.help_with("largest candidate rotation per subgoal (default 30)",
+                             limits.PHI_MAX_DEG),
     )
     parser.add_argument(
         "--r-max",
-        type=_args.nonnegative_float,
+        type=_args.r_max,
         metavar="M",
         default=0.03,
-        help="radius of the positional search ball (default 0.03 m)",
+        help=_args.help_with("radius of the positional search ball (default 0.03 m)",
+                             limits.R_MAX),
     )
     parser.add_argument(
         "--segment-time",
-        type=_args.positive_float,
+        type=_args.segment_time,
         metavar="S",
         default=1.0,
-        help="duration dT of each segment (default 1 s)",
+        help=_args.help_with("duration dT of each segment (default 1 s)", limits.SEGMENT_TIME),
     )
     parser.add_argument(
         "--max-candidates",
-        type=_args.positive_int,
+        type=_args.max_candidates,
         metavar="N",
         default=DEFAULT_MAX_CANDIDATES,
-        help=f"candidate limit (default {DEFAULT_MAX_CANDIDATES})",
+        help=_args.help_with(f"candidate limit (default {DEFAULT_MAX_CANDIDATES})",
+                             limits.MAX_CANDIDATES),
     )
     parser.add_argument(
         "--sampler",
@@ -93,7 +100,11 @@ def add_planner_arguments(parser: argparse.ArgumentParser) -> None:
 
 def load_model(path: Path | None) -> HandModel:
     """The model from ``--model`` or the packaged one."""
-    return HandModel.default() if path is None else HandModel.from_xml_path(path)
+    if path is None:
+        return HandModel.default()
+    hand = HandModel.from_xml_path(path)
+    check_model_values(hand.model, f"file {path}")  # no NaN gravity etc. before planning
+    return hand
 
 
 def parameters_from_args(args: argparse.Namespace) -> PlannerParameters:
@@ -146,7 +157,7 @@ def plan_once(args: argparse.Namespace, out: Path | None) -> Plan:
     finally:
         progress.close()
     if out is not None:
-        write_plan(out, plan)
+        write_plan(out, plan, timing=not getattr(args, "no_timing", False))
     return plan
 
 
@@ -181,10 +192,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "IV-A). Exit 0 with a plan, 1 when none was found within the candidate limit (the "
         "file is still written), 2 on bad input.",
     )
-    parser.add_argument("--seed", type=_args.seed, default=0, help="random seed (default 0)")
+    parser.add_argument("--seed", type=_args.seed, default=0,
+                        help=_args.help_with("random seed (default 0)", limits.SEED))
     add_planner_arguments(parser)
     parser.add_argument(
         "--out", type=Path, default=Path("plan.json"), help="plan file (default plan.json)"
+    )
+    parser.add_argument(
+        "--no-timing",
+        action="store_true",
+        help="write stats.wall_time_s as null, so that the same seed gives the same file "
+        "byte for byte",
     )
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     parser.set_defaults(func=run)

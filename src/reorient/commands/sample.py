@@ -22,7 +22,7 @@ from typing import IO
 import numpy as np
 from numpy.typing import NDArray
 
-from reorient import sampling
+from reorient import limits, sampling
 from reorient.atomic_io import atomic_write, check_writable
 from reorient.commands import _args
 from reorient.errors import ReorientError
@@ -68,10 +68,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     )
     rotations.add_argument(
         "--phi-max",
-        type=_args.angle_deg,
+        type=_args.phi_max_deg,
         default=180.0,
         metavar="DEG",
-        help="largest rotation angle, degrees in [0, 180]. Default: 180",
+        help=_args.help_with("largest rotation angle. Default: 180", limits.PHI_MAX_DEG),
     )
     _add_common(rotations, default_n=1000, out_help="output .npy file, shape (n, 3, 3)")
     rotations.set_defaults(func=run_rotations)
@@ -80,12 +80,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
 def _add_common(parser: argparse.ArgumentParser, default_n: int, out_help: str) -> None:
     parser.add_argument(
         "--n",
-        type=_args.positive_int,
+        type=_args.n_samples,
         default=default_n,
-        help=f"number of samples, >= 1. Default: {default_n}",
+        help=_args.help_with(f"number of samples. Default: {default_n}", limits.N_SAMPLES),
     )
     parser.add_argument(
-        "--seed", type=_args.seed, default=0, help="seed of numpy.random.default_rng. Default: 0"
+        "--seed", type=_args.seed, default=0,
+        help=_args.help_with("seed of numpy.random.default_rng. Default: 0", limits.SEED),
     )
     parser.add_argument("--out", type=Path, required=True, help=out_help)
 

@@ -14,8 +14,10 @@ import argparse
 import json
 from pathlib import Path
 
+from reorient import limits
 from reorient.atomic_io import atomic_open, check_writable
 from reorient.commands import _args
+from reorient.errors import ReorientError
 from reorient.plan_file import read_plan
 from reorient.simulation import (
     CONTROLLERS,
@@ -49,18 +51,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     parser.add_argument("--out", type=Path, default=None, help="write the results as JSON here")
     parser.add_argument(
         "--tolerance-deg",
-        type=_args.angle_deg,
+        type=_args.tolerance_deg,
         default=DEFAULT_TOLERANCE_DEG,
         metavar="DEG",
-        help=f"largest final orientation error that counts as reached (default "
-        f"{DEFAULT_TOLERANCE_DEG:g})",
+        help=_args.help_with(f"largest final orientation error that counts as reached "
+                             f"(default {DEFAULT_TOLERANCE_DEG:g})", limits.TOLERANCE_DEG),
     )
     parser.add_argument(
         "--hold-time",
-        type=_args.nonnegative_float,
+        type=_args.hold_time,
         default=0.0,
         metavar="S",
-        help="keep holding the last sample this long after the plan ends (default 0)",
+        help=_args.help_with("keep holding the last sample this long after the plan ends "
+                             "(default 0); plan duration + hold time at most "
+                             f"{limits.SIMULATED_TIME.hi:g} s", limits.HOLD_TIME),
     )
     parser.add_argument("--json", action="store_true", help="print the result dict as JSON")
     parser.set_defaults(func=run)
@@ -98,6 +102,12 @@ def run(args: argparse.Namespace) -> int:
     """Body of ``reorient simulate``; returns the exit code."""
     out = check_writable(args.out) if args.out is not None else None
     plan = read_plan(args.plan)
+    duration = float(plan.t[-1] - plan.t[0]) + args.hold_time if plan.n_samples else 0.0
+    if plan.n_samples and not limits.SIMULATED_TIME.contains(duration):
+        raise ReorientError(
+            f"the plan lasts {duration - args.hold_time:g} s and --hold-time adds "
+            f"{args.hold_time:g} s; simulate runs {limits.SIMULATED_TIME.describe()}"
+        )
     result = simulate_plan(plan, args.controller, hold_time=args.hold_time)
     data = result.to_dict()
     data["plan"] = str(args.plan)
