@@ -111,20 +111,28 @@ def main(argv: Sequence[str] | None = None) -> int:
     previous = None
     if in_main_thread:  # first thing: no traceback for an interrupt during the imports
         previous = (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM))
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-        signal.signal(signal.SIGTERM, _raise_terminated)
+        if previous[0] is not signal.SIG_IGN:  # e.g. a background job keeps ignoring Ctrl-C
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+        if previous[1] is not signal.SIG_IGN:
+            signal.signal(signal.SIGTERM, _raise_terminated)
     name = "reorient"
     try:
         from reorient.errors import ReorientError, Terminated
 
         try:
-            parser = build_parser()
+            # Compiled modules (MuJoCo's bindings) turn an interrupt during their import into
+            # an ImportError: hold SIGINT and SIGTERM back until the imports are done.
+            held = _hold_signals(in_main_thread)
+            try:
+                parser = build_parser()
+                from reorient import mujoco_log
+
+                mujoco_log.install()
+                mujoco_log.take()
+            finally:
+                _release_signals(held)
             args = parser.parse_args(argv)
             name = f"reorient {args.command}"
-            from reorient import mujoco_log
-
-            mujoco_log.install()
-            mujoco_log.take()
             try:
                 code = int(args.func(args))
             finally:
@@ -148,6 +156,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         if previous is not None:
             signal.signal(signal.SIGINT, previous[0])
             signal.signal(signal.SIGTERM, previous[1])
+
+
+def _hold_signals(active: bool) -> Any:
+    if not active or not hasattr(signal, "pthread_sigmask"):
+        return None
+    return signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+
+
+def _release_signals(previous: Any) -> None:
+    if previous is not None:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 def _in_main_thread() -> bool:
