@@ -111,13 +111,11 @@ def main() -> int:
     common = settings(deadline=None, database=None,
                       suppress_health_check=list(HealthCheck))  # fmt: skip
 
-    for command in args.commands:
-        tally = tallies.setdefault(command, Tally())
-
+    def fuzz_command(command: str, tally: Tally) -> None:
         @hypothesis_seed(corpus_seed)
         @settings(common, max_examples=args.examples)
         @given(text=mutated_plan_text(base, paths))
-        def one(text: str, command: str = command, tally: Tally = tally) -> None:
+        def one(text: str) -> None:
             folder = root / f"case{next(counter)}"
             folder.mkdir()
             plan = folder / "plan.json"
@@ -127,6 +125,10 @@ def main() -> int:
             run_case(tally, [command, str(plan), *extra], folder, ("sim.json", "report"))
 
         one()
+
+    for command in args.commands:
+        tally = tallies.setdefault(command, Tally())
+        fuzz_command(command, tally)
         print(f"  {command}: done", flush=True)
 
     good = root / "good.json"

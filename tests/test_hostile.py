@@ -672,3 +672,36 @@ def test_mujoco_warnings_are_counted_not_logged(
     assert mujoco_log.summary() is None
     assert list(tmp_path.iterdir()) == []
     assert capfd.readouterr().err == ""
+
+
+# ============================================================ determinism of plan files
+def test_no_timing_makes_plan_files_identical_byte_for_byte(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    files = []
+    for name in ("a.json", "b.json"):
+        out = tmp_path / name
+        code, _, err = run_cli(["plan", "--seed", "2", "--no-timing", "--out", str(out)], capsys)
+        assert code == 0, err
+        files.append(out.read_bytes())
+    assert files[0] == files[1]
+    assert json.loads(files[0])["stats"]["wall_time_s"] is None
+    code, _, err = run_cli(["validate", str(tmp_path / "a.json")], capsys)
+    assert code == 0, err
+    code, _, err = run_cli(["report", str(tmp_path / "a.json"), "--out", str(tmp_path / "r"),
+                            "--no-simulate"], capsys)  # fmt: skip
+    assert code == 0, err
+
+
+def test_with_timing_files_differ_only_in_wall_time(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    texts = []
+    for name in ("a.json", "b.json"):
+        out = tmp_path / name
+        code, _, err = run_cli(["plan", "--seed", "2", "--out", str(out)], capsys)
+        assert code == 0, err
+        data = json.loads(out.read_text())
+        assert isinstance(data["stats"].pop("wall_time_s"), float)
+        texts.append(json.dumps(data))
+    assert texts[0] == texts[1]

@@ -220,8 +220,12 @@ def _merge(source: Path, target: Path) -> None:
         if entry.is_dir() and not entry.is_symlink() and dest.is_dir():
             _merge(entry, dest)
         else:
-            if dest.is_dir() and not dest.is_symlink():
-                raise ReorientError(f"cannot write {_shown(dest)}: it is a directory")
+            try:
+                mode = os.lstat(dest).st_mode
+            except FileNotFoundError:
+                mode = stat.S_IFREG
+            if not (stat.S_ISREG(mode) or stat.S_ISLNK(mode)):
+                raise ReorientError(f"cannot write {_shown(dest)}: it is {_kind(mode)}")
             os.replace(entry, dest)
 
 
