@@ -65,7 +65,7 @@ def test_validate_keeps_the_contract_on_mutated_plans(
     paths = plan_paths(base)
     codes: list[int] = []
 
-    @_settings(50)
+    @_settings(80)
     @given(text=mutated_plan_text(base, paths))
     def run(text: str) -> None:
         codes.append(_case(tmp_path_factory, text, capsys, "validate"))
@@ -81,7 +81,7 @@ def test_simulate_keeps_the_contract_on_mutated_plans(
 ) -> None:  # fmt: skip
     paths = plan_paths(base)
 
-    @_settings(6)
+    @_settings(8)
     @given(text=mutated_plan_text(base, paths))
     def run(text: str) -> None:
         _case(tmp_path_factory, text, capsys, "simulate", ["--out", "{folder}/sim.json"],
@@ -96,7 +96,7 @@ def test_report_keeps_the_contract_on_mutated_plans(
 ) -> None:  # fmt: skip
     paths = plan_paths(base)
 
-    @_settings(4)
+    @_settings(6)
     @given(text=mutated_plan_text(base, paths))
     def run(text: str) -> None:
         _case(tmp_path_factory, text, capsys, "report",
@@ -118,7 +118,7 @@ def test_numeric_options_keep_the_contract(
 ) -> None:  # fmt: skip
     """A drawn value for one option: exit 2 in one line, or a run that works (small work)."""
 
-    @_settings(30)
+    @_settings(50)
     @given(command=st.sampled_from(sorted(OPTIONS)), data=st.data())
     def run(command: str, data: st.DataObject) -> None:
         option = data.draw(st.sampled_from(OPTIONS[command]))
