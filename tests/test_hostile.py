@@ -179,8 +179,13 @@ def test_model_names_must_be_the_embedded_models(
     data: dict[str, Any], tmp_path: Path, capsys: pytest.CaptureFixture[str],
     field: str, value: Any,
 ) -> None:  # fmt: skip
+    """Rejected by the model's description or by the reader's cross-check (exit 2 either way),
+    with a message that names a model field or the bad name (the contact geoms choose the
+    fingers, so a changed list shows as joints that are not the model's)."""
     data["model"][field] = value
-    _validate_exit_2(tmp_path, data, capsys, f"model.{field}")
+    line = _validate_exit_2(tmp_path, data, capsys, "model")
+    names = [value] if isinstance(value, str) else value
+    assert "model." in line or any(f"'{n}'" in line for n in names), line
 
 
 # ============================================================ 2. output paths

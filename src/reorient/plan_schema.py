@@ -468,8 +468,18 @@ def check_model_values(model: Any, source: str) -> None:
                 raise ModelError(f"model {source}: {name} must be finite (has NaN or inf)")
 
 
-def compile_embedded_model(xml: str, assets: Mapping[str, bytes], source: str) -> Any:
+def compile_embedded_model(
+    xml: str, assets: Mapping[str, bytes], source: str, model: Mapping[str, Any] | None = None
+) -> Any:
     """Check and compile an embedded model from its string and ``assets`` only.
+
+    Args:
+        xml: the MJCF text.
+        assets: bare file name -> bytes.
+        source: how the model is named in messages.
+        model: the plan's whole ``model`` section, when there is one: its description options
+            (``object_body``, ``contact_geoms``, ``torque_limit``, ``keyframe``) are used
+            (:meth:`reorient.hand_model.HandModel.from_plan_model`).
 
     Returns:
         The :class:`reorient.hand_model.HandModel`.
@@ -478,19 +488,13 @@ def compile_embedded_model(xml: str, assets: Mapping[str, bytes], source: str) -
         ModelError: refused by :func:`check_embedded_mjcf`, does not compile, is not a hand
             model, or fails :func:`check_model_values`.
     """
-    import mujoco
-
     from reorient.hand_model import HandModel
 
     check_embedded_mjcf(xml, assets)
-    if assets:
-        try:
-            model = mujoco.MjModel.from_xml_string(xml, assets=dict(assets))
-        except ValueError as exc:
-            raise ModelError(f"model {source}: malformed MJCF: {_one_line(str(exc))}") from None
-        hand = HandModel(model, xml, source)
+    if model is not None:
+        hand = HandModel.from_plan_model(model, source)
     else:
-        hand = HandModel.from_xml_string(xml, source=source)
+        hand = HandModel.from_xml_string(xml, source, dict(assets))
     check_model_values(hand.model, source)
     return hand
 
@@ -690,9 +694,15 @@ def _check_model_names(
     joints: list[str], contacts: list[str],
 ) -> None:
     source = f"embedded in {r.name}"
+    torque_limit = model.get("torque_limit")
+    if torque_limit is not None:
+        r.number(torque_limit, "model.torque_limit", Bound("torque_limit", 0.0, limits.MAX_FORCE,
+                                                           "N m", lo_open=True))  # fmt: skip
+    if model.get("keyframe") is not None:
+        r.string(model["keyframe"], "model.keyframe")
     try:
         assets = decode_assets(model.get("assets"))
-        hand = compile_embedded_model(model["xml"], assets, source)
+        hand = compile_embedded_model(model["xml"], assets, source, model)
     except ReorientError as exc:
         raise r.error(str(exc)) from None
     expected = {
