@@ -28,7 +28,7 @@ from reorient import mujoco_log
 from reorient.atomic_io import atomic_folder, atomic_open
 from reorient.errors import ModelError, PlanFileError, ReorientError, Terminated
 from reorient.plan_file import read_plan
-from reorient.plan_schema import check_embedded_mjcf, compile_embedded_model
+from reorient.plan_schema import check_embedded_mjcf, check_model_values, compile_embedded_model
 
 PACKAGED_XML = resources.files("reorient").joinpath("assets", "hand.xml").read_text()
 REORIENT = [sys.executable, "-m", "reorient.cli"]
@@ -162,6 +162,22 @@ def test_assets_are_compiled_from_memory_never_from_the_current_folder(
 
 def test_the_packaged_model_is_self_contained() -> None:
     check_embedded_mjcf(PACKAGED_XML, {})
+
+
+ALLEGRO = Path(__file__).resolve().parents[2] / "shared" / "models" / "wonik_allegro"
+
+
+@pytest.mark.skipif(not (ALLEGRO / "scene_right.xml").is_file(), reason="no Allegro model here")
+def test_a_rewritten_mesh_model_passes_the_check_and_compiles_from_memory() -> None:
+    """Menagerie's Allegro hand (meshes, meshdir, includes) as model_io embeds it."""
+    from reorient.model_io import load_mjcf
+
+    source = load_mjcf(ALLEGRO / "scene_right.xml")
+    assert source.assets
+    check_embedded_mjcf(source.xml, source.assets)
+    check_model_values(mujoco.MjModel.from_xml_string(source.xml, dict(source.assets)), "allegro")
+    with pytest.raises(ModelError, match="model.assets"):
+        check_embedded_mjcf(source.xml, {})
 
 
 @pytest.mark.parametrize(
