@@ -165,7 +165,7 @@ class _Reader:
         *, integer: bool = False,
     ) -> NDArray[Any]:
         """A numeric array of exactly ``shape`` (-1: any length), finite, |x| <= magnitude."""
-        expected = "(" + ", ".join("N" if s < 0 else str(s) for s in shape) + ")"
+        expected = _shape_text(shape)
         if not isinstance(value, list):
             self.fail(where, f"a numeric array of shape {expected}", value)
         try:
@@ -180,7 +180,7 @@ class _Reader:
             elif "[*]" in where:
                 k = next((i for i, v in enumerate(value) if _shape(v) != shape[1:]), 0)
                 self.fail(where.replace("[*]", f"[{k}]"), f"a numeric array of shape "
-                          f"({', '.join(str(s) for s in shape[1:])})", value[k])  # fmt: skip
+                          f"{_shape_text(shape[1:])}", value[k])  # fmt: skip
             else:
                 self.fail(where, f"a numeric array of shape {expected}",
                           raw=f"shape {obj.shape}" if obj.ndim > 1 else describe(value))
@@ -190,8 +190,7 @@ class _Reader:
         if not types <= set(allowed):
             k = next(i for i, v in enumerate(flat) if type(v) not in allowed)
             index = _index(where, np.unravel_index(k, obj.shape))
-            kind = "integers" if integer else "numbers"
-            self.fail(index, f"one of the array's {kind}", flat[k])
+            self.fail(index, "an integer" if integer else "a number", flat[k])
         arr = obj.astype(np.int64 if integer else np.float64)
         bad = ~np.isfinite(arr) | (np.abs(arr) > magnitude)
         if np.any(bad):
@@ -213,6 +212,12 @@ class _Reader:
             self.fail(label, f"a rotation matrix (R^T R = I, det R = 1 within "
                       f"{ROTATION_TOLERANCE:g})", raw=f"|R^T R - I| = {error[k]:.3g}, "
                       f"det = {det[k]:.6g}")  # fmt: skip
+
+
+def _shape_text(shape: tuple[int, ...]) -> str:
+    """``(N, 3)``, ``(9,)``: a shape as numpy prints it, N for any length."""
+    parts = ["N" if s < 0 else str(s) for s in shape]
+    return "(" + ", ".join(parts) + ("," if len(parts) == 1 else "") + ")"
 
 
 def _shape(value: Any) -> tuple[int, ...]:
