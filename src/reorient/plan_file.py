@@ -39,7 +39,7 @@ import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -48,6 +48,9 @@ from reorient import plan_schema, so3
 from reorient.atomic_io import atomic_open
 from reorient.errors import PlanFileError
 from reorient.subgoal_planner import Plan
+
+if TYPE_CHECKING:
+    from reorient.hand_model import HandModel
 
 FloatArray = NDArray[np.float64]
 
@@ -178,6 +181,21 @@ class PlanFile:
     def model(self) -> dict[str, Any]:
         """The ``model`` section."""
         return self.data["model"]  # type: ignore[no-any-return]
+
+    def hand(self, source: str = "embedded in the plan", xml: str | None = None) -> HandModel:
+        """The plan's model, rebuilt from the file alone (its XML, assets and description).
+
+        Args:
+            source: how the model is named in messages.
+            xml: a variant of the embedded XML to compile instead (e.g. a rendering copy).
+
+        Raises:
+            ModelError: the embedded model does not compile or lacks what it needs.
+        """
+        from reorient.hand_model import HandModel
+
+        section = self.model if xml is None else {**self.model, "xml": xml}
+        return HandModel.from_plan_model(section, source)
 
     @property
     def task(self) -> dict[str, Any]:

@@ -778,7 +778,7 @@ def render_snapshots(plan: PlanFile) -> list[tuple[str, NDArray[np.uint8]]]:
     """MuJoCo pictures of C_init, each subgoal and the goal, titled (Figs. 2 and 13)."""
     m = plan.model
     xml = render_xml(m["xml"], m["object_body"], m["object_geom"], SNAPSHOT_SIZE)
-    hand = HandModel.from_xml_string(xml, source="plan model (rendering copy)")
+    hand = plan.hand("plan model (rendering copy)", xml)
     images = []
     with offscreen(hand, *SNAPSHOT_SIZE) as renderer:
         centre = np.asarray(plan.task["x_init"], dtype=np.float64)
@@ -1151,7 +1151,7 @@ def build_report(
     """
     path = Path(plan_path)
     plan = read_plan(path)
-    hand = HandModel.from_xml_string(plan.model["xml"], source=f"embedded in {path}")
+    hand = plan.hand(f"embedded in {path}")
     final = Path(out_dir)
     with atomic_folder(final) as folder:  # a temporary folder, moved into place at the end
         figures, notes = _write_snapshots(plan, folder)

@@ -94,7 +94,7 @@ def validate_plan_file(plan: PlanFile) -> list[CheckResult]:
     if not plan.success or plan.n_samples == 0:
         raise PlanFileError("the plan file holds no trajectory (the search was unsuccessful)")
     try:
-        hand = HandModel.from_xml_string(plan.model["xml"])
+        hand = plan.hand()
     except ReorientError as exc:
         raise PlanFileError(f"the plan's embedded model cannot be loaded: {exc}") from None
     if list(hand.joint_names) != list(plan.model["hand_joints"]):
