@@ -1,0 +1,263 @@
+"""A plan, or its execution in MuJoCo's physics, as states at given times (issue 16).
+
+``reorient video`` and ``reorient view`` both replay a plan: they need the system's state
+(hand joint angles, object pose, contact points) at the times of their frames, not at the
+plan's samples. This module gives those states as a :class:`Track`, for the plan itself
+(:func:`plan_track`, by the interpolation ``reorient simulate`` uses as its reference) and for
+its execution in MuJoCo's simulator (:func:`simulation_track`, the very run of
+:func:`reorient.simulation.simulate_plan`, stepped here so that its contact points can be
+recorded at the frame times as well).
+
+Frames: ``base`` is the palm frame {U} = MuJoCo's world frame; contact points are in it.
+Quaternions are (w, x, y, z).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from reorient import so3
+from reorient.errors import ReorientError
+from reorient.hand_model import HandModel
+from reorient.plan_file import PlanFile
+from reorient.simulation import (
+    CONTROLLERS,
+    DEFAULT_CONTROLLER,
+    ContactParameters,
+    PDGains,
+    PhysicsRun,
+    _intervals,
+    control_torques,
+    planned_orientation,
+    planned_position,
+    reference_at,
+)
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Track:
+    """States of the hand and its object at K times.
+
+    Attributes:
+        source: ``"plan"`` or ``"simulation (<controller>)"``.
+        t: shape (K,), times [s].
+        segment: shape (K,), index of the plan's segment each time lies in (0-based; the
+            segment ending at subgoal ``segment + 1``).
+        q: shape (K, n_joints), hand joint angles [rad], in the order of the hand's
+            ``joint_names``.
+        object_quat: shape (K, 4), object orientation in the base frame (w, x, y, z).
+        object_pos: shape (K, 3), object centre in the base frame [m].
+        contact_points: shape (K, n_contacts, 3), contact points in the base frame [m]; NaN
+            where a contact is absent (a simulated plate that does not touch the object).
+        contact_fingers: shape (n_contacts,), the finger (plate) index of each contact.
+        contact_forces: shape (K, n_contacts, 3), forces of the fingers ON the object in the
+            base frame [N] (the plan's, linearly interpolated), or None (a simulation).
+    """
+
+    source: str
+    t: FloatArray
+    segment: NDArray[np.int64]
+    q: FloatArray
+    object_quat: FloatArray
+    object_pos: FloatArray
+    contact_points: FloatArray
+    contact_fingers: tuple[int, ...]
+    contact_forces: FloatArray | None = field(default=None, repr=False)
+
+    @property
+    def n_times(self) -> int:
+        """Number of times K."""
+        return int(self.t.size)
+
+    def rotation(self, k: int) -> FloatArray:
+        """``R_base_object`` at time index ``k``, shape (3, 3)."""
+        return so3.quat_to_matrix(self.object_quat[k])
+
+
+def check_playable(plan: PlanFile) -> None:
+    """Raise a one-line ReorientError unless ``plan`` has a trajectory to replay."""
+    if not plan.success or plan.n_samples < 2:
+        raise ReorientError(
+            f"the plan has no trajectory (success={plan.success}, {plan.n_samples} samples); "
+            "expected a successful plan"
+        )
+    if np.any(np.diff(plan.t) < 0):
+        raise ReorientError("trajectory.t decreases; expected non-decreasing sample times")
+
+
+def contact_fingers(plan: PlanFile, hand: HandModel) -> tuple[int, ...]:
+    """Finger index of each of the plan's contacts (``model.contact_geoms`` in plate order).
+
+    Raises:
+        ReorientError: a contact geom of the plan is not one of the hand's plates.
+    """
+    names = list(hand.plate_geom_names)
+    out = []
+    for g in plan.model["contact_geoms"]:
+        if g not in names:
+            raise ReorientError(
+                f"plan contact geom {g!r} is not a plate of the model (plates: {', '.join(names)})"
+            )
+        out.append(names.index(g))
+    return tuple(out)
+
+
+def frame_times(t_start: float, t_end: float, fps: float, speed: float = 1.0) -> FloatArray:
+    """Plan times shown by the frames of a replay at ``fps`` frames/s and ``speed``.
+
+    Frame k shows plan time ``t_start + k speed / fps``, for every k that stays within
+    ``t_end`` (up to a rounding tolerance of 1e-9 of a frame): ``floor((t_end - t_start)
+    fps / speed) + 1`` frames.
+
+    Args:
+        t_start, t_end: first and last plan time [s], ``t_end >= t_start``.
+        fps: frames per second of the replay, > 0.
+        speed: plan seconds per replay second, > 0.
+
+    Returns:
+        shape (n_frames,), plan times [s].
+    """
+    if not (math.isfinite(fps) and fps > 0 and math.isfinite(speed) and speed > 0):
+        raise ReorientError(f"fps and speed must be > 0, got fps={fps!r}, speed={speed!r}")
+    n = int(math.floor((t_end - t_start) * fps / speed + 1e-9)) + 1
+    return t_start + np.arange(n, dtype=np.float64) * (speed / fps)
+
+
+def segment_at(plan: PlanFile, times: ArrayLike) -> NDArray[np.int64]:
+    """Segment index of each time (a boundary time belongs to the later segment)."""
+    i, _ = _intervals(plan.t, np.asarray(times, dtype=np.float64))
+    return plan.segment[i + 1].astype(np.int64)
+
+
+def plan_track(plan: PlanFile, hand: HandModel, times: ArrayLike) -> Track:
+    """The plan's states at ``times`` (clamped to the plan's time span).
+
+    q is the cubic Hermite interpolation of the planned q with its qd, exactly the reference
+    :func:`reorient.simulation.simulate_plan` tracks (:func:`~reorient.simulation.reference_at`);
+    the object's orientation is the geodesic and its centre the linear interpolation between
+    samples (:func:`~reorient.simulation.planned_orientation`, ``planned_position``); contact
+    points and forces are interpolated linearly.
+
+    Args:
+        plan: a successful plan.
+        hand: the plan's model (for the finger of each contact).
+        times: shape (K,), times [s].
+    """
+    check_playable(plan)
+    tk = np.asarray(times, dtype=np.float64)
+    ref = reference_at(plan, tk)
+    quat = np.array([so3.matrix_to_quat(planned_orientation(plan, float(t))) for t in tk])
+    pos = np.array([planned_position(plan, float(t)) for t in tk]).reshape(-1, 3)
+    i, s = _intervals(plan.t, tk)
+    w = s[:, None, None]
+    points = (1 - w) * plan.contact_points[i] + w * plan.contact_points[i + 1]
+    forces = (1 - w) * plan.contact_forces[i] + w * plan.contact_forces[i + 1]
+    return Track(
+        source="plan",
+        t=tk,
+        segment=segment_at(plan, tk),
+        q=ref.q,
+        object_quat=quat.reshape(-1, 4),
+        object_pos=pos,
+        contact_points=points,
+        contact_fingers=contact_fingers(plan, hand),
+        contact_forces=forces,
+    )
+
+
+def simulation_track(
+    plan: PlanFile,
+    times: ArrayLike,
+    controller: str = DEFAULT_CONTROLLER,
+    *,
+    gains: PDGains | None = None,
+    contact: ContactParameters | None = None,
+) -> Track:
+    """The plan executed in MuJoCo's physics, its states at ``times``.
+
+    The run is the one :func:`reorient.simulation.simulate_plan` makes with the same
+    controller, gains and contact options (no hold time): the same :class:`PhysicsRun`,
+    reference, controller and step sequence (``mj_step1``, control, ``mj_step2``), so its
+    states at the integration steps equal that function's recorded series bit for bit. Each
+    requested time is rounded to the nearest integration step (times outside the plan are
+    clamped to its ends); the plate-object contact points are MuJoCo's contact positions
+    (midway between the surfaces) at that step, NaN for a plate without contact.
+
+    Args:
+        plan: a successful plan.
+        times: shape (K,), non-decreasing times [s].
+        controller: ``"ff"``, ``"pd"`` or ``"ff+pd"``.
+        gains: PD gains (defaults if None).
+        contact: MuJoCo contact options (defaults if None).
+
+    Raises:
+        ReorientError: an unsuccessful plan, an unknown controller, decreasing times.
+    """
+    if controller not in CONTROLLERS:
+        raise ReorientError(f"controller {controller!r} unknown; expected one of {CONTROLLERS}")
+    check_playable(plan)
+    tk = np.asarray(times, dtype=np.float64)
+    if tk.size > 1 and np.any(np.diff(tk) < 0):
+        raise ReorientError("times must be non-decreasing")
+    gains = gains or PDGains()
+    contact = contact or ContactParameters()
+    run = PhysicsRun(plan.model["xml"], contact)
+    hand = run.hand
+    kp, kd = gains.arrays(hand.n_joints)
+    dt = run.timestep
+    t0 = float(plan.t[0])
+    n_steps = int(round((float(plan.t[-1]) - t0) / dt))
+    step_times = t0 + dt * np.arange(n_steps + 1)
+    ref = reference_at(plan, step_times)
+    ref_qd = np.where((step_times > plan.t[-1])[:, None], 0.0, ref.qd)
+    record_step = np.clip(np.rint((tk - t0) / dt), 0, n_steps).astype(np.int64)
+
+    n, nf = tk.size, hand.n_fingers
+    q_out = np.empty((n, hand.n_joints))
+    quat_out = np.empty((n, 4))
+    pos_out = np.empty((n, 3))
+    points = np.full((n, nf, 3), np.nan)
+    finger_of_geom = {int(g): i for i, g in enumerate(hand.plate_geom_ids)}
+    obj_geom = hand.object_geom_id
+
+    run.reset(plan.q[0], so3.quat_to_matrix(plan.object_quat[0]), plan.object_pos[0])
+    limit = hand.torque_limit
+    j = 0
+    for k in range(n_steps + 1):
+        run.begin_step()
+        q, qd = run.joint_state()
+        while j < n and record_step[j] == k:
+            quat, p = run.object_state()
+            q_out[j], quat_out[j], pos_out[j] = q, quat, p
+            d = hand.data
+            for c in range(d.ncon):
+                con = d.contact[c]
+                g1, g2 = int(con.geom1), int(con.geom2)
+                other = g2 if g1 == obj_geom else g1 if g2 == obj_geom else -1
+                finger = finger_of_geom.get(other, -1)
+                if finger >= 0 and np.isnan(points[j, finger, 0]):
+                    points[j, finger] = con.pos
+            j += 1
+        if k == n_steps or j == n:
+            break
+        tau = control_torques(
+            controller, ref.q[k], ref_qd[k], ref.torques[k], q, qd, kp, kd, limit
+        )
+        run.end_step(tau)
+    return Track(
+        source=f"simulation ({controller})",
+        t=tk,
+        segment=segment_at(plan, tk),
+        q=q_out,
+        object_quat=quat_out,
+        object_pos=pos_out,
+        contact_points=points,
+        contact_fingers=tuple(range(nf)),
+        contact_forces=None,
+    )
