@@ -259,7 +259,7 @@ class _GifWriter:
     def add(self, frame: ImageArray) -> None:
         from PIL import Image
 
-        self._frames.append(Image.fromarray(frame).quantize(colors=128, dither=0))
+        self._frames.append(Image.fromarray(frame).quantize(colors=128, dither=Image.Dither.NONE))
 
     def close(self) -> None:
         first, *rest = self._frames
