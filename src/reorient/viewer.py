@@ -131,8 +131,7 @@ def display_problem() -> str | None:
         started = glfw.init()
     if not started:
         return f"GLFW cannot open a window on display {os.environ.get('DISPLAY', '?')!r}"
-    glfw.terminate()
-    return None
+    return None  # GLFW stays initialised: the viewer uses it (a second init is a no-op)
 
 
 def view_plan(
@@ -140,7 +139,7 @@ def view_plan(
     simulation: str | None = None,
     speed: float = 1.0,
     close_after: float | None = None,
-) -> None:
+) -> Playback:
     """Replay ``plan`` (or its simulated execution) in MuJoCo's viewer until it is closed.
 
     Args:
@@ -151,6 +150,9 @@ def view_plan(
         speed: plan seconds per wall second.
         close_after: close the window after this many wall seconds (None: when the user
             closes it).
+
+    Returns:
+        The replay clock as the window closed (the plan time shown, paused, speed).
 
     Raises:
         ReorientError: an unsuccessful plan, or no display (the message says why).
@@ -201,3 +203,4 @@ def view_plan(
                     scn.ngeom += 1
             v.sync()
             time.sleep(max(0.0, 1.0 / 60.0 - (time.perf_counter() - now)))
+    return clock
