@@ -8,9 +8,9 @@ or overlaid (the plan as a translucent ghost over the simulated hand). Each fram
   (a checkered object with its x, y, z axes as red, green and blue rods);
 * the contact traces: the path each contact has traced so far on the object's surface (drawn
   in the object frame, so it turns with the object) and on its plate (in the plate frame),
-  in the finger's colour; the current contact points as dots, and for the plan the contact
-  forces as arrows pushing on the object (length proportional to the force, the largest
-  planned force drawn 1.2 object radii long);
+  in the finger's colour; the current contact points as dots, and on request the plan's
+  contact forces as arrows pushing on the object (length proportional to the force, the
+  largest planned force drawn 1.2 object radii long);
 * the plan time and the subgoal being approached in the top-left corner.
 
 The file format follows the extension: ``.mp4`` is H.264 (yuv420p, written by the ffmpeg
@@ -119,7 +119,8 @@ class VideoSettings:
             ``"ff+pd"``) to show the plan's execution in MuJoCo's physics as well.
         layout: ``"side"`` (plan left, simulation right) or ``"overlay"`` (the simulated
             hand, with the plan as a translucent ghost); used with ``simulation`` only.
-        traces: draw the contact traces, contact points and forces.
+        traces: draw the contact traces and contact points.
+        forces: draw the plan's contact forces as arrows (ending at the contact points).
         samples: multisample anti-aliasing samples per pixel, 0 to 8 (0 = none: fastest).
     """
 
@@ -130,6 +131,7 @@ class VideoSettings:
     simulation: str | None = None
     layout: str = "side"
     traces: bool = True
+    forces: bool = False
     samples: int = DEFAULT_SAMPLES
 
     def __post_init__(self) -> None:
@@ -327,7 +329,7 @@ class _Scene:
 
     def __init__(self, scene: mujoco.MjvScene, radius: float) -> None:
         self.scene = scene
-        self.width = 0.035 * radius
+        self.width = 0.05 * radius
         self._eye = np.eye(3).ravel()
 
     def _next(self) -> mujoco.MjvGeom | None:
@@ -592,7 +594,7 @@ def write_video(
         hands.append(HandModel.from_xml_string(xml, source="plan model (rendering copy)"))
     traces = [_Traces(len(tr.contact_fingers)) if settings.traces else None for tr in tracks]
     f_max = float(np.linalg.norm(plan.contact_forces, axis=-1).max(initial=0.0))
-    force_scale = 1.2 * hand.object_radius / f_max if f_max > 0 else 0.0
+    force_scale = 1.2 * hand.object_radius / f_max if f_max > 0 and settings.forces else 0.0
     n_segments = int(plan.segment.max()) + 1
 
     try:

@@ -2,7 +2,8 @@
 
 ``reorient video plan.json --out plan.mp4 [--fps 30] [--size 1280x720]
 [--camera NAME | --azimuth A --elevation E --distance D --lookat X Y Z] [--speed 1.0]
-[--sim [CONTROLLER]] [--layout side|overlay] [--samples N] [--no-traces] [--json]``
+[--sim [CONTROLLER]] [--layout side|overlay] [--samples N] [--no-traces] [--forces]
+[--json]``
 
 The format follows the extension of ``--out`` (``.mp4``: H.264; ``.gif``). Exit 0 when the
 video is written, 2 on bad input (a missing or unsuccessful plan, ``--fps 0``, ``--size 0x0``,
@@ -65,10 +66,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "video",
         help="render a plan (and its simulated execution) to an MP4 or GIF",
         description="Render the plan offscreen with MuJoCo's renderer: the hand, the object "
-        "with its axes, the contact traces on the object and the plates, the contact forces, "
-        "the time and the subgoal in a corner. With --sim, the plan's execution in MuJoCo's "
-        "physics beside it (or overlaid). The format follows the extension of --out: .mp4 "
-        "(H.264) or .gif.",
+        "with its axes, the contact traces on the object and the plates (and with --forces "
+        "the contact forces), the time and the subgoal in a corner. With --sim, the plan's "
+        "execution in MuJoCo's physics beside it (or overlaid). The format follows the "
+        "extension of --out: .mp4 (H.264) or .gif.",
     )
     parser.add_argument("plan", type=Path, help="plan file (reorient-plan v1 JSON)")
     parser.add_argument("--out", type=Path, required=True, help="output video, .mp4 or .gif")
@@ -99,7 +100,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
                         help=f"anti-aliasing samples, 0-8 (default {DEFAULT_SAMPLES}; "
                         "0 renders fastest)")  # fmt: skip
     parser.add_argument("--no-traces", action="store_true",
-                        help="draw no contact traces, points or forces")  # fmt: skip
+                        help="draw no contact traces or contact points")  # fmt: skip
+    parser.add_argument("--forces", action="store_true",
+                        help="draw the plan's contact forces as arrows")  # fmt: skip
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     parser.set_defaults(func=run)
 
@@ -142,7 +145,7 @@ def run(args: argparse.Namespace) -> int:
     settings = VideoSettings(
         fps=args.fps, size=args.size, speed=args.speed, camera=camera_settings(args),
         simulation=args.sim, layout=args.layout, traces=not args.no_traces,
-        samples=args.samples,
+        forces=args.forces, samples=args.samples,
     )  # fmt: skip
     plan = read_plan(args.plan)
     line = ProgressLine()
