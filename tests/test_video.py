@@ -113,14 +113,20 @@ def test_gif_decodes_with_the_frames_and_size(plan: PlanFile, tmp_path: Path) ->
         assert im.info["duration"] == 500 and im.info["loop"] == 0
 
 
-def test_traces_and_caption_are_drawn(plan: PlanFile, tmp_path: Path) -> None:
+def test_traces_forces_and_caption_are_drawn(plan: PlanFile, tmp_path: Path) -> None:
     """The drawing aids change the picture; the caption changes its corner only."""
-    one = dict(fps=1.0, speed=100.0, size=(160, 120), samples=0)  # a single frame
-    with_aids = write_video(plan, tmp_path / "a.gif", VideoSettings(**one))  # type: ignore[arg-type]
-    without = write_video(plan, tmp_path / "b.gif", VideoSettings(**one, traces=False))  # type: ignore[arg-type]
-    assert with_aids.frames == without.frames == 1
-    a, b = _gif_frames(tmp_path / "a.gif")[0], _gif_frames(tmp_path / "b.gif")[0]
-    assert np.abs(a.astype(int) - b.astype(int)).max() > 50
+    half = float(plan.t[-1] - plan.t[0]) / 2
+    base = dict(fps=1.0, speed=half, size=(128, 96), samples=0)  # start, middle and end
+    variants = {"plain": {"traces": False}, "traces": {}, "forces": {"traces": False,
+                                                                    "forces": True}}
+    last = {}
+    for name, extra in variants.items():
+        result = write_video(plan, tmp_path / f"{name}.gif", VideoSettings(**base, **extra))  # type: ignore[arg-type]
+        assert result.frames == 3
+        last[name] = _gif_frames(tmp_path / f"{name}.gif")[-1].astype(int)
+    for aid in ("traces", "forces"):
+        changed = np.any(np.abs(last[aid] - last["plain"]) > 30, axis=2)
+        assert changed.sum() >= 10, f"the {aid} are not visible"
     blank = np.full((60, 80, 3), 128, np.uint8)
     text = draw_text(blank, ["t = 1.00 s"])
     changed = np.argwhere(np.any(text != blank, axis=2))

@@ -8,7 +8,7 @@ or overlaid (the plan as a translucent ghost over the simulated hand). Each fram
   (a checkered object with its x, y, z axes as red, green and blue rods);
 * the contact traces: the path each contact has traced so far on the object's surface (drawn
   in the object frame, so it turns with the object) and on its plate (in the plate frame),
-  in the finger's colour; the current contact points as dots, and on request the plan's
+  in the finger's colour (darker on the plate), and on request the plan's
   contact forces as arrows pushing on the object (length proportional to the force, the
   largest planned force drawn 1.2 object radii long);
 * the plan time and the subgoal being approached in the top-left corner.
@@ -70,6 +70,10 @@ GHOST_ALPHA = 0.3
 #: with 0 samples, 0.2 s with 2 and 0.3 s with 4 on this machine's CPU renderer).
 DEFAULT_SAMPLES = 2
 SHADOW_SIZE = 1024
+#: Alpha of the plates, so that the contact traces on their faces show through.
+PLATE_ALPHA = 0.5
+#: Rate at which the contact traces are recorded, whatever the frame rate [Hz].
+TRACE_RATE = 50.0
 #: At most this many points per drawn contact trace (older points are thinned evenly).
 MAX_TRACE_POINTS = 120
 
@@ -119,7 +123,7 @@ class VideoSettings:
             ``"ff+pd"``) to show the plan's execution in MuJoCo's physics as well.
         layout: ``"side"`` (plan left, simulation right) or ``"overlay"`` (the simulated
             hand, with the plan as a translucent ghost); used with ``simulation`` only.
-        traces: draw the contact traces and contact points.
+        traces: draw the contact traces.
         forces: draw the plan's contact forces as arrows (ending at the contact points).
         samples: multisample anti-aliasing samples per pixel, 0 to 8 (0 = none: fastest).
     """
@@ -325,7 +329,7 @@ class _Traces:
 
 
 class _Scene:
-    """Adds drawing aids (traces, contact dots, force arrows) to a MuJoCo scene."""
+    """Adds drawing aids (traces, force arrows) to a MuJoCo scene."""
 
     def __init__(self, scene: mujoco.MjvScene, radius: float) -> None:
         self.scene = scene
@@ -349,14 +353,6 @@ class _Scene:
             return
         mujoco.mjv_initGeom(geom, kind, np.zeros(3), np.zeros(3), self._eye, rgba)
         mujoco.mjv_connector(geom, kind, width or self.width, a, b)
-
-    def dot(self, x: FloatArray, size: float, rgba: NDArray[np.float32]) -> None:
-        """A sphere of radius ``size`` [m] at ``x``."""
-        geom = self._next()
-        if geom is None:
-            return
-        mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_SPHERE, np.full(3, size), x,
-                            self._eye, rgba)  # fmt: skip
 
     def polyline(self, points: list[FloatArray | None], R: FloatArray, p: FloatArray,
                  rgba: NDArray[np.float32]) -> None:
@@ -517,20 +513,19 @@ def _decorator(
     """The drawing aids of time index ``k`` of ``track`` (``hand`` holds that state)."""
 
     def decorate(scene: mujoco.MjvScene) -> None:
-        if traces is None:
-            return
         aids = _Scene(scene, hand.object_radius)
         R, p = hand.object_pose()
         for c, finger in enumerate(track.contact_fingers):
             colour = finger_colour(finger)
-            solid, light = _rgba(colour), _rgba(colour, 0.8)
-            aids.polyline(traces.on_object[c], R, p, solid)
-            Rp, pp = hand.plate_pose(finger)
-            aids.polyline(traces.on_plate[c], Rp, pp, light)
+            if traces is not None:
+                solid = _rgba(colour)
+                dark = solid * np.array([0.4, 0.4, 0.4, 1.0], np.float32)  # on the plate
+                aids.polyline(traces.on_object[c], R, p, solid)
+                Rp, pp = hand.plate_pose(finger)
+                aids.polyline(traces.on_plate[c], Rp, pp, dark)
             x = track.contact_points[k, c]
             if not np.all(np.isfinite(x)):
                 continue
-            aids.dot(x, 2.0 * aids.width, solid)
             if track.contact_forces is not None and force_scale > 0:
                 f = track.contact_forces[k, c]
                 aids.segment(x - force_scale * f, x, _rgba(colour, 0.9),
@@ -547,6 +542,18 @@ def _caption(plan: PlanFile, track: Track, k: int, n_segments: int) -> list[str]
 
 def _orientation_error_deg(a: Track, b: Track, k: int) -> float:
     return math.degrees(so3.geodesic_angle(a.rotation(k), b.rotation(k)))
+
+
+def _rendering_hand(xml: str) -> HandModel:
+    """A rendering copy of the plan's model, its plates translucent (the traces show)."""
+    hand = HandModel.from_xml_string(xml, source="plan model (rendering copy)")
+    m = hand.model
+    for g in hand.plate_geom_ids:
+        mat = int(m.geom_matid[g])
+        if mat >= 0:
+            m.mat_rgba[mat, 3] = min(float(m.mat_rgba[mat, 3]), PLATE_ALPHA)
+        m.geom_rgba[g, 3] = min(float(m.geom_rgba[g, 3]), PLATE_ALPHA)
+    return hand
 
 
 def write_video(
@@ -584,14 +591,17 @@ def write_video(
     panel = (width - width // 2, height) if side else (width, height)
 
     xml = video_xml(plan, panel, settings.samples)
-    hand = HandModel.from_xml_string(xml, source="plan model (rendering copy)")
-    times = frame_times(float(plan.t[0]), float(plan.t[-1]), settings.fps, settings.speed)
-    track = plan_track(plan, hand, times)
-    tracks = [track]
+    hand = _rendering_hand(xml)
+    t0, t1 = float(plan.t[0]), float(plan.t[-1])
+    times = frame_times(t0, t1, settings.fps, settings.speed)
+    # The tracks hold the frame times and, for smooth traces at any frame rate, a fine grid.
+    rows_t = np.union1d(times, frame_times(t0, t1, TRACE_RATE)) if settings.traces else times
+    frame_rows = np.searchsorted(rows_t, times)
+    tracks = [plan_track(plan, hand, rows_t)]
     hands = [hand]
     if settings.simulation is not None:
-        tracks.append(simulation_track(plan, times, settings.simulation))
-        hands.append(HandModel.from_xml_string(xml, source="plan model (rendering copy)"))
+        tracks.append(simulation_track(plan, rows_t, settings.simulation))
+        hands.append(_rendering_hand(xml))
     traces = [_Traces(len(tr.contact_fingers)) if settings.traces else None for tr in tracks]
     f_max = float(np.linalg.norm(plan.contact_forces, axis=-1).max(initial=0.0))
     force_scale = 1.2 * hand.object_radius / f_max if f_max > 0 and settings.forces else 0.0
@@ -609,12 +619,16 @@ def write_video(
         with _temporary_beside(target) as tmp:
             writer = _writer(fmt, tmp, (width, height), settings.fps)
             try:
+                done = -1
                 for k in range(n):
+                    row = int(frame_rows[k])
                     for h, tr, trace in zip(hands, tracks, traces, strict=True):
-                        h.set_state(tr.q[k], tr.rotation(k), tr.object_pos[k])
-                        if trace is not None:
-                            trace.add(h, tr, k)
-                    writer.add(_frame(plan, settings, renderer, hands, tracks, traces, k,
+                        for r in range(done + 1, row + 1):  # the rows since the last frame
+                            h.set_state(tr.q[r], tr.rotation(r), tr.object_pos[r])
+                            if trace is not None:
+                                trace.add(h, tr, r)
+                    done = row
+                    writer.add(_frame(plan, settings, renderer, hands, tracks, traces, row,
                                       force_scale, n_segments, panel))  # fmt: skip
                     if progress is not None:
                         progress(k + 1, n)
@@ -623,7 +637,9 @@ def write_video(
     finally:
         renderer.close()
     final_error = (
-        _orientation_error_deg(tracks[0], tracks[1], n - 1) if len(tracks) > 1 else None
+        _orientation_error_deg(tracks[0], tracks[1], int(frame_rows[-1]))
+        if len(tracks) > 1
+        else None
     )
     return VideoResult(
         path=str(target), format=fmt, frames=n, width=width, height=height,

@@ -100,7 +100,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
                         help=f"anti-aliasing samples, 0-8 (default {DEFAULT_SAMPLES}; "
                         "0 renders fastest)")  # fmt: skip
     parser.add_argument("--no-traces", action="store_true",
-                        help="draw no contact traces or contact points")  # fmt: skip
+                        help="draw no contact traces")  # fmt: skip
     parser.add_argument("--forces", action="store_true",
                         help="draw the plan's contact forces as arrows")  # fmt: skip
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
