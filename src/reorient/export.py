@@ -498,7 +498,8 @@ class CheckResult:
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict."""
-        return {"ok": self.ok, "samples": self.samples, "worst": self.worst,
+        worst = {k: (v if math.isfinite(v) else None) for k, v in self.worst.items()}
+        return {"ok": self.ok, "samples": self.samples, "worst": worst,
                 "tolerance": self.tolerance, "problems": list(self.problems)}  # fmt: skip
 
 

@@ -26,6 +26,7 @@ machine without a display.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 import os
 import tempfile
@@ -477,7 +478,7 @@ class VideoResult:
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict of every field."""
-        return dict(self.__dict__)
+        return dataclasses.asdict(self)
 
 
 def _camera(
