@@ -216,3 +216,20 @@ def test_cli_writes_a_gif_and_json(
     assert code == 0
     data = json.loads(stdout)
     assert data["frames"] == len(_gif_frames(out)) and data["format"] == "gif"
+
+
+def test_cli_unsuccessful_plan_exits_2(
+    paper_plan_path: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import json
+
+    data = json.loads(paper_plan_path.read_text())
+    data["success"] = False
+    data["trajectory"] = {k: [] for k in data["trajectory"]}
+    failed = tmp_path / "failed.json"
+    failed.write_text(json.dumps(data))
+    for argv in (["video", str(failed), "--out", str(tmp_path / "v.gif")],
+                 ["export", str(failed), "--out", str(tmp_path / "t.csv")]):  # fmt: skip
+        code, _, err = run_cli(argv, capsys)
+        assert code == 2 and "no trajectory" in err and len(err.strip().splitlines()) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["failed.json"]

@@ -5,12 +5,14 @@ its execution in MuJoCo's physics (:func:`reorient.playback.simulation_track`) s
 or overlaid (the plan as a translucent ghost over the simulated hand). Each frame shows
 
 * the hand and the object as :func:`reorient.report.render_xml` prepares them for rendering
-  (a checkered object with its x, y, z axes as red, green and blue rods);
+  (a checkered object with its x, y, z axes as red, green and blue rods), the plates
+  translucent;
 * the contact traces: the path each contact has traced so far on the object's surface (drawn
   in the object frame, so it turns with the object) and on its plate (in the plate frame),
-  in the finger's colour (darker on the plate), and on request the plan's
-  contact forces as arrows pushing on the object (length proportional to the force, the
-  largest planned force drawn 1.2 object radii long);
+  in the finger's colour (darker on the plate), recorded at :data:`TRACE_RATE` whatever the
+  frame rate;
+* on request the plan's contact forces as arrows pushing on the object (length proportional
+  to the force, the largest planned force drawn 1.2 object radii long);
 * the plan time and the subgoal being approached in the top-left corner.
 
 The file format follows the extension: ``.mp4`` is H.264 (yuv420p, written by the ffmpeg
