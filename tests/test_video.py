@@ -233,3 +233,33 @@ def test_cli_unsuccessful_plan_exits_2(
         code, _, err = run_cli(argv, capsys)
         assert code == 2 and "no trajectory" in err and len(err.strip().splitlines()) == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == ["failed.json"]
+
+
+def test_sigterm_during_a_render_leaves_no_file(paper_plan_path: Path, tmp_path: Path) -> None:
+    """A render killed with SIGTERM unwinds: exit 130, no video and no temporary file."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "v.mp4"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "reorient.cli", "video", str(paper_plan_path), "--out", str(out),
+         "--size", "64x48", "--fps", "60", "--samples", "0"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        for _ in range(2400):  # wait until the temporary video exists (at most 120 s)
+            if any(p.name.startswith(".v.mp4.") for p in tmp_path.iterdir()):
+                break
+            if proc.poll() is not None:
+                pytest.fail(f"the render ended before it could be interrupted: {proc.stderr}")
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1] == "reorient video: interrupted"
+    assert list(tmp_path.iterdir()) == []

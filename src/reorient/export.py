@@ -261,10 +261,11 @@ def export_times(plan: PlanFile, rate: float) -> FloatArray:
     """Times ``t_0 + k / rate`` from the plan's start up to its end (within 1e-9 s).
 
     Raises:
-        ReorientError: ``rate`` not finite and > 0.
+        ReorientError: ``rate`` not finite and > 0, or a plan without a trajectory.
     """
     if not (math.isfinite(rate) and rate > 0):
         raise ReorientError(f"rate must be > 0 Hz, got {rate!r}")
+    check_playable(plan)
     t0, t1 = float(plan.t[0]), float(plan.t[-1])
     n = int(math.floor((t1 - t0) * rate + 1e-9)) + 1
     return t0 + np.arange(n, dtype=np.float64) / rate

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 from pathlib import Path
 
 from reorient.atomic_io import check_writable
@@ -138,6 +139,10 @@ def format_summary(result: VideoResult) -> str:
     )
 
 
+def _terminate(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
 def run(args: argparse.Namespace) -> int:
     """Body of ``reorient video``; returns the exit code."""
     out = check_writable(args.out)
@@ -149,6 +154,9 @@ def run(args: argparse.Namespace) -> int:
     )  # fmt: skip
     plan = read_plan(args.plan)
     line = ProgressLine()
+    # A render takes minutes: let SIGTERM unwind like Ctrl-C, so the temporary file beside
+    # --out is removed and the encoder closed (Python's default SIGTERM exits at once).
+    previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         result = write_video(
             plan, out, settings,
@@ -156,6 +164,7 @@ def run(args: argparse.Namespace) -> int:
                                                      force=done == total),
         )  # fmt: skip
     finally:
+        signal.signal(signal.SIGTERM, previous)
         line.close()
     if args.json:
         print(json.dumps(result.to_dict(), allow_nan=False))
