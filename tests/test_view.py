@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
+import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -12,7 +13,6 @@ from pathlib import Path
 import pytest
 
 from cli_helpers import run_cli
-from reorient.plan_file import read_plan
 from reorient.viewer import (
     KEY_END,
     KEY_EQUAL,
@@ -23,7 +23,6 @@ from reorient.viewer import (
     KEY_SPACE,
     SCRUB_STEP,
     Playback,
-    view_plan,
 )
 
 
@@ -104,8 +103,20 @@ def virtual_display(monkeypatch: pytest.MonkeyPatch) -> Iterator[str]:
 
 
 def test_viewer_plays_the_plan_in_a_window(paper_plan_path: Path, virtual_display: str) -> None:
-    """The passive viewer opens on a display, the clock moves, and it closes cleanly."""
-    plan = read_plan(paper_plan_path)
-    clock = view_plan(plan, close_after=1.5)
-    assert clock.t > clock.t_start
-    assert clock.t <= clock.t_end
+    """The passive viewer opens on a display, the clock moves, and it closes cleanly.
+
+    It runs in a child process: GLFW keeps its X connection open until the process exits,
+    and the display must outlive it.
+    """
+    script = (
+        "import sys\n"
+        "from reorient.plan_file import read_plan\n"
+        "from reorient.viewer import view_plan\n"
+        "clock = view_plan(read_plan(sys.argv[1]), close_after=1.5)\n"
+        "print(clock.t_start, clock.t, clock.t_end)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", script, str(paper_plan_path)],
+                          capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    t_start, t, t_end = (float(v) for v in proc.stdout.split()[-3:])
+    assert t_start < t <= t_end
