@@ -249,8 +249,9 @@ def test_sigterm_during_a_render_leaves_no_file(paper_plan_path: Path, tmp_path:
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     try:
-        for _ in range(2400):  # wait until the temporary video exists (at most 120 s)
-            if any(p.name.startswith(".v.mp4.") for p in tmp_path.iterdir()):
+        for _ in range(2400):  # wait until ffmpeg writes the temporary video (at most 120 s)
+            if any(p.name.startswith(".v.mp4.") and p.stat().st_size > 0
+                   for p in tmp_path.iterdir()):  # fmt: skip
                 break
             if proc.poll() is not None:
                 pytest.fail(f"the render ended before it could be interrupted: {proc.stderr}")

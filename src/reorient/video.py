@@ -253,7 +253,13 @@ class _Mp4Writer:
         self._gen.send(np.ascontiguousarray(frame))
 
     def close(self) -> None:
+        """Finish the file: ffmpeg encodes what it holds and writes the MP4's index."""
         self._gen.close()
+
+    def abort(self) -> None:
+        """Stop at once: imageio-ffmpeg kills ffmpeg on a KeyboardInterrupt sent in."""
+        with contextlib.suppress(KeyboardInterrupt, StopIteration):
+            self._gen.throw(KeyboardInterrupt())
 
 
 class _GifWriter:
@@ -269,6 +275,10 @@ class _GifWriter:
         from PIL import Image
 
         self._frames.append(Image.fromarray(frame).quantize(colors=128, dither=Image.Dither.NONE))
+
+    def abort(self) -> None:
+        """Drop the frames."""
+        self._frames.clear()
 
     def close(self) -> None:
         first, *rest = self._frames
@@ -635,8 +645,10 @@ def write_video(
                                       force_scale, n_segments, panel))  # fmt: skip
                     if progress is not None:
                         progress(k + 1, n)
-            finally:
-                writer.close()
+            except BaseException:
+                writer.abort()
+                raise
+            writer.close()
     finally:
         renderer.close()
     final_error = (
