@@ -180,6 +180,7 @@ def view_plan(
     print(f"reorient view: {shown.source}, {times[-1] - times[0]:.2f} s; {KEYS_HELP}")
     dot = np.full(3, 0.06 * hand.object_radius)
     eye = np.eye(3).ravel()
+    before = set(threading.enumerate())
     with mujoco.viewer.launch_passive(hand.model, hand.data, key_callback=clock.key) as v:
         last = opened = time.perf_counter()
         while v.is_running():
@@ -203,4 +204,8 @@ def view_plan(
                     scn.ngeom += 1
             v.sync()
             time.sleep(max(0.0, 1.0 / 60.0 - (time.perf_counter() - now)))
+    # Let the viewer's thread destroy its window before this process may exit (a daemon
+    # thread cut off while swapping buffers crashes in GLX).
+    for thread in set(threading.enumerate()) - before:
+        thread.join(timeout=5.0)
     return clock
