@@ -21,7 +21,7 @@ from reorient.hand_model import HandModel
 from reorient.plan_file import PlanFile, read_plan
 from reorient.playback import frame_times, plan_track, simulation_track
 from reorient.simulation import simulate_plan
-from reorient.video import VideoSettings, draw_text, parse_size, write_video
+from reorient.video import CameraSettings, VideoSettings, draw_text, parse_size, write_video
 
 SMALL = VideoSettings(fps=2.0, size=(96, 64), speed=2.0, samples=0)
 
@@ -116,7 +116,8 @@ def test_gif_decodes_with_the_frames_and_size(plan: PlanFile, tmp_path: Path) ->
 def test_traces_forces_and_caption_are_drawn(plan: PlanFile, tmp_path: Path) -> None:
     """The drawing aids change the picture; the caption changes its corner only."""
     half = float(plan.t[-1] - plan.t[0]) / 2
-    base = dict(fps=1.0, speed=half, size=(128, 96), samples=0)  # start, middle and end
+    view = CameraSettings(azimuth=60.0, elevation=-25.0)  # facing finger 2's plate
+    base = dict(fps=1.0, speed=half, size=(160, 120), samples=0, camera=view)  # 3 frames
     variants = {"plain": {"traces": False}, "traces": {}, "forces": {"traces": False,
                                                                     "forces": True}}
     last = {}

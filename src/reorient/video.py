@@ -344,9 +344,11 @@ class _Traces:
 class _Scene:
     """Adds drawing aids (traces, force arrows) to a MuJoCo scene."""
 
-    def __init__(self, scene: mujoco.MjvScene, radius: float) -> None:
+    def __init__(self, scene: mujoco.MjvScene, radius: float, line_px: float) -> None:
         self.scene = scene
         self.width = 0.05 * radius
+        self.lift = 0.02 * radius
+        self.line_px = line_px
         self._eye = np.eye(3).ravel()
 
     def _next(self) -> mujoco.MjvGeom | None:
@@ -368,16 +370,26 @@ class _Scene:
         mujoco.mjv_connector(geom, kind, width or self.width, a, b)
 
     def polyline(self, points: list[FloatArray | None], R: FloatArray, p: FloatArray,
-                 rgba: NDArray[np.float32]) -> None:
-        """Points given in a body frame (R, p: its pose), None breaking the line."""
+                 rgba: NDArray[np.float32], centre: FloatArray, outward: bool) -> None:
+        """A line through points given in a body frame (R, p: its pose), None breaking it.
+
+        Lines (a few pixels wide) cost software OpenGL far less than capsules; each point is
+        lifted off its surface by 2 % of the object radius, away from the object's
+        ``centre`` (``outward``, a trace on the object) or towards it (a trace on a plate),
+        so that the surface does not hide it.
+        """
         prev: FloatArray | None = None
         for local in _thin(points, MAX_TRACE_POINTS):
             if local is None:
                 prev = None
                 continue
             x = R @ local + p
+            d = centre - x
+            norm = float(np.linalg.norm(d))
+            if norm > 0:
+                x = x + (-self.lift if outward else self.lift) * d / norm
             if prev is not None:
-                self.segment(prev, x, rgba)
+                self.segment(prev, x, rgba, kind=mujoco.mjtGeom.mjGEOM_LINE, width=self.line_px)
             prev = x
 
 
@@ -521,21 +533,29 @@ def _camera(
 
 
 def _decorator(
-    hand: HandModel, track: Track, k: int, traces: _Traces | None, force_scale: float
+    hand: HandModel,
+    track: Track,
+    k: int,
+    traces: _Traces | None,
+    force_scale: float,
+    line_px: float,
 ) -> Callable[[mujoco.MjvScene], None]:
-    """The drawing aids of time index ``k`` of ``track`` (``hand`` holds that state)."""
+    """The drawing aids of time index ``k`` of ``track`` (``hand`` holds that state).
+
+    ``line_px`` is the traces' width [px].
+    """
 
     def decorate(scene: mujoco.MjvScene) -> None:
-        aids = _Scene(scene, hand.object_radius)
+        aids = _Scene(scene, hand.object_radius, line_px)
         R, p = hand.object_pose()
         for c, finger in enumerate(track.contact_fingers):
             colour = finger_colour(finger)
             if traces is not None:
                 solid = _rgba(colour)
                 dark = solid * np.array([0.4, 0.4, 0.4, 1.0], np.float32)  # on the plate
-                aids.polyline(traces.on_object[c], R, p, solid)
+                aids.polyline(traces.on_object[c], R, p, solid, p, outward=True)
                 Rp, pp = hand.plate_pose(finger)
-                aids.polyline(traces.on_plate[c], Rp, pp, dark)
+                aids.polyline(traces.on_plate[c], Rp, pp, dark, p, outward=False)
             x = track.contact_points[k, c]
             if not np.all(np.isfinite(x)):
                 continue
@@ -679,17 +699,20 @@ def _frame(
 ) -> ImageArray:
     """One frame: the plan alone, or plan and simulation side by side or overlaid."""
     caption = _caption(plan, tracks[0], k, n_segments)
+    px = max(2.0, panel[1] / 160)
     if len(tracks) == 1:
-        image = renderer.draw(hands[0], _decorator(hands[0], tracks[0], k, traces[0], force_scale))
+        aids = _decorator(hands[0], tracks[0], k, traces[0], force_scale, px)
+        image = renderer.draw(hands[0], aids)
         return draw_text(image, caption)
     error = _orientation_error_deg(tracks[0], tracks[1], k)
     sim_line = f"{tracks[1].source}: {error:.2f} deg from plan"
     if settings.layout == "overlay":
-        image = renderer.draw(hands[1], _decorator(hands[1], tracks[1], k, traces[1], 0.0),
+        image = renderer.draw(hands[1], _decorator(hands[1], tracks[1], k, traces[1], 0.0, px),
                               ghost=hands[0])  # fmt: skip
         return draw_text(image, [*caption, sim_line, "plan: translucent"])
-    left = renderer.draw(hands[0], _decorator(hands[0], tracks[0], k, traces[0], force_scale))
-    right = renderer.draw(hands[1], _decorator(hands[1], tracks[1], k, traces[1], 0.0))
+    plan_aids = _decorator(hands[0], tracks[0], k, traces[0], force_scale, px)
+    left = renderer.draw(hands[0], plan_aids)
+    right = renderer.draw(hands[1], _decorator(hands[1], tracks[1], k, traces[1], 0.0, px))
     left = draw_text(left, [*caption, "plan"])
     right = draw_text(right, [sim_line])
     width = settings.size[0]
