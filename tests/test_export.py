@@ -118,7 +118,10 @@ def test_palm_frame_is_the_palm_bodys(plan: PlanFile) -> None:
     quat = so3.matrix_to_quat(so3.equivalent_axis_matrix(np.array([1.0, 2.0, 2.0]) / 3, 0.4))
     p_mount = np.array([0.01, -0.02, 0.03])
     xml = _palm_xml(plan.model["xml"], " ".join(map(str, p_mount)), " ".join(map(str, quat)))
-    hand = HandModel.from_xml_string(xml, source="test palm mount")
+    # The mount moves the fingers away from the object: name the contacts (nothing touches).
+    hand = HandModel.from_xml_string(
+        xml, source="test palm mount", contacts=list(plan.model["contact_geoms"])
+    )
     assert palm_body(hand) == "palm_mount"
     t = plan.t[::7]
     base = resample(plan, t, "base", hand)
