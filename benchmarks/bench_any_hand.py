@@ -1,0 +1,128 @@
+"""The "any hand" targets (issue 12) on Menagerie's Allegro hand: grasp, plan, validate, simulate.
+
+    .venv/bin/python benchmarks/bench_any_hand.py [--axes 8] [--angle 30] [--seed 0]
+        [--max-candidates 2000] [--no-simulate] [--json OUT.json]
+
+For each object (the scene's ellipsoid, and a sphere of radius 0.035 m and 0.1 kg in its
+place): ``reorient grasp`` synthesizes a grasp (seed ``--seed``); then goals of ``--angle``
+degrees about ``--axes`` axes drawn Haar-uniformly (a fixed seed, independent of the
+planner's) are planned, every found plan is re-checked by ``reorient validate``'s checks and,
+unless ``--no-simulate``, executed in MuJoCo. Prints found/total, median plan time, plans
+valid, median final orientation error in simulation, drops. Needs the shared models
+(``REORIENT_SHARED_MODELS`` or ``../shared/models``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from reorient import cli
+from reorient.hand_model import HandModel
+from reorient.plan_file import plan_from_dict, plan_to_dict
+from reorient.subgoal_planner import PlannerParameters, generate_subgoal, paper_task
+from reorient.validation import validate_plan_file
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from model_paths import ALLEGRO_SCENE  # noqa: E402
+
+OBJECTS = {"ellipsoid": [], "sphere 0.035 m, 0.1 kg": ["--object-geom", "sphere:0.035",
+                                                        "--object-mass", "0.1"]}  # fmt: skip
+AXES_SEED = 20261215
+
+
+def goal_axes(n: int) -> np.ndarray:
+    """``n`` axes uniform on the sphere (Haar), from a fixed seed."""
+    v = np.random.default_rng(AXES_SEED).normal(size=(n, 3))
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+def run_object(
+    label: str, extra: list[str], args: argparse.Namespace, folder: Path
+) -> dict[str, Any]:
+    grasp = folder / f"grasp_{len(extra)}.xml"
+    argv = ["grasp", "--model", str(ALLEGRO_SCENE), "--torque-limit", "0.7",
+            "--seed", str(args.seed), "--out", str(grasp), *extra]  # fmt: skip
+    started = time.perf_counter()
+    if cli.main(argv) != 0:
+        return {"object": label, "grasp": False}
+    grasp_s = time.perf_counter() - started
+    hand = HandModel.from_xml_path(grasp, keyframe="grasp", torque_limit=0.7)
+    rows = []
+    for axis in goal_axes(args.axes):
+        parameters = PlannerParameters(r_max=0.01, max_candidates=args.max_candidates)
+        task = paper_task(hand, goal_axis=axis, goal_angle=math.radians(args.angle),
+                          parameters=parameters)  # fmt: skip
+        plan = generate_subgoal(task, np.random.default_rng(args.seed), seed=args.seed)
+        row: dict[str, Any] = {"axis": axis.tolist(), "success": plan.success,
+                               "candidates": plan.stats.candidates,
+                               "wall_time_s": plan.stats.wall_time_s,
+                               "failures": dict(plan.stats.failures)}  # fmt: skip
+        if plan.success:
+            pf = plan_from_dict(plan_to_dict(plan))
+            checks = validate_plan_file(pf)
+            row["valid"] = all(c.passed for c in checks)
+            row["failed_checks"] = [c.name for c in checks if not c.passed]
+            if args.simulate:
+                from reorient.simulation import simulate_plan
+
+                sim = simulate_plan(pf).to_dict()
+                row["final_orientation_error_deg"] = sim["final_orientation_error_deg"]
+                row["dropped"] = sim["dropped"]
+        rows.append(row)
+        print(f"  {label}: axis {np.round(axis, 2)} found {plan.success} "
+              f"({plan.stats.candidates} candidates, {plan.stats.wall_time_s:.2f} s) "
+              f"valid {row.get('valid')} sim {row.get('final_orientation_error_deg')}",
+              file=sys.stderr, flush=True)  # fmt: skip
+    found = [r for r in rows if r["success"]]
+    errors = [r["final_orientation_error_deg"] for r in found
+              if "final_orientation_error_deg" in r]  # fmt: skip
+    return {
+        "object": label, "grasp": True, "grasp_s": grasp_s, "rows": rows,
+        "found": len(found), "goals": len(rows),
+        "median_plan_time_s": statistics.median(r["wall_time_s"] for r in rows),
+        "valid": sum(1 for r in found if r.get("valid")),
+        "median_final_error_deg": statistics.median(errors) if errors else math.nan,
+        "dropped": sum(1 for r in found if r.get("dropped")),
+    }  # fmt: skip
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--axes", type=int, default=8)
+    parser.add_argument("--angle", type=float, default=30.0)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--max-candidates", type=int, default=2000)
+    parser.add_argument("--no-simulate", dest="simulate", action="store_false")
+    parser.add_argument("--json", type=Path, default=None)
+    args = parser.parse_args()
+    if not ALLEGRO_SCENE.is_file():
+        sys.exit(f"bench_any_hand: {ALLEGRO_SCENE} not found (set REORIENT_SHARED_MODELS)")
+    with tempfile.TemporaryDirectory() as tmp:
+        results = [run_object(label, extra, args, Path(tmp)) for label, extra in OBJECTS.items()]
+    print(f"Allegro right hand, {args.angle:g} deg goals about {args.axes} Haar-uniform axes, "
+          f"<= {args.max_candidates} candidates, seed {args.seed}")  # fmt: skip
+    print(f"{'object':26}{'found':>8}{'median plan':>13}{'valid':>8}{'median sim err':>16}"
+          f"{'dropped':>9}")  # fmt: skip
+    for r in results:
+        if not r["grasp"]:
+            print(f"{r['object']:26}  no grasp")
+            continue
+        print(f"{r['object']:26}{r['found']:>5}/{r['goals']:<2}{r['median_plan_time_s']:>11.3f} s"
+              f"{r['valid']:>6}/{r['found']:<2}{r['median_final_error_deg']:>12.3f} deg"
+              f"{r['dropped']:>9}")  # fmt: skip
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=1, allow_nan=True))
+
+
+if __name__ == "__main__":
+    main()
