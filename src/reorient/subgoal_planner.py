@@ -11,6 +11,10 @@ the limit.
 
 Each subgoal has one parent and any number of children, so the plan is the unique
 chain of subgoals from C_init to the goal.
+
+This module holds the paper's strategy (``strategy="paper"``) and the types every
+strategy shares (:class:`Task`, :class:`Plan`, ...). Other strategies, and the dispatch by
+name, are in :mod:`reorient.strategies`.
 """
 
 from __future__ import annotations
@@ -40,6 +44,9 @@ PAPER_GOAL_ANGLE = math.radians(30.0)
 #: Default candidate limit (the paper does not give its own "upper limit of iteration").
 DEFAULT_MAX_CANDIDATES = 2000
 
+#: Search strategies: the paper's Fig. 7 and the goal-guided tree of :mod:`reorient.strategies`.
+STRATEGY_NAMES = ("paper", "guided")
+
 
 @dataclass(frozen=True)
 class PlannerParameters:
@@ -53,6 +60,7 @@ class PlannerParameters:
         sampler: "paper" (Lambert axis, uniform angle) or "haar".
         workspace_radius: the object's centre must stay within this distance [m] of x_init.
         connect: CONNECT's settings (segment time and workspace are set from the above).
+        strategy: the search strategy, one of :data:`STRATEGY_NAMES` ("paper": Fig. 7).
     """
 
     phi_max: float = math.radians(30.0)
@@ -62,6 +70,7 @@ class PlannerParameters:
     sampler: str = "paper"
     workspace_radius: float = 0.06
     connect: ConnectSettings = field(default_factory=ConnectSettings)
+    strategy: str = "paper"
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.phi_max) and 0.0 <= self.phi_max <= math.pi):
@@ -75,6 +84,10 @@ class PlannerParameters:
         if self.max_candidates < 1:
             raise ReorientError(f"max candidates must be >= 1, got {self.max_candidates}")
         make_rotation_sampler(self.sampler, self.phi_max)  # validates the name
+        if self.strategy not in STRATEGY_NAMES:
+            raise ReorientError(
+                f"unknown strategy {self.strategy!r}; expected one of {', '.join(STRATEGY_NAMES)}"
+            )
 
 
 @dataclass(frozen=True)
@@ -125,6 +138,14 @@ class PlanStats:
         failures: failed CONNECT calls by failure reason.
         direct_connection: whether step 1 succeeded.
         wall_time_s: wall-clock time of the search [s].
+        goal_blockers: failed attempts at the goal itself by what stopped them (the failure
+            reason and the joint or the geom pair, without the numbers), see
+            :func:`blocker`.
+        cost_before: the plan's costs as the search found it (see
+            :func:`reorient.shortcut.plan_costs`); empty when not computed.
+        cost_after: its costs after shortcutting; empty when not shortcut.
+        searches: independent searches made (``--best-of``); this plan is the best.
+        shortcut_time_s: wall-clock time of shortcutting and choosing the best [s].
     """
 
     candidates: int
@@ -134,6 +155,11 @@ class PlanStats:
     failures: dict[str, int]
     direct_connection: bool
     wall_time_s: float
+    goal_blockers: dict[str, int] = field(default_factory=dict)
+    cost_before: dict[str, float] = field(default_factory=dict)
+    cost_after: dict[str, float] = field(default_factory=dict)
+    searches: int = 1
+    shortcut_time_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -165,6 +191,29 @@ class Plan:
 ProgressCallback = Callable[[int, int, int], None]
 
 
+def blocker(result: ConnectResult) -> str:
+    """What stopped a failed CONNECT, without numbers: e.g. ``"joint range exceeded: f2_j3"``.
+
+    The failure's detail names the joint (joint range) or the two geoms (collision); the
+    other reasons are kept as they are.
+    """
+    failure = result.failure
+    if failure is None:
+        return ""
+    reason = failure.reason.value
+    words = failure.detail.split()
+    if reason == "joint range exceeded" and len(words) >= 2:
+        return f"{reason}: {words[1]}"
+    if reason == "collision" and len(words) >= 3:
+        return f"{reason}: {words[0]} / {words[2]}"
+    return reason
+
+
+def chain_to(tree: list[TreeNode] | tuple[TreeNode, ...], index: int) -> tuple[int, ...]:
+    """Node indices from C_init (index 0) to ``index`` through the parents."""
+    return _chain_to(list(tree), index)
+
+
 def _chain_to(tree: list[TreeNode], index: int) -> tuple[int, ...]:
     chain = [index]
     while tree[chain[-1]].parent >= 0:
@@ -189,32 +238,37 @@ def generate_subgoal(
 
     Returns:
         The plan (successful or not) with its statistics.
+
+    Raises:
+        ReorientError: the task asks for another strategy (use
+            :func:`reorient.strategies.plan`).
     """
     params = task.parameters
-    settings = replace(
-        params.connect,
-        segment_time=params.segment_time,
-        workspace_center=(
-            float(task.start.p_base_object[0]),
-            float(task.start.p_base_object[1]),
-            float(task.start.p_base_object[2]),
-        ),
-        workspace_radius=params.workspace_radius,
-    )
+    if params.strategy != "paper":
+        raise ReorientError(
+            f"generate_subgoal runs the paper's strategy, the task asks for "
+            f"{params.strategy!r}: use reorient.strategies.plan"
+        )
+    settings = connect_settings(task)
     sampler = make_rotation_sampler(params.sampler, params.phi_max)
     hand = task.hand
     warm_up(hand, task.start)  # compilation is not the planner's time
     started = time.perf_counter()
     failures: Counter[str] = Counter()
+    blockers: Counter[str] = Counter()
     tree: list[TreeNode] = [TreeNode(-1, task.start, None)]
     calls = 0
 
-    def attempt(start: Configuration, R: FloatArray, x: FloatArray) -> ConnectResult:
+    def attempt(
+        start: Configuration, R: FloatArray, x: FloatArray, to_goal: bool = False
+    ) -> ConnectResult:
         nonlocal calls
         calls += 1
         result = connect(hand, start, R, x, settings)
         if result.failure is not None:
             failures[result.failure.reason.value] += 1
+            if to_goal:
+                blockers[blocker(result)] += 1
         return result
 
     def finish(success: bool, candidates: int, direct: bool) -> Plan:
@@ -227,12 +281,13 @@ def generate_subgoal(
             failures=dict(sorted(failures.items())),
             direct_connection=direct,
             wall_time_s=time.perf_counter() - started,
+            goal_blockers=dict(sorted(blockers.items())),
         )
         return Plan(success, task, tuple(tree), chain, stats, seed)
 
     goal_R = np.asarray(task.R_base_goal, dtype=np.float64)
     goal_x = np.asarray(task.p_base_goal, dtype=np.float64)
-    direct = attempt(task.start, goal_R, goal_x)
+    direct = attempt(task.start, goal_R, goal_x, to_goal=True)
     if direct.success and direct.end is not None:
         tree.append(TreeNode(0, direct.end, direct))
         return finish(True, 0, True)
@@ -246,7 +301,7 @@ def generate_subgoal(
         result = attempt(rand, R_new, x_new)
         if result.success and result.end is not None:
             tree.append(TreeNode(index, result.end, result))
-            to_goal = attempt(result.end, goal_R, goal_x)
+            to_goal = attempt(result.end, goal_R, goal_x, to_goal=True)
             if to_goal.success and to_goal.end is not None:
                 tree.append(TreeNode(len(tree) - 1, to_goal.end, to_goal))
                 if progress is not None:
@@ -255,6 +310,22 @@ def generate_subgoal(
         if progress is not None:
             progress(candidates, len(tree), calls)
     return finish(False, candidates, False)
+
+
+def connect_settings(task: Task) -> ConnectSettings:
+    """CONNECT's settings for ``task``: the planner's segment time, a workspace ball
+    of ``workspace_radius`` around x_init."""
+    params = task.parameters
+    return replace(
+        params.connect,
+        segment_time=params.segment_time,
+        workspace_center=(
+            float(task.start.p_base_object[0]),
+            float(task.start.p_base_object[1]),
+            float(task.start.p_base_object[2]),
+        ),
+        workspace_radius=params.workspace_radius,
+    )
 
 
 def paper_task(

@@ -1,0 +1,159 @@
+"""``reorient reach``: success, time and effort of the planner over goals all over SO(3)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+from reorient.atomic_io import atomic_open, check_writable
+from reorient.commands import _args
+from reorient.commands._progress import ProgressLine, bar, with_compile_notice
+from reorient.configuration import initial_configuration
+from reorient.connect import warm_up
+from reorient.errors import ReorientError
+from reorient.hand_model import HandModel
+from reorient.reach import (
+    AXES_SEED,
+    DEFAULT_ANGLES_DEG,
+    format_reach_table,
+    make_items,
+    reach_figure_png,
+    run_reach,
+    summarize_reach,
+)
+from reorient.sampling import ROTATION_METHODS
+from reorient.strategies import default_sampler
+from reorient.subgoal_planner import DEFAULT_MAX_CANDIDATES, STRATEGY_NAMES
+
+
+def angle_list(text: str) -> list[float]:
+    """Comma-separated goal angles in degrees, each within (0, 180]."""
+    values = []
+    for part in text.split(","):
+        value = _args.finite_float(part.strip())
+        if not 0.0 < value <= 180.0:
+            raise argparse.ArgumentTypeError(
+                f"goal angles must be within (0, 180] degrees, got {value:g}"
+            )
+        values.append(value)
+    return values
+
+
+def strategy_list(text: str) -> list[str]:
+    """Comma-separated strategy names."""
+    names = [p.strip() for p in text.split(",")]
+    for name in names:
+        if name not in STRATEGY_NAMES:
+            raise argparse.ArgumentTypeError(
+                f"unknown strategy {name!r}; expected one of {', '.join(STRATEGY_NAMES)}"
+            )
+    return names
+
+
+def run(args: argparse.Namespace) -> int:
+    """Entry point of ``reorient reach``."""
+    json_path = check_writable(args.json) if args.json else None
+    plot_path = check_writable(args.plot) if args.plot else None
+    if plot_path is not None and plot_path.suffix.lower() != ".png":
+        raise ReorientError(f"--plot {plot_path} must be a .png file")
+    items = []
+    for strategy in args.strategy:
+        sampler = args.sampler or default_sampler(strategy)
+        items.extend(
+            make_items(args.angles, args.axes, args.seeds, [strategy], sampler,
+                       args.max_candidates, args.validate)  # fmt: skip
+        )
+    hand = HandModel.default()
+    with_compile_notice(lambda: warm_up(hand, initial_configuration(hand)))
+    progress = ProgressLine()
+
+    def show(done: int, total: int) -> None:
+        progress.update(f"reach: {bar(done, total)} plans", force=True)
+
+    started = time.perf_counter()
+    try:
+        rows = run_reach(items, args.jobs, show)
+    finally:
+        progress.close()
+    elapsed = time.perf_counter() - started
+    summaries = summarize_reach(rows)
+    print(format_reach_table(summaries))
+    print(
+        f"({args.axes} goal axes from seed {AXES_SEED}, planner seeds 0..{args.seeds - 1}, "
+        f"limit {args.max_candidates} candidates; {len(rows)} plans in {elapsed:.1f} s on "
+        f"{args.jobs} process{'es' if args.jobs > 1 else ''}, "
+        f"{len(rows) / elapsed:.2f} plans/s; times are per plan in one process)"
+    )
+    if json_path is not None:
+        data: dict[str, Any] = {
+            "axes_seed": AXES_SEED,
+            "angles_deg": args.angles,
+            "axes": args.axes,
+            "seeds": args.seeds,
+            "max_candidates": args.max_candidates,
+            "jobs": args.jobs,
+            "elapsed_s": elapsed,
+            "summaries": summaries,
+            "plans": rows,
+        }
+        with atomic_open(json_path) as handle:
+            json.dump(data, handle, indent=1, allow_nan=True)
+        print(f"plans written to {json_path}")
+    if plot_path is not None:
+        png = reach_figure_png(rows)
+        with atomic_open(plot_path, "wb") as handle:
+            handle.write(png)
+        print(f"figure written to {plot_path}")
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Add ``reorient reach``."""
+    parser = subparsers.add_parser(
+        "reach",
+        help="success and time of the planner over goal axes all over the sphere",
+        description="Plan R_goal = R_init exp(angle * axis) for every goal angle, every goal "
+        "axis (uniform on the sphere, from a fixed seed independent of the planner's) and "
+        "every planner seed 0..K-1, with each strategy; print success rate, median and 90th "
+        "percentile plan time, candidates and subgoals per angle.",
+    )
+    parser.add_argument(
+        "--angles",
+        type=angle_list,
+        default=list(DEFAULT_ANGLES_DEG),
+        metavar="DEG,DEG,...",
+        help="goal angles (default 15,30,45,60,90)",
+    )
+    parser.add_argument("--axes", type=_args.positive_int, default=16, metavar="N",
+                        help="number of goal axes (default 16)")  # fmt: skip
+    parser.add_argument("--seeds", type=_args.positive_int, default=1, metavar="K",
+                        help="planner seeds 0..K-1 per goal (default 1)")  # fmt: skip
+    parser.add_argument(
+        "--max-candidates",
+        type=_args.positive_int,
+        default=DEFAULT_MAX_CANDIDATES,
+        metavar="N",
+        help=f"candidate limit (default {DEFAULT_MAX_CANDIDATES})",
+    )
+    parser.add_argument(
+        "--strategy",
+        type=strategy_list,
+        default=list(STRATEGY_NAMES),
+        metavar="NAME[,NAME]",
+        help=f"strategies to compare (default {','.join(STRATEGY_NAMES)})",
+    )
+    parser.add_argument(
+        "--sampler",
+        choices=ROTATION_METHODS,
+        default=None,
+        help="orientation sampler (default: each strategy's own, see reorient plan --help)",
+    )
+    parser.add_argument("--jobs", type=_args.positive_int, default=1, help="processes")
+    parser.add_argument("--validate", action="store_true",
+                        help="re-check every found plan with reorient validate's checks")  # fmt: skip
+    parser.add_argument("--json", type=Path, default=None, metavar="OUT.json")
+    parser.add_argument("--plot", type=Path, default=None, metavar="FIG.png")
+    parser.set_defaults(func=run)

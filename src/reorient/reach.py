@@ -1,0 +1,304 @@
+"""Reach: how often, how fast and where the planner finds plans for goals all over SO(3).
+
+A reach run plans ``R_goal = R_init exp(angle * axis)`` (x_goal = x_init) for every goal
+angle, every goal axis and every planner seed, with each strategy asked for. The goal
+axes are uniform on the unit sphere (the axis law of a Haar-uniform rotation) and drawn
+from the fixed seed :data:`AXES_SEED`, independent of the planner's seeds, so that every
+strategy and every run sees the same goals.
+
+One task is one plan (:class:`ReachItem`, :func:`plan_reach_item`); tasks run through
+:func:`reorient.executor.run_tasks`, each worker process building the paper's hand once.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import statistics
+from collections import Counter
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from reorient.errors import ReorientError
+from reorient.executor import Progress, run_tasks
+from reorient.hand_model import HandModel
+from reorient.strategies import GuidedSettings
+from reorient.subgoal_planner import STRATEGY_NAMES, PlannerParameters, paper_task
+
+FloatArray = NDArray[np.float64]
+
+#: Seed of the goal axes (independent of the planner's seeds).
+AXES_SEED = 20_111
+#: The default goal angles [deg].
+DEFAULT_ANGLES_DEG = (15.0, 30.0, 45.0, 60.0, 90.0)
+
+
+def goal_axes(n: int, seed: int = AXES_SEED) -> FloatArray:
+    """``n`` goal axes uniform on the unit sphere (normalized Gaussian vectors).
+
+    Args:
+        n: number of axes, >= 1.
+        seed: the axes' own seed.
+
+    Returns:
+        Shape (n, 3) unit vectors; the first k of n are the same for any n >= k.
+    """
+    if n < 1:
+        raise ReorientError(f"the number of goal axes must be >= 1, got {n}")
+    rng = np.random.default_rng(seed)
+    v = np.array([rng.standard_normal(3) for _ in range(n)])
+    return v / np.linalg.norm(v, axis=1, keepdims=True)  # type: ignore[no-any-return]
+
+
+@dataclass(frozen=True)
+class ReachItem:
+    """One plan of a reach run.
+
+    Attributes:
+        axis_index: index of the goal axis in :func:`goal_axes`.
+        axis: the goal axis, a unit vector.
+        angle_deg: the goal angle [deg].
+        seed: the planner's seed.
+        strategy: the search strategy.
+        sampler: the orientation sampler.
+        max_candidates: the candidate limit.
+        validate: re-check a found plan with ``reorient validate``'s checks.
+        guided: settings of the ``guided`` strategy (its defaults when None).
+    """
+
+    axis_index: int
+    axis: tuple[float, float, float]
+    angle_deg: float
+    seed: int
+    strategy: str
+    sampler: str
+    max_candidates: int
+    validate: bool = False
+    guided: GuidedSettings | None = None
+
+
+def make_items(
+    angles_deg: list[float] | tuple[float, ...],
+    n_axes: int,
+    seeds: int,
+    strategies: list[str] | tuple[str, ...],
+    sampler: str,
+    max_candidates: int,
+    validate: bool = False,
+) -> list[ReachItem]:
+    """Every (strategy, angle, axis, seed) of a reach run, in that nesting order."""
+    for a in angles_deg:
+        if not (math.isfinite(a) and 0.0 < a <= 180.0):
+            raise ReorientError(f"goal angles must be within (0, 180] degrees, got {a:g}")
+    if seeds < 1:
+        raise ReorientError(f"the number of seeds must be >= 1, got {seeds}")
+    for s in strategies:
+        if s not in STRATEGY_NAMES:
+            raise ReorientError(
+                f"unknown strategy {s!r}; expected one of {', '.join(STRATEGY_NAMES)}"
+            )
+    axes = goal_axes(n_axes)
+    return [
+        ReachItem(k, (float(axis[0]), float(axis[1]), float(axis[2])), float(a), seed, s,
+                  sampler, max_candidates, validate)  # fmt: skip
+        for s in strategies
+        for a in angles_deg
+        for k, axis in enumerate(axes)
+        for seed in range(seeds)
+    ]
+
+
+class _WorkerHand:
+    """The paper's hand, built once per process on first use."""
+
+    hand: HandModel | None = None
+
+    @classmethod
+    def get(cls) -> HandModel:
+        if cls.hand is None:
+            cls.hand = HandModel.default()
+        return cls.hand
+
+
+def plan_reach_item(item: ReachItem) -> dict[str, Any]:
+    """Plan one reach task; a JSON-ready row (the item's fields and the search's numbers).
+
+    Row fields besides the item's: success, wall_time_s, candidates, connect_calls,
+    intermediate_subgoals (None when not found), tree_nodes, failures, goal_blockers,
+    top_blocker (the most frequent cause of failed goal attempts), valid (None unless
+    validated).
+    """
+    from reorient.strategies import plan
+
+    hand = _WorkerHand.get()
+    params = PlannerParameters(
+        max_candidates=item.max_candidates, sampler=item.sampler, strategy=item.strategy
+    )
+    task = paper_task(hand, np.asarray(item.axis), math.radians(item.angle_deg), params)
+    found = plan(task, np.random.default_rng(item.seed), seed=item.seed, guided=item.guided)
+    s = found.stats
+    blockers = Counter(s.goal_blockers)
+    row: dict[str, Any] = {
+        "axis_index": item.axis_index,
+        "axis": list(item.axis),
+        "angle_deg": item.angle_deg,
+        "seed": item.seed,
+        "strategy": item.strategy,
+        "sampler": item.sampler,
+        "max_candidates": item.max_candidates,
+        "success": found.success,
+        "wall_time_s": s.wall_time_s,
+        "candidates": s.candidates,
+        "connect_calls": s.connect_calls,
+        "intermediate_subgoals": s.intermediate_subgoals if found.success else None,
+        "tree_nodes": s.tree_nodes,
+        "failures": s.failures,
+        "goal_blockers": s.goal_blockers,
+        "top_blocker": blockers.most_common(1)[0][0] if blockers else None,
+        "valid": None,
+    }
+    if found.success and item.validate:
+        from reorient.plan_file import plan_from_dict, plan_to_dict
+        from reorient.validation import validate_plan_file
+
+        checks = validate_plan_file(plan_from_dict(plan_to_dict(found)))
+        row["valid"] = all(c.passed for c in checks)
+    return row
+
+
+def run_reach(items: list[ReachItem], jobs: int = 1, progress: Progress | None = None) -> list[
+    dict[str, Any]
+]:
+    """Plan every item on ``jobs`` processes; rows in the order of ``items``."""
+    return run_tasks(plan_reach_item, items, jobs, progress)
+
+
+def _quantile(values: list[float], q: float) -> float:
+    if not values:
+        return math.nan
+    return float(np.quantile(np.asarray(values), q))
+
+
+def summarize_reach(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One summary per (strategy, angle), in the rows' order.
+
+    Each: strategy, angle_deg, plans, found, success_rate, median and p90 wall time of all
+    plans [s], median candidates and median intermediate subgoals of the found plans,
+    all_valid (None when not validated), and the most frequent cause of failed goal
+    attempts over the unsuccessful searches.
+    """
+    groups: dict[tuple[str, float], list[dict[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault((r["strategy"], r["angle_deg"]), []).append(r)
+    out = []
+    for (strategy, angle), group in groups.items():
+        found = [r for r in group if r["success"]]
+        times = [r["wall_time_s"] for r in group]
+        checked = [r["valid"] for r in found if r["valid"] is not None]
+        blockers: Counter[str] = Counter()
+        for r in group:
+            if not r["success"]:
+                blockers.update(r["goal_blockers"])
+        out.append({
+            "strategy": strategy,
+            "angle_deg": angle,
+            "plans": len(group),
+            "found": len(found),
+            "success_rate": len(found) / len(group),
+            "median_wall_time_s": _quantile(times, 0.5),
+            "p90_wall_time_s": _quantile(times, 0.9),
+            "median_candidates": _quantile([r["candidates"] for r in found], 0.5),
+            "mean_candidates": (
+                statistics.fmean(r["candidates"] for r in found) if found else math.nan
+            ),
+            "median_subgoals": _quantile([r["intermediate_subgoals"] for r in found], 0.5),
+            "all_valid": all(checked) if checked else None,
+            "failed_goal_attempts_blocked_by": blockers.most_common(1)[0][0] if blockers else None,
+        })  # fmt: skip
+    return out
+
+
+def format_reach_table(summaries: list[dict[str, Any]]) -> str:
+    """The reach table: one line per (strategy, angle)."""
+    header = (
+        f"{'strategy':10}{'angle':>7}{'found':>11}{'success':>9}{'median t':>10}"
+        f"{'p90 t':>9}{'med. cand.':>11}{'med. subg.':>11}{'valid':>7}  goal attempts of failures"
+    )
+    lines = [header, "-" * len(header)]
+
+    def num(v: float, fmt: str) -> str:
+        return "-" if isinstance(v, float) and math.isnan(v) else format(v, fmt)
+
+    for s in summaries:
+        valid = "-" if s["all_valid"] is None else ("yes" if s["all_valid"] else "NO")
+        lines.append(
+            f"{s['strategy']:10}{s['angle_deg']:>5g} d{s['found']:>6}/{s['plans']:<4}"
+            f"{100 * s['success_rate']:>7.1f} %{num(s['median_wall_time_s'], '.3f'):>8} s"
+            f"{num(s['p90_wall_time_s'], '.3f'):>7} s{num(s['median_candidates'], '.0f'):>11}"
+            f"{num(s['median_subgoals'], '.0f'):>11}{valid:>7}  "
+            f"{s['failed_goal_attempts_blocked_by'] or '-'}"
+        )
+    return "\n".join(lines)
+
+
+def reach_figure_png(rows: list[dict[str, Any]]) -> bytes:
+    """The reach figure as PNG bytes.
+
+    Left: success rate against goal angle, one line per strategy. Right, one panel per
+    strategy: the goal axes on the sphere (equal-area azimuthal views of the upper and
+    lower hemispheres side by side), each axis coloured by the fraction of its plans
+    (over angles and seeds) that were found, so the regions of failure show.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    strategies = list(dict.fromkeys(r["strategy"] for r in rows))
+    fig = Figure(figsize=(4.5 + 4.5 * len(strategies), 4.2), dpi=100, layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, 1 + len(strategies), squeeze=False)[0]
+    ax = axes[0]
+    for strategy in strategies:
+        summary = [s for s in summarize_reach(rows) if s["strategy"] == strategy]
+        summary.sort(key=lambda s: s["angle_deg"])
+        ax.plot([s["angle_deg"] for s in summary], [100 * s["success_rate"] for s in summary],
+                marker="o", label=strategy)  # fmt: skip
+    ax.set_xlabel("goal angle [deg]")
+    ax.set_ylabel("plans found [%]")
+    ax.set_ylim(-3, 103)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    ax.set_title(f"success within {rows[0]['max_candidates']} candidates", fontsize=10)
+    t = np.linspace(0.0, 2.0 * math.pi, 181)
+    for ax, strategy in zip(axes[1:], strategies, strict=True):
+        by_axis: dict[int, list[bool]] = {}
+        where: dict[int, list[float]] = {}
+        for r in rows:
+            if r["strategy"] == strategy:
+                by_axis.setdefault(r["axis_index"], []).append(bool(r["success"]))
+                where[r["axis_index"]] = r["axis"]
+        pts = np.array([where[k] for k in sorted(where)])
+        rate = np.array([np.mean(by_axis[k]) for k in sorted(where)])
+        # Lambert azimuthal equal-area view of each hemisphere, radius sqrt(2) at the equator.
+        z = pts[:, 2]
+        scale = np.sqrt(2.0 / (1.0 + np.abs(z)))
+        u = pts[:, 0] * scale + np.where(z >= 0.0, -1.6, 1.6)
+        v = pts[:, 1] * scale
+        sc = ax.scatter(u, v, c=100 * rate, cmap="RdYlGn", vmin=0, vmax=100, s=40,
+                        edgecolors="black", linewidths=0.4)  # fmt: skip
+        for cx, label in ((-1.6, "z >= 0"), (1.6, "z < 0")):
+            ax.plot(cx + math.sqrt(2.0) * np.cos(t), math.sqrt(2.0) * np.sin(t), color="grey",
+                    linewidth=0.8)  # fmt: skip
+            ax.text(cx, 1.6, label, ha="center", fontsize=9)
+        ax.set_aspect("equal")
+        ax.set_xlim(-3.2, 3.2)
+        ax.set_ylim(-1.6, 1.8)
+        ax.set_xticks([])
+        ax.set_yticks([])
+        ax.set_title(f"{strategy}: goal axes, % found over angles and seeds", fontsize=10)
+        fig.colorbar(sc, ax=ax, shrink=0.8, label="found [%]")
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png")
+    return buffer.getvalue()
