@@ -19,7 +19,7 @@ import numpy as np
 from reorient.executor import run_tasks
 from reorient.hand_model import HandModel
 from reorient.plan_file import plan_from_dict, plan_to_dict
-from reorient.subgoal_planner import PlannerParameters, generate_subgoal, paper_task
+from reorient.subgoal_planner import PlannerParameters, paper_task
 from reorient.validation import validate_plan_file
 
 #: The paper's section V results (20 trials, MATLAB on a 1.8 GHz Pentium IV).
@@ -34,13 +34,22 @@ PAPER_RESULTS = {
 
 @dataclass(frozen=True)
 class Scenario:
-    """A named set of planner parameters."""
+    """A named set of planner parameters.
+
+    ``strategy`` names the search strategy (:mod:`reorient.strategies`); with
+    ``best_of > 1`` each trial keeps the least-``cost`` plan of that many searches, and
+    found plans are shortcut unless the trial is the paper's plain search (strategy
+    "paper", best_of 1).
+    """
 
     name: str
     r_max: float = 0.03
     sampler: str = "paper"
     phi_max_deg: float = 30.0
     max_candidates: int = 2000
+    strategy: str = "paper"
+    best_of: int = 1
+    cost: str = "duration"
 
     def parameters(self) -> PlannerParameters:
         """The planner's parameters of this scenario."""
@@ -49,6 +58,7 @@ class Scenario:
             r_max=self.r_max,
             max_candidates=self.max_candidates,
             sampler=self.sampler,
+            strategy=self.strategy,
         )
 
 
@@ -57,6 +67,7 @@ SCENARIOS = {
     "paper": Scenario("paper"),
     "small-rmax": Scenario("small-rmax", r_max=0.005),
     "haar": Scenario("haar", sampler="haar"),
+    "guided": Scenario("guided", sampler="haar", strategy="guided"),
 }
 
 
@@ -68,9 +79,13 @@ def run_trial(scenario: Scenario, seed: int, simulate: bool = False) -> dict[str
         intermediate_subgoals, tree_nodes, connect_calls, direct_connection, failures,
         valid (None when no plan), and the simulation figures when asked.
     """
+    from reorient.strategies import best_of
+
     hand = HandModel.default()
     task = paper_task(hand, parameters=scenario.parameters())
-    plan = generate_subgoal(task, np.random.default_rng(seed), seed=seed)
+    shortcut = not (scenario.strategy == "paper" and scenario.best_of == 1)
+    plan = best_of(task, np.random.default_rng(seed), scenario.best_of, scenario.cost, shortcut,
+                   seed=seed)  # fmt: skip
     s = plan.stats
     row: dict[str, Any] = {
         "scenario": scenario.name,
@@ -84,6 +99,9 @@ def run_trial(scenario: Scenario, seed: int, simulate: bool = False) -> dict[str
         "direct_connection": s.direct_connection,
         "failures": s.failures,
         "valid": None,
+        "strategy": scenario.strategy,
+        "cost_before": s.cost_before,
+        "cost_after": s.cost_after,
     }
     if plan.success:
         plan_file = plan_from_dict(plan_to_dict(plan))
@@ -137,6 +155,10 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "mean_intermediate_subgoals": _mean(r["intermediate_subgoals"] for r in found),
         "direct_connection_rate": _mean(1.0 if r["direct_connection"] else 0.0 for r in rows),
         "all_valid": all(r["valid"] for r in found),
+        "mean_segments_found": _mean(r["cost_before"]["subgoals"] + 1 for r in found
+                                     if r.get("cost_before")),
+        "mean_segments_shortcut": _mean(r["cost_after"]["subgoals"] + 1 for r in found
+                                        if r.get("cost_after")),
     }
     if found and "final_orientation_error_deg" in found[0]:
         out["median_final_orientation_error_deg"] = _median(
@@ -169,6 +191,8 @@ def format_table(summaries: dict[str, dict[str, Any]], elapsed: dict[str, float]
     row("mean intermediate subgoals", "4.5", "mean_intermediate_subgoals", lambda v: f"{v:.2f}")
     row("direct connection feasible", "never", "direct_connection_rate", pct)
     row("found plans pass validate", "-", "all_valid", lambda v: "yes" if v else "NO")
+    row("mean segments, as found", "-", "mean_segments_found", lambda v: f"{v:.2f}")
+    row("mean segments, shortcut", "-", "mean_segments_shortcut", lambda v: f"{v:.2f}")
     if any("median_final_orientation_error_deg" in s for s in summaries.values()):
         row("median final orient. error", "-", "median_final_orientation_error_deg",
             lambda v: f"{v:.2f} deg")  # fmt: skip

@@ -5,9 +5,10 @@ The schema (every field is written; SI units, radians except fields ending in ``
     { "format": "reorient-plan", "version": 1, "success": bool,
       "model": {"xml", "object_body", "object_geom", "hand_joints", "contact_geoms"},
       "task": {"R_init", "x_init", "q_init", "R_goal", "x_goal", "phi_max_deg", "r_max",
-               "segment_time", "sampler", "max_candidates", "seed"},
+               "segment_time", "sampler", "max_candidates", "seed", "strategy"},
       "stats": {"candidates", "tree_nodes", "intermediate_subgoals", "connect_calls",
-                "failures", "direct_connection", "wall_time_s"},
+                "failures", "direct_connection", "wall_time_s", "goal_blockers",
+                "cost_before", "cost_after", "searches", "shortcut_time_s"},
       "subgoals": [{"R", "x", "q"}, ...],          # the plan's chain, C_init first, goal last
       "tree": [{"parent", "R", "x", "q"}, ...],     # every node, parent -1 for C_init
       "trajectory": {"t", "segment", "object_quat", "object_pos", "q", "qd", "qdd",
@@ -18,6 +19,11 @@ are the forces of each finger ON the object, in the base frame; a segment's firs
 sample repeats the previous segment's last time. A failed search has
 ``"success": false``, its stats and tree, ``subgoals`` = [C_init] and an empty
 trajectory. Files are written atomically.
+
+``task.strategy`` and the stats from ``goal_blockers`` on were added later, without a new
+version: files without them still read (the strategy is then "paper"). ``cost_before`` and
+``cost_after`` map "duration" [s], "torque" [N^2 m^2 s] and "subgoals" to the plan's costs
+as found and after shortcutting (empty objects when not computed).
 """
 
 from __future__ import annotations
@@ -103,6 +109,7 @@ def plan_to_dict(plan: Plan) -> dict[str, Any]:
             "sampler": params.sampler,
             "max_candidates": params.max_candidates,
             "seed": plan.seed,
+            "strategy": params.strategy,
         },
         "stats": {
             "candidates": stats.candidates,
@@ -112,6 +119,11 @@ def plan_to_dict(plan: Plan) -> dict[str, Any]:
             "failures": dict(stats.failures),
             "direct_connection": stats.direct_connection,
             "wall_time_s": stats.wall_time_s,
+            "goal_blockers": dict(stats.goal_blockers),
+            "cost_before": dict(stats.cost_before),
+            "cost_after": dict(stats.cost_after),
+            "searches": stats.searches,
+            "shortcut_time_s": stats.shortcut_time_s,
         },
         "subgoals": [_node(c.R_base_object, c.p_base_object, c.q) for c in chain_nodes],
         "tree": [
@@ -258,6 +270,9 @@ def plan_from_dict(data: Any, name: str = "plan") -> PlanFile:
     task_keys = ("R_init", "x_init", "q_init", "R_goal", "x_goal", "phi_max_deg", "r_max",
                  "segment_time", "sampler", "max_candidates", "seed")  # fmt: skip
     _require(data["task"], task_keys, "task")
+    strategy = data["task"].get("strategy", "paper")
+    if not isinstance(strategy, str):
+        raise PlanFileError(f"task.strategy must be a name, got {strategy!r}")
     stats_keys = ("candidates", "tree_nodes", "intermediate_subgoals", "connect_calls",
                   "failures", "direct_connection", "wall_time_s")  # fmt: skip
     _require(data["stats"], stats_keys, "stats")

@@ -134,7 +134,8 @@ def shortcut_plan(plan: Plan, cost: str = "duration", max_rounds: int = 20) -> P
         if not kept:
             break
     if chain == list(plan.chain):
-        return replace(plan, stats=replace(plan.stats, connect_calls=plan.stats.connect_calls + calls))
+        stats = replace(plan.stats, connect_calls=plan.stats.connect_calls + calls)
+        return replace(plan, stats=stats)
     stats = replace(
         plan.stats,
         tree_nodes=len(tree),

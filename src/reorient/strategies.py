@@ -4,28 +4,26 @@
 
 - ``"paper"``: GENERATE_SUBGOAL exactly as the paper's Fig. 7
   (:func:`reorient.subgoal_planner.generate_subgoal`), bit for bit.
-- ``"guided"``: the same tree of rest-to-rest CONNECT segments, grown with three additions
-  from sampling-based planning under differential constraints (each measured with
-  ``reorient reach``, see the README):
+- ``"guided"``: the same tree of rest-to-rest CONNECT segments, the same goal attempt
+  from every new subgoal, and the same NEW_SUBGOAL draws around the chosen node (with
+  the Haar-uniform sampler by default), but RANDOM_SUBGOAL chooses the node to grow from
+  by how far its own goal attempt got: a *tournament* of ``tournament`` nodes drawn
+  uniformly, the one of least *remaining distance* wins. A node's goal attempt
+  CONNECT(C, goal) fails at time t_f of its segment, after covering the path fraction
+  ``d(t_f)`` of eq. (13); its remaining distance is
+  ``(1 - d(t_f)) * (angle(R, R_goal) + (phi_max / r_max) * |x - x_goal|)``. Rolling
+  makes the hand's configuration at a pose depend on the path to it, so the pose
+  distance alone says little (choosing by it was measured far worse); how far the hand
+  can actually move the object towards the goal from a node measures how good the
+  node's hand configuration is for the goal. The tournament keeps the choice random
+  (every node can win against smaller draws) and EST-like: it favours the promising
+  end of the tree without starving the rest.
 
-  1. *Goal bias* (RRT's goal bias). A fraction ``goal_bias`` of the candidates draws a
-     target pose near the goal (orientation Haar-uniform within ``goal_spread`` of
-     R_goal, position uniform within ``r_max`` of x_goal), picks the tree node nearest to
-     that target in the metric ``angle + (phi_max / r_max) * distance`` and steers from it
-     towards the target by at most phi_max and r_max. The other candidates are the
-     paper's NEW_SUBGOAL from a node chosen uniformly.
-  2. *Extend on failure* (RRT's EXTEND instead of CONNECT). When a CONNECT to a candidate
-     (or to the goal) fails at time t_f of its segment, the object's path up to the
-     failure was valid. The pose at path fraction ``d(t_f) - backoff`` on the same
-     geodesic (eq. (13)) is tried as a rest-to-rest CONNECT of its own; if it passes, it
-     joins the tree. Rolling contacts make the hand's configuration depend on the
-     object's path, not on its timing, so the shortened segment follows the same
-     configurations and usually passes; it is a full CONNECT with every check, though.
-  3. *Goal attempts* from every new node, as in the paper, except from nodes made by
-     extending a failed goal attempt (the rest of that path is the one that failed).
-
-  Every CONNECT that is not an attempt at the goal itself counts as a candidate, so the
-  candidate limit bounds all the exploration.
+  Ideas measured with ``reorient reach`` and not kept (README, section Reach): goal
+  bias (a fraction of candidates steered from the nearest node towards a target near the
+  goal), extension on failure (a rest-to-rest CONNECT to the pose shortly before a failed
+  segment's failure joins the tree), node choice by joint-limit margin and by pose
+  distance to the goal. Each found fewer plans at the same candidate limit.
 
 :func:`best_of` runs N independent searches (generators spawned from ``rng``), shortcuts
 each found plan (:mod:`reorient.shortcut`) and keeps the one of least cost.
@@ -33,7 +31,6 @@ each found plan (:mod:`reorient.shortcut`) and keeps the one of least cost.
 
 from __future__ import annotations
 
-import math
 import time
 from collections import Counter
 from dataclasses import dataclass, replace
@@ -45,7 +42,7 @@ from reorient import so3
 from reorient.configuration import Configuration
 from reorient.connect import ConnectResult, connect, warm_up
 from reorient.errors import ReorientError
-from reorient.sampling import HaarSampler, make_rotation_sampler, sample_ball
+from reorient.sampling import make_rotation_sampler, sample_ball
 from reorient.subgoal_planner import (
     STRATEGY_NAMES,
     Plan,
@@ -81,47 +78,18 @@ def default_sampler(strategy: str) -> str:
 
 @dataclass(frozen=True)
 class GuidedSettings:
-    """Settings of the ``guided`` strategy (defaults: the measured ones, see the README).
+    """Settings of the ``guided`` strategy (the default: the measured best, README).
 
     Attributes:
-        goal_bias: fraction of candidates steered towards a target near the goal, in [0, 1].
-        goal_spread: largest angle [rad] of that target from R_goal.
-        extend_on_failure: try the pose shortly before a failure as a subgoal of its own.
-        backoff: path fraction given back before the failure point, in (0, 1).
-        min_extension: smallest kept path fraction worth an extension, in [0, 1).
-        nearest_goal_attempts: besides each new node, every this many candidates the goal
-            is attempted from the not yet tried extension node nearest to it (0: never).
-        margin_weight: node choice of the unbiased candidates: probability proportional
-            to ``exp(margin_weight * m)``, m the node's smallest joint margin as a fraction
-            of its joint's range (0 at a limit, 0.5 mid-range); 0: uniform (the paper's).
-        tournament: node choice of the unbiased candidates: the node of least remaining
-            distance among this many drawn uniformly (1: uniform). A node's remaining
-            distance is the part of its distance to the goal that its goal attempt did
-            not cover, ``(1 - d(t_f)) * (angle + (phi_max / r_max) * distance)``.
+        tournament: RANDOM_SUBGOAL draws this many nodes uniformly (with replacement) and
+            grows the one of least remaining distance; 1 is the paper's uniform choice.
     """
 
-    goal_bias: float = 0.3
-    goal_spread: float = math.radians(15.0)
-    extend_on_failure: bool = True
-    backoff: float = 0.15
-    min_extension: float = 0.2
-    nearest_goal_attempts: int = 0
-    margin_weight: float = 0.0
-    tournament: int = 1
+    tournament: int = 16
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.goal_bias <= 1.0:
-            raise ReorientError(f"goal_bias must be within [0, 1], got {self.goal_bias!r}")
-        if not 0.0 <= self.goal_spread <= math.pi:
-            raise ReorientError(f"goal_spread must be within [0, pi] rad, got {self.goal_spread!r}")
-        if not 0.0 < self.backoff < 1.0:
-            raise ReorientError(f"backoff must be within (0, 1), got {self.backoff!r}")
-        if not 0.0 <= self.min_extension < 1.0:
-            raise ReorientError(f"min_extension must be within [0, 1), got {self.min_extension!r}")
-        if self.nearest_goal_attempts < 0:
-            raise ReorientError(
-                f"nearest_goal_attempts must be >= 0, got {self.nearest_goal_attempts}"
-            )
+        if self.tournament < 1:
+            raise ReorientError(f"tournament must be >= 1, got {self.tournament}")
 
 
 def plan(
@@ -153,72 +121,26 @@ def plan(
 
 
 class _Tree:
-    """The growing tree with its node poses as arrays, for nearest-node queries."""
+    """The growing tree with its node poses and remaining distances as arrays."""
 
-    def __init__(
-        self, root: Configuration, capacity: int, joint_range: FloatArray
-    ) -> None:
-        lo, span = joint_range[:, 0], joint_range[:, 1] - joint_range[:, 0]
-
-        def margin(q: FloatArray) -> float:
-            return float(np.min(np.minimum(q - lo, lo + span - q) / span))
-
-        self._margin = margin
+    def __init__(self, root: Configuration, capacity: int) -> None:
         self.nodes: list[TreeNode] = [TreeNode(-1, root, None)]
         self.R = np.empty((capacity, 3, 3))
         self.x = np.empty((capacity, 3))
-        self.margin = np.empty(capacity)
         self.remaining = np.full(capacity, np.inf)
         self.R[0], self.x[0] = root.R_base_object, root.p_base_object
-        self.margin[0] = margin(root.q)
 
     def add(self, parent: int, result: ConnectResult) -> int:
+        """Add the end of a passing segment as a child of ``parent``; its index."""
         assert result.end is not None
         n = len(self.nodes)
         if n == len(self.R):
             self.R = np.concatenate((self.R, np.empty_like(self.R)))
             self.x = np.concatenate((self.x, np.empty_like(self.x)))
-            self.margin = np.concatenate((self.margin, np.empty_like(self.margin)))
             self.remaining = np.concatenate((self.remaining, np.full(n, np.inf)))
         self.nodes.append(TreeNode(parent, result.end, result))
         self.R[n], self.x[n] = result.end.R_base_object, result.end.p_base_object
-        self.margin[n] = self._margin(result.end.q)
         return n
-
-    def distances(self, R: FloatArray, x: FloatArray, position_weight: float) -> FloatArray:
-        """``angle(R_i, R) + position_weight * |x_i - x|`` for every node, shape (n,)."""
-        n = len(self.nodes)
-        cos = 0.5 * (np.einsum("nij,ij->n", self.R[:n], R) - 1.0)
-        angle = np.arccos(np.clip(cos, -1.0, 1.0))
-        return angle + position_weight * np.linalg.norm(self.x[:n] - x, axis=1)
-
-
-def _steer(
-    R_from: FloatArray, x_from: FloatArray, R_to: FloatArray, x_to: FloatArray,
-    phi_max: float, r_max: float,
-) -> tuple[FloatArray, FloatArray]:  # fmt: skip
-    """The pose from (R_from, x_from) towards (R_to, x_to), at most phi_max [rad] and
-    r_max [m] away."""
-    rotvec = so3.log_map(R_from.T @ R_to)
-    angle = float(np.linalg.norm(rotvec))
-    if angle > phi_max:
-        rotvec = rotvec * (phi_max / angle)
-    step = x_to - x_from
-    dist = float(np.linalg.norm(step))
-    if dist > r_max:
-        step = step * (r_max / dist)
-    return R_from @ so3.exp_map(rotvec), x_from + step
-
-
-def _before_failure(
-    start: Configuration, R_target: FloatArray, x_target: FloatArray, fraction: float
-) -> tuple[FloatArray, FloatArray]:
-    """The pose at path fraction ``fraction`` of GENERATE_TRAJ from ``start`` to the target
-    (eq. (13): the geodesic and the straight line)."""
-    rotvec = so3.log_map(start.R_base_object.T @ R_target)
-    R = start.R_base_object @ so3.exp_map(rotvec * fraction)
-    x = start.p_base_object + (x_target - start.p_base_object) * fraction
-    return R, x
 
 
 def guided_search(
@@ -228,7 +150,7 @@ def guided_search(
     seed: int | None = None,
     settings: GuidedSettings | None = None,
 ) -> Plan:
-    """The ``guided`` strategy (module docstring): goal bias, extend on failure.
+    """The ``guided`` strategy (module docstring).
 
     Args:
         task: the task; its parameters give phi_max, r_max, the sampler and the limit.
@@ -239,35 +161,32 @@ def guided_search(
         settings: the strategy's settings.
 
     Returns:
-        The plan (successful or not) with its statistics.
+        The plan (successful or not) with its statistics; the counts mean what they mean
+        for the paper's strategy (a candidate is one NEW_SUBGOAL draw).
     """
     gs = settings or GuidedSettings()
     params = task.parameters
     connect_with = connect_settings(task)
     dT = connect_with.segment_time
     sampler = make_rotation_sampler(params.sampler, params.phi_max)
-    goal_sampler = HaarSampler(gs.goal_spread)
     hand = task.hand
-    warm_up(hand, task.start)
+    warm_up(hand, task.start)  # compilation is not the planner's time
     started = time.perf_counter()
     failures: Counter[str] = Counter()
     blockers: Counter[str] = Counter()
-    tree = _Tree(task.start, 256, np.asarray(hand.joint_range, dtype=np.float64))
+    tree = _Tree(task.start, 256)
     goal_R = np.asarray(task.R_base_goal, dtype=np.float64)
     goal_x = np.asarray(task.p_base_goal, dtype=np.float64)
     weight = params.phi_max / params.r_max if params.r_max > 0.0 else 0.0
     calls = 0
     candidates = 0
-    untried: list[int] = []  # extension nodes of goal attempts, not tried at the goal
 
-    def attempt(start: Configuration, R: FloatArray, x: FloatArray, to_goal: bool) -> ConnectResult:
+    def attempt(start: Configuration, R: FloatArray, x: FloatArray) -> ConnectResult:
         nonlocal calls
         calls += 1
         result = connect(hand, start, R, x, connect_with)
         if result.failure is not None:
             failures[result.failure.reason.value] += 1
-            if to_goal:
-                blockers[blocker(result)] += 1
         return result
 
     def finish(success: bool, direct: bool) -> Plan:
@@ -284,86 +203,44 @@ def guided_search(
         )
         return Plan(success, task, tuple(tree.nodes), chain, stats, seed)
 
-    def extend(index: int, R: FloatArray, x: FloatArray, failed: ConnectResult) -> int | None:
-        """The extension node before ``failed``'s failure (a candidate), or None."""
-        nonlocal candidates
-        if not gs.extend_on_failure or failed.failure is None:
-            return None
-        if candidates >= params.max_candidates:
-            return None
-        fraction = time_scaling(failed.failure.time, dT)[0] - gs.backoff
-        if fraction < gs.min_extension:
-            return None
-        R_e, x_e = _before_failure(tree.nodes[index].config, R, x, fraction)
-        candidates += 1
-        result = attempt(tree.nodes[index].config, R_e, x_e, to_goal=False)
-        if result.success and result.end is not None:
-            return tree.add(index, result)
-        return None
-
     def try_goal(index: int) -> bool:
-        """Attempt the goal from node ``index``; True when reached (the goal joined)."""
-        result = attempt(tree.nodes[index].config, goal_R, goal_x, to_goal=True)
+        """CONNECT(node, goal); True when it passed (the goal joined the tree), else the
+        node's remaining distance is recorded."""
+        node = tree.nodes[index].config
+        result = attempt(node, goal_R, goal_x)
         if result.success and result.end is not None:
             tree.add(index, result)
             return True
         assert result.failure is not None
+        blockers[blocker(result)] += 1
         covered = time_scaling(result.failure.time, dT)[0]
-        distance = float(tree.distances(goal_R, goal_x, weight)[index])
+        distance = so3.geodesic_angle(node.R_base_object, goal_R) + weight * float(
+            np.linalg.norm(node.p_base_object - goal_x)
+        )
         tree.remaining[index] = (1.0 - covered) * distance
-        new = extend(index, goal_R, goal_x, result)
-        if new is not None:
-            tree.remaining[new] = tree.remaining[index]
-            untried.append(new)
         return False
 
     if try_goal(0):
         return finish(True, True)
     while candidates < params.max_candidates:
-        if rng.random() < gs.goal_bias:
-            R_t = goal_sampler.sample_around(rng, goal_R)
-            x_t = sample_ball(rng, goal_x, params.r_max)
-            index = int(np.argmin(tree.distances(R_t, x_t, weight)))
-            near = tree.nodes[index].config
-            R_new, x_new = _steer(
-                near.R_base_object, near.p_base_object, R_t, x_t, params.phi_max, params.r_max
-            )
+        n = len(tree.nodes)
+        if gs.tournament > 1:
+            drawn = rng.integers(n, size=gs.tournament)
+            index = int(drawn[np.argmin(tree.remaining[drawn])])
         else:
-            if gs.margin_weight > 0.0:
-                w = np.exp(gs.margin_weight * tree.margin[: len(tree.nodes)])
-                cdf = np.cumsum(w)
-                index = int(np.searchsorted(cdf, rng.random() * cdf[-1], side="right"))
-                index = min(index, len(tree.nodes) - 1)
-            elif gs.tournament > 1:
-                drawn = rng.integers(len(tree.nodes), size=gs.tournament)
-                index = int(drawn[np.argmin(tree.remaining[drawn])])
-            else:
-                index = int(rng.integers(len(tree.nodes)))
-            near = tree.nodes[index].config
-            R_new = sampler.sample_around(rng, near.R_base_object)
-            x_new = sample_ball(rng, near.p_base_object, params.r_max)
+            index = int(rng.integers(n))
+        near = tree.nodes[index].config
+        R_new = sampler.sample_around(rng, near.R_base_object)
+        x_new = sample_ball(rng, near.p_base_object, params.r_max)
         candidates += 1
-        result = attempt(near, R_new, x_new, to_goal=False)
-        new = tree.add(index, result) if result.success else extend(index, R_new, x_new, result)
-        if new is not None and try_goal(new):
-            break
-        if (
-            gs.nearest_goal_attempts
-            and untried
-            and candidates % gs.nearest_goal_attempts == 0
-        ):
-            d = tree.distances(goal_R, goal_x, weight)
-            best = min(untried, key=lambda i: d[i])
-            untried.remove(best)
-            if try_goal(best):
-                break
+        result = attempt(near, R_new, x_new)
+        if result.success and result.end is not None and try_goal(tree.add(index, result)):
+            if progress is not None:
+                progress(candidates, len(tree.nodes), calls)
+            return finish(True, False)
         if progress is not None:
             progress(candidates, len(tree.nodes), calls)
-    else:
-        return finish(False, False)
-    if progress is not None:
-        progress(candidates, len(tree.nodes), calls)
-    return finish(True, False)
+    return finish(False, False)
 
 
 def best_of(

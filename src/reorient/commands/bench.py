@@ -25,18 +25,26 @@ from reorient.connect import warm_up
 from reorient.errors import ReorientError
 from reorient.hand_model import HandModel
 from reorient.sampling import ROTATION_METHODS
+from reorient.shortcut import COSTS
+from reorient.strategies import default_sampler
+from reorient.subgoal_planner import STRATEGY_NAMES
 
 
 def _scenarios(args: argparse.Namespace) -> list[Scenario]:
     if args.all_scenarios:
         return [
-            Scenario(s.name, s.r_max, s.sampler, s.phi_max_deg, args.max_candidates)
+            Scenario(s.name, s.r_max, s.sampler, s.phi_max_deg, args.max_candidates,
+                     s.strategy, args.best_of, args.cost)  # fmt: skip
             for s in SCENARIOS.values()
         ]
-    name = "paper"
-    if args.r_max != 0.03 or args.sampler != "paper":
-        name = f"r_max={args.r_max:g},{args.sampler}"
-    return [Scenario(name, args.r_max, args.sampler, 30.0, args.max_candidates)]
+    sampler = args.sampler or default_sampler(args.strategy)
+    name = "paper" if args.strategy == "paper" else args.strategy
+    if args.r_max != 0.03 or sampler != default_sampler(args.strategy):
+        name = f"{name}:r_max={args.r_max:g},{sampler}"
+    if args.best_of > 1:
+        name = f"{name}:best-of-{args.best_of}-{args.cost}"
+    return [Scenario(name, args.r_max, sampler, 30.0, args.max_candidates, args.strategy,
+                     args.best_of, args.cost)]  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -101,7 +109,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     )
     parser.add_argument("--trials", type=_args.positive_int, default=20, help="default 20")
     parser.add_argument("--r-max", type=_args.nonnegative_float, default=0.03, metavar="M")
-    parser.add_argument("--sampler", choices=ROTATION_METHODS, default="paper")
+    parser.add_argument(
+        "--sampler", choices=ROTATION_METHODS, default=None,
+        help="orientation sampler (default: the strategy's own)",
+    )  # fmt: skip
+    parser.add_argument("--strategy", choices=STRATEGY_NAMES, default="paper",
+                        help="search strategy (default paper: the paper's Fig. 7)")  # fmt: skip
+    parser.add_argument("--best-of", type=_args.positive_int, default=1, metavar="N",
+                        help="keep the least-cost plan of N searches per trial")  # fmt: skip
+    parser.add_argument("--cost", choices=COSTS, default="duration",
+                        help="cost of --best-of and shortcutting (default duration)")  # fmt: skip
     parser.add_argument("--max-candidates", type=_args.positive_int, default=2000, metavar="N")
     parser.add_argument(
         "--all-scenarios",

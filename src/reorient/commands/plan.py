@@ -17,13 +17,15 @@ from reorient.connect import warm_up
 from reorient.hand_model import HandModel
 from reorient.plan_file import write_plan
 from reorient.sampling import ROTATION_METHODS
+from reorient.shortcut import COSTS
+from reorient.strategies import DEFAULT_STRATEGY, best_of, default_sampler
 from reorient.subgoal_planner import (
     DEFAULT_MAX_CANDIDATES,
     PAPER_GOAL_ANGLE,
     PAPER_GOAL_AXIS,
+    STRATEGY_NAMES,
     Plan,
     PlannerParameters,
-    generate_subgoal,
     paper_task,
 )
 
@@ -79,9 +81,11 @@ def add_planner_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--sampler",
         choices=ROTATION_METHODS,
-        default="paper",
-        help="orientation sampler (default: the paper's)",
+        default=None,
+        help="orientation sampler (default: the strategy's own: paper for --strategy paper, "
+        "haar for guided)",
     )
+    add_strategy_arguments(parser, DEFAULT_STRATEGY)
     parser.add_argument(
         "--model",
         type=Path,
@@ -89,6 +93,44 @@ def add_planner_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="MJCF model (default: the packaged model of the paper's hand)",
     )
+
+
+def add_strategy_arguments(parser: argparse.ArgumentParser, default: str) -> None:
+    """``--strategy``, ``--best-of``, ``--cost`` and ``--no-shortcut``."""
+    parser.add_argument(
+        "--strategy",
+        choices=STRATEGY_NAMES,
+        default=default,
+        help=f"search strategy (default {default}; paper: the paper's Fig. 7 exactly)",
+    )
+    parser.add_argument(
+        "--best-of",
+        type=_args.positive_int,
+        default=1,
+        metavar="N",
+        help="run N independent searches and keep the plan of least --cost (default 1)",
+    )
+    parser.add_argument(
+        "--cost",
+        choices=COSTS,
+        default="duration",
+        help="cost of --best-of and shortcutting: duration, torque (integral of the squared "
+        "torques) or subgoals (default duration)",
+    )
+    parser.add_argument(
+        "--no-shortcut",
+        action="store_true",
+        help="keep the plan as found (by default found plans are shortcut, except for "
+        "--strategy paper with --best-of 1, which gives the paper's plan)",
+    )
+
+
+def wants_shortcut(args: argparse.Namespace) -> bool:
+    """Whether found plans are shortcut: not with --no-shortcut, nor for the paper's plain
+    strategy (--strategy paper --best-of 1)."""
+    if args.no_shortcut:
+        return False
+    return not (args.strategy == "paper" and args.best_of == 1)
 
 
 def load_model(path: Path | None) -> HandModel:
@@ -103,7 +145,8 @@ def parameters_from_args(args: argparse.Namespace) -> PlannerParameters:
         r_max=args.r_max,
         segment_time=args.segment_time,
         max_candidates=args.max_candidates,
-        sampler=args.sampler,
+        sampler=args.sampler or default_sampler(args.strategy),
+        strategy=args.strategy,
     )
 
 
@@ -118,7 +161,17 @@ def summary(plan: Plan, out: Path | None) -> str:
         f"  CONNECT calls         {s.connect_calls}",
         f"  direct connection     {'feasible' if s.direct_connection else 'infeasible'}",
         f"  wall time             {s.wall_time_s:.3f} s",
+        f"  strategy              {plan.task.parameters.strategy} "
+        f"(sampler {plan.task.parameters.sampler})",
     ]
+    if s.searches > 1:
+        lines.append(f"  searches (best of)    {s.searches}")
+    if s.cost_before and s.cost_after:
+        for key in s.cost_before:
+            lines.append(
+                f"  cost {key:<16} {s.cost_before[key]:.4g} found, {s.cost_after[key]:.4g} "
+                "after shortcutting"
+            )
     if s.failures:
         lines.append(
             "  failed CONNECTs       " + ", ".join(f"{k}: {v}" for k, v in s.failures.items())
@@ -142,7 +195,9 @@ def plan_once(args: argparse.Namespace, out: Path | None) -> Plan:
         progress.update(f"planning: candidate {candidates}/{limit}, tree {nodes}, CONNECT {calls}")
 
     try:
-        plan = generate_subgoal(task, np.random.default_rng(args.seed), report, seed=args.seed)
+        rng = np.random.default_rng(args.seed)
+        plan = best_of(task, rng, args.best_of, args.cost, wants_shortcut(args), report,
+                       seed=args.seed)  # fmt: skip
     finally:
         progress.close()
     if out is not None:

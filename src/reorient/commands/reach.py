@@ -152,8 +152,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         help="orientation sampler (default: each strategy's own, see reorient plan --help)",
     )
     parser.add_argument("--jobs", type=_args.positive_int, default=1, help="processes")
-    parser.add_argument("--validate", action="store_true",
-                        help="re-check every found plan with reorient validate's checks")  # fmt: skip
+    parser.add_argument(
+        "--validate", action="store_true",
+        help="re-check every found plan with reorient validate's checks",
+    )  # fmt: skip
     parser.add_argument("--json", type=Path, default=None, metavar="OUT.json")
     parser.add_argument("--plot", type=Path, default=None, metavar="FIG.png")
     parser.set_defaults(func=run)

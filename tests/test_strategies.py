@@ -1,0 +1,290 @@
+"""Tests of the search strategies (issue 11): the paper's kept bit for bit, the guided one
+finding plans where the paper's does not, best-of by cost, and shortcutting.
+
+Every plan here is a real search with the real CONNECT; every plan a test keeps is
+re-checked by ``reorient validate``'s checks.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from reorient import so3
+from reorient.errors import ReorientError
+from reorient.hand_model import HandModel
+from reorient.plan_file import plan_from_dict, plan_to_dict
+from reorient.shortcut import COSTS, plan_costs, segment_torque_cost, shortcut_plan
+from reorient.strategies import GuidedSettings, best_of, default_sampler, plan
+from reorient.subgoal_planner import (
+    Plan,
+    PlannerParameters,
+    Task,
+    generate_subgoal,
+    paper_task,
+)
+from reorient.validation import validate_plan_file
+
+#: sha256 (first 16 hex digits) of every tree node's (parent, R, x, q, eta), every plan
+#: segment's samples (t, q, qd, eta, torques, forces) and the chain, for the paper's task
+#: with the paper's strategy and default parameters, seeds 0-5: recorded before the
+#: strategies were added (commit 651fec3), so the paper's plans are unchanged bit for bit.
+PAPER_PLAN_HASHES = {
+    0: "c9b568189c03c296",
+    1: "6f0f2094eeef142b",
+    2: "59349f5752301770",
+    3: "14de7de3c33c7a86",
+    4: "34c2d887dd127914",
+    5: "2ad9411e0b6544a0",
+}
+#: Candidate counts of those plans (the same record).
+PAPER_PLAN_CANDIDATES = {0: 383, 1: 1366, 2: 194, 3: 437, 4: 87, 5: 798}
+
+
+def plan_hash(found: Plan) -> str:
+    """The hash of :data:`PAPER_PLAN_HASHES` of one plan."""
+    h = hashlib.sha256()
+    for node in found.tree:
+        h.update(np.int64(node.parent).tobytes())
+        for a in (node.config.R_base_object, node.config.p_base_object, node.config.q,
+                  node.config.eta):  # fmt: skip
+            h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
+    for seg in found.segments:
+        s = seg.samples
+        for a in (s.t, s.q, s.qd, s.eta, s.torques, s.forces_base):
+            h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
+    h.update(np.asarray(found.chain, dtype=np.int64).tobytes())
+    return h.hexdigest()[:16]
+
+
+def all_checks_pass(found: Plan) -> list[tuple[str, float, float]]:
+    """The failed checks of ``reorient validate`` on the plan's file (empty: valid)."""
+    checks = validate_plan_file(plan_from_dict(plan_to_dict(found)))
+    assert len(checks) >= 10
+    return [(c.name, c.worst, c.limit) for c in checks if not c.passed]
+
+
+def goal_task(hand: HandModel, axis: tuple[float, float, float], angle_deg: float,
+              strategy: str, max_candidates: int) -> Task:  # fmt: skip
+    params = PlannerParameters(
+        max_candidates=max_candidates, sampler=default_sampler(strategy), strategy=strategy
+    )
+    return paper_task(hand, np.asarray(axis), math.radians(angle_deg), params)
+
+
+# ---------------------------------------------------------------- the paper's strategy
+
+
+@pytest.mark.parametrize("seed", sorted(PAPER_PLAN_HASHES))
+def test_paper_strategy_gives_the_recorded_plans_bit_for_bit(hand: HandModel, seed: int) -> None:
+    task = paper_task(hand)
+    assert task.parameters.strategy == "paper"
+    found = plan(task, np.random.default_rng(seed), seed=seed)
+    assert found.success
+    assert found.stats.candidates == PAPER_PLAN_CANDIDATES[seed]
+    assert plan_hash(found) == PAPER_PLAN_HASHES[seed]
+
+
+def test_the_hash_sees_a_changed_state(paper_plan: Plan) -> None:
+    """The recorded hashes would catch a change in one sample of one joint."""
+    index = paper_plan.chain[1]
+    node = paper_plan.tree[index]
+    assert node.segment is not None
+    q = node.segment.samples.q.copy()
+    q[3, 2] = np.nextafter(q[3, 2], np.inf)  # one ulp
+    segment = replace(node.segment, samples=replace(node.segment.samples, q=q))
+    tree = list(paper_plan.tree)
+    tree[index] = replace(node, segment=segment)
+    assert plan_hash(replace(paper_plan, tree=tuple(tree))) != plan_hash(paper_plan)
+
+
+def test_generate_subgoal_refuses_another_strategy(paper_task: Task) -> None:
+    task = replace(paper_task, parameters=replace(paper_task.parameters, strategy="guided"))
+    with pytest.raises(ReorientError, match="strategies.plan"):
+        generate_subgoal(task, np.random.default_rng(0))
+
+
+@pytest.mark.parametrize(
+    ("changes", "match"),
+    [({"strategy": "rrt"}, "unknown strategy 'rrt'"), ({"strategy": ""}, "paper, guided")],
+)
+def test_unknown_strategy_is_refused(changes: dict[str, str], match: str) -> None:
+    with pytest.raises(ReorientError, match=match):
+        PlannerParameters(**changes)  # type: ignore[arg-type]
+
+
+def test_bad_guided_settings_are_refused() -> None:
+    with pytest.raises(ReorientError, match="tournament must be >= 1, got 0"):
+        GuidedSettings(tournament=0)
+
+
+# ---------------------------------------------------------------- the guided strategy
+
+#: Goals (axis, angle [deg]) for which the guided strategy finds a plan within
+#: GUIDED_BUDGET candidates (seed 0: 350 candidates) and the paper's strategy, with either
+#: sampler, finds none within the same budget (seed 0; with the haar sampler not even
+#: within 2000): axis 3 of ``reorient reach``'s goal axes.
+HARD_GOALS = [((0.07450411191116509, -0.9310558995829765, 0.3571890944024789), 30.0)]
+GUIDED_BUDGET = 400
+
+
+@pytest.fixture(scope="module")
+def guided_paper_plan(hand: HandModel) -> Plan:
+    """The paper's task planned by the guided strategy, seed 0."""
+    task = goal_task(hand, (-0.5, 0.5, math.sqrt(0.5)), 30.0, "guided", 1000)
+    found = plan(task, np.random.default_rng(0), seed=0)
+    assert found.success, found.stats
+    return found
+
+
+def test_guided_plan_of_the_paper_task_is_valid(guided_paper_plan: Plan) -> None:
+    assert all_checks_pass(guided_paper_plan) == []
+    goal = guided_paper_plan.tree[guided_paper_plan.chain[-1]].config
+    assert so3.geodesic_angle(goal.R_base_object, guided_paper_plan.task.R_base_goal) < 1e-9
+
+
+def test_guided_same_seed_same_plan(hand: HandModel, guided_paper_plan: Plan) -> None:
+    again = plan(guided_paper_plan.task, np.random.default_rng(0), seed=0)
+    assert plan_hash(again) == plan_hash(guided_paper_plan)
+    other = plan(guided_paper_plan.task, np.random.default_rng(1), seed=1)
+    assert plan_hash(other) != plan_hash(guided_paper_plan)
+
+
+def test_guided_tree_is_a_tree_of_valid_segments_within_the_step_limits(
+    guided_paper_plan: Plan,
+) -> None:
+    found = guided_paper_plan
+    params = found.task.parameters
+    s = found.stats
+    assert s.tree_nodes == len(found.tree) and s.candidates <= params.max_candidates
+    assert s.intermediate_subgoals == len(found.chain) - 2
+    for i, node in enumerate(found.tree[1:], start=1):
+        assert 0 <= node.parent < i and node.segment is not None and node.segment.success
+        if i == found.chain[-1]:
+            continue  # the goal, reached from its parent by CONNECT(C, goal)
+        parent = found.tree[node.parent].config
+        assert so3.geodesic_angle(parent.R_base_object, node.config.R_base_object) <= (
+            params.phi_max + 1e-9
+        )
+        assert np.linalg.norm(node.config.p_base_object - parent.p_base_object) <= (
+            params.r_max + 1e-12
+        )
+
+
+@pytest.mark.parametrize(("axis", "angle"), HARD_GOALS)
+def test_guided_finds_plans_where_the_paper_strategy_does_not(
+    hand: HandModel, axis: tuple[float, float, float], angle: float
+) -> None:
+    for sampler in ("paper", "haar"):
+        task = goal_task(hand, axis, angle, "paper", GUIDED_BUDGET)
+        task = replace(task, parameters=replace(task.parameters, sampler=sampler))
+        assert not generate_subgoal(task, np.random.default_rng(0)).success, sampler
+    found = plan(goal_task(hand, axis, angle, "guided", GUIDED_BUDGET), np.random.default_rng(0))
+    assert found.success, found.stats
+    assert all_checks_pass(found) == []
+
+
+# ---------------------------------------------------------------- costs and shortcutting
+
+
+def test_torque_cost_is_the_integral_of_the_squared_torques(paper_plan: Plan) -> None:
+    """Against the plan file's own samples, integrated with numpy's trapezoid rule."""
+    data = plan_to_dict(paper_plan)
+    t = np.asarray(data["trajectory"]["t"])
+    tau = np.asarray(data["trajectory"]["torques"])
+    segment = np.asarray(data["trajectory"]["segment"])
+    expected = sum(
+        float(np.trapezoid(np.sum(tau[segment == k] ** 2, axis=1), t[segment == k]))
+        for k in range(int(segment.max()) + 1)
+    )
+    costs = plan_costs(paper_plan)
+    assert costs["torque"] == pytest.approx(expected, rel=1e-12)
+    assert costs["torque"] > 0.0
+    n = len(paper_plan.segments)
+    assert costs["duration"] == n * paper_plan.task.parameters.segment_time
+    assert costs["subgoals"] == paper_plan.stats.intermediate_subgoals == n - 1
+    assert segment_torque_cost(paper_plan.segments[0]) < costs["torque"]
+
+
+@pytest.fixture(scope="module")
+def shortcut_of_paper_plan(paper_plan: Plan) -> Plan:
+    return shortcut_plan(paper_plan)
+
+
+def test_shortcut_plan_is_valid_and_never_longer(
+    paper_plan: Plan, shortcut_of_paper_plan: Plan
+) -> None:
+    short = shortcut_of_paper_plan
+    assert short.success
+    assert len(short.segments) <= len(paper_plan.segments)
+    assert all_checks_pass(short) == []
+    # Same start and goal; the chain is a chain of the (grown) tree.
+    assert short.chain[0] == 0
+    for parent, child in zip(short.chain[:-1], short.chain[1:], strict=True):
+        assert short.tree[child].parent == parent
+    goal = short.tree[short.chain[-1]].config
+    assert so3.geodesic_angle(goal.R_base_object, paper_plan.task.R_base_goal) < 1e-9
+    np.testing.assert_allclose(goal.p_base_object, paper_plan.task.p_base_goal, atol=1e-12)
+    # The original tree is kept as it was; the new segments are appended.
+    assert short.tree[: len(paper_plan.tree)] == paper_plan.tree
+    assert short.stats.connect_calls >= paper_plan.stats.connect_calls
+
+
+def test_shortcut_shortens_the_fixture_plan(
+    paper_plan: Plan, shortcut_of_paper_plan: Plan
+) -> None:
+    """The seed-2 plan of the paper's task has runs that one segment can replace."""
+    assert len(paper_plan.segments) >= 4
+    assert len(shortcut_of_paper_plan.segments) < len(paper_plan.segments)
+
+
+def test_shortcut_segments_join(shortcut_of_paper_plan: Plan) -> None:
+    segments = shortcut_of_paper_plan.segments
+    for before, after in zip(segments[:-1], segments[1:], strict=True):
+        a, b = before.samples, after.samples
+        np.testing.assert_array_equal(b.q[0], a.q[-1])
+        np.testing.assert_array_equal(b.eta[0], a.eta[-1])
+        np.testing.assert_allclose(b.R_base_object[0], a.R_base_object[-1], atol=1e-12)
+
+
+def test_shortcut_with_torque_cost_does_not_raise_the_torque(paper_plan: Plan) -> None:
+    short = shortcut_plan(paper_plan, "torque")
+    assert plan_costs(short)["torque"] <= plan_costs(paper_plan)["torque"]
+    assert len(short.segments) <= len(paper_plan.segments)
+
+
+def test_unknown_cost_is_refused(paper_plan: Plan, paper_task: Task) -> None:
+    with pytest.raises(ReorientError, match="unknown cost 'energy'"):
+        shortcut_plan(paper_plan, "energy")
+    with pytest.raises(ReorientError, match="duration, torque, subgoals"):
+        best_of(paper_task, np.random.default_rng(0), 2, "energy")
+
+
+@pytest.mark.parametrize("cost", COSTS)
+def test_best_of_picks_the_least_cost_plan(hand: HandModel, cost: str) -> None:
+    task = goal_task(hand, (0.0, 0.0, 1.0), 20.0, "guided", 300)
+    best = best_of(task, np.random.default_rng(7), 3, cost, seed=7)
+    assert best.success and best.stats.searches == 3
+    # The three searches, made independently from the same spawned generators.
+    costs = []
+    for generator in np.random.default_rng(7).spawn(3):
+        found = plan(task, generator)
+        if found.success:
+            costs.append(plan_costs(shortcut_plan(found, cost))[cost])
+    assert costs, "no search found a plan"
+    assert best.stats.cost_after[cost] == min(costs)
+    assert plan_costs(best)[cost] == best.stats.cost_after[cost]
+    assert best.stats.cost_after[cost] <= best.stats.cost_before[cost]
+    assert all_checks_pass(best) == []
+
+
+def test_best_of_one_is_the_plain_search(hand: HandModel) -> None:
+    task = goal_task(hand, (0.0, 0.0, 1.0), 20.0, "guided", 300)
+    plain = plan(task, np.random.default_rng(3))
+    one = best_of(task, np.random.default_rng(3), 1, shortcut=False)
+    assert plan_hash(one) == plan_hash(plain)
+    assert one.stats.cost_before == one.stats.cost_after == plan_costs(plain)
