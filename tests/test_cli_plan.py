@@ -27,7 +27,12 @@ from reorient.validation import validate_plan_file
 PACKAGED_XML = resources.files("reorient").joinpath("assets", "hand.xml").read_text()
 
 
-_run = run_cli
+def _run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    """run_cli; ``plan`` runs the paper's strategy here (its default is ``guided``, tested
+    in test_reach_cli.py), so that its plans are the fixture's."""
+    if argv and argv[0] == "plan" and "--strategy" not in argv:
+        argv = [*argv, "--strategy", "paper"]
+    return run_cli(argv, capsys)
 
 
 def _assert_one_line_error(err: str, *words: str) -> None:
@@ -77,7 +82,7 @@ def test_plan_as_a_subprocess_prints_json(tmp_path: Path, paper_plan: Plan) -> N
     out = tmp_path / "plan.json"
     proc = subprocess.run(
         [sys.executable, "-m", "reorient.cli", "plan", "--seed", str(paper_plan.seed),
-         "--out", str(out), "--json"],
+         "--out", str(out), "--json", "--strategy", "paper"],
         capture_output=True, text=True, timeout=120, check=False,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr

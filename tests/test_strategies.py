@@ -287,4 +287,7 @@ def test_best_of_one_is_the_plain_search(hand: HandModel) -> None:
     plain = plan(task, np.random.default_rng(3))
     one = best_of(task, np.random.default_rng(3), 1, shortcut=False)
     assert plan_hash(one) == plan_hash(plain)
-    assert one.stats.cost_before == one.stats.cost_after == plan_costs(plain)
+    assert one.stats.cost_before == one.stats.cost_after == {}
+    shortcut = best_of(task, np.random.default_rng(3), 1)
+    assert shortcut.stats.cost_before == plan_costs(plain)
+    assert len(shortcut.segments) <= len(plain.segments)

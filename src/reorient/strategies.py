@@ -254,8 +254,9 @@ def best_of(
 ) -> Plan:
     """The least-cost plan of ``searches`` independent searches, each shortcut first.
 
-    With ``searches == 1`` the one search uses ``rng`` itself (the same plan as
-    :func:`plan`); otherwise search i uses the i-th generator of ``rng.spawn(searches)``.
+    With ``searches == 1`` the one search uses ``rng`` itself (the same search as
+    :func:`plan`; without ``shortcut`` the very same plan, stats untouched); otherwise
+    search i uses the i-th generator of ``rng.spawn(searches)``.
 
     Args:
         task: the task.
@@ -276,6 +277,8 @@ def best_of(
         raise ReorientError(f"unknown cost {cost!r}; expected one of {', '.join(COSTS)}")
     if searches < 1:
         raise ReorientError(f"best-of needs >= 1 searches, got {searches}")
+    if searches == 1 and not shortcut:
+        return plan(task, rng, progress, seed)
     generators = [rng] if searches == 1 else rng.spawn(searches)
     best: Plan | None = None
     last: Plan | None = None
