@@ -15,6 +15,7 @@ from __future__ import annotations
 import io
 import math
 import statistics
+import time
 from collections import Counter
 from dataclasses import dataclass
 from typing import Any
@@ -126,7 +127,9 @@ class _WorkerHand:
 def plan_reach_item(item: ReachItem) -> dict[str, Any]:
     """Plan one reach task; a JSON-ready row (the item's fields and the search's numbers).
 
-    Row fields besides the item's: success, wall_time_s, candidates, connect_calls,
+    Row fields besides the item's: success, wall_time_s, cpu_time_s (the process's CPU
+    time of the search, which a shared machine inflates less than the wall time),
+    candidates, connect_calls,
     intermediate_subgoals (None when not found), tree_nodes, failures, goal_blockers,
     top_blocker (the most frequent cause of failed goal attempts), valid (None unless
     validated).
@@ -138,7 +141,9 @@ def plan_reach_item(item: ReachItem) -> dict[str, Any]:
         max_candidates=item.max_candidates, sampler=item.sampler, strategy=item.strategy
     )
     task = paper_task(hand, np.asarray(item.axis), math.radians(item.angle_deg), params)
+    cpu_started = time.process_time()
     found = plan(task, np.random.default_rng(item.seed), seed=item.seed, guided=item.guided)
+    cpu_time = time.process_time() - cpu_started
     s = found.stats
     blockers = Counter(s.goal_blockers)
     row: dict[str, Any] = {
@@ -151,6 +156,7 @@ def plan_reach_item(item: ReachItem) -> dict[str, Any]:
         "max_candidates": item.max_candidates,
         "success": found.success,
         "wall_time_s": s.wall_time_s,
+        "cpu_time_s": cpu_time,
         "candidates": s.candidates,
         "connect_calls": s.connect_calls,
         "intermediate_subgoals": s.intermediate_subgoals if found.success else None,
@@ -210,6 +216,7 @@ def summarize_reach(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "success_rate": len(found) / len(group),
             "median_wall_time_s": _quantile(times, 0.5),
             "p90_wall_time_s": _quantile(times, 0.9),
+            "median_cpu_time_s": _quantile([r["cpu_time_s"] for r in group], 0.5),
             "median_candidates": _quantile([r["candidates"] for r in found], 0.5),
             "mean_candidates": (
                 statistics.fmean(r["candidates"] for r in found) if found else math.nan
@@ -225,7 +232,8 @@ def format_reach_table(summaries: list[dict[str, Any]]) -> str:
     """The reach table: one line per (strategy, angle)."""
     header = (
         f"{'strategy':10}{'angle':>7}{'found':>11}{'success':>9}{'median t':>10}"
-        f"{'p90 t':>9}{'med. cand.':>11}{'med. subg.':>11}{'valid':>7}  goal attempts of failures"
+        f"{'p90 t':>9}{'med. cpu':>10}{'med. cand.':>11}{'med. subg.':>11}{'valid':>7}"
+        "  goal attempts of failures"
     )
     lines = [header, "-" * len(header)]
 
@@ -237,7 +245,8 @@ def format_reach_table(summaries: list[dict[str, Any]]) -> str:
         lines.append(
             f"{s['strategy']:10}{s['angle_deg']:>5g} d{s['found']:>6}/{s['plans']:<4}"
             f"{100 * s['success_rate']:>7.1f} %{num(s['median_wall_time_s'], '.3f'):>8} s"
-            f"{num(s['p90_wall_time_s'], '.3f'):>7} s{num(s['median_candidates'], '.0f'):>11}"
+            f"{num(s['p90_wall_time_s'], '.3f'):>7} s{num(s['median_cpu_time_s'], '.3f'):>8} s"
+            f"{num(s['median_candidates'], '.0f'):>11}"
             f"{num(s['median_subgoals'], '.0f'):>11}{valid:>7}  "
             f"{s['failed_goal_attempts_blocked_by'] or '-'}"
         )
