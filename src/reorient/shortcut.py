@@ -14,8 +14,12 @@ rest kept: a shortcut from chain node i straight to the object pose of chain nod
 (or to the goal) reaches that pose with another hand configuration, and every later
 segment is CONNECTed again from there, to the same object poses. A shortcut is kept only
 when all of these CONNECTs pass (every validity condition, dynamics included), and, with
-the ``torque`` cost, when the torque cost does not grow. Longest jumps are tried first;
-after a kept shortcut the search starts again on the new chain, until no shortcut is kept.
+the ``torque`` cost, when the torque cost does not grow. A run of three or more segments
+may also be replaced by two, through the pose midway (geodesic midpoint, mean position)
+between the run's second and second-to-last subgoals. Longest jumps are tried first;
+after a kept shortcut the search goes on from the next chain node of the new chain (the
+jumps from the earlier ones were tried already on the same poses), until no shortcut is
+kept.
 The result never has more segments than the original. The new segments join the tree as
 new nodes (their parents in the tree), so the plan stays a chain of a tree.
 """
@@ -27,6 +31,7 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import NDArray
 
+from reorient import so3
 from reorient.configuration import Configuration
 from reorient.connect import ConnectResult, connect
 from reorient.errors import ReorientError
@@ -61,6 +66,16 @@ def plan_costs(plan: Plan) -> dict[str, float]:
     if not plan.success:
         raise ReorientError("an unsuccessful search has no plan to cost")
     return costs_of_segments(plan.segments, plan.task.parameters.segment_time)
+
+
+def _midway(
+    a: tuple[FloatArray, FloatArray], b: tuple[FloatArray, FloatArray]
+) -> tuple[FloatArray, FloatArray]:
+    """The pose halfway between two poses: the geodesic midpoint of the orientations and
+    the midpoint of the positions."""
+    R_a, x_a = a
+    R_b, x_b = b
+    return R_a @ so3.exp_map(0.5 * so3.log_map(R_a.T @ R_b)), 0.5 * (x_a + x_b)
 
 
 def shortcut_plan(plan: Plan, cost: str = "duration", max_rounds: int = 20) -> Plan:
@@ -103,36 +118,45 @@ def shortcut_plan(plan: Plan, cost: str = "duration", max_rounds: int = 20) -> P
             current = result.end
         return out
 
+    first = 0  # jumps from earlier chain nodes were tried on the same poses already
     for _ in range(max_rounds):
         segments = [s for i in chain[1:] if (s := tree[i].segment) is not None]
         current_cost = costs_of_segments(segments, dT)
         poses = [(tree[i].config.R_base_object, tree[i].config.p_base_object) for i in chain]
-        kept = False
         n = len(chain) - 1  # the goal's position in the chain
-        for i in range(n - 1):
+        kept: tuple[int, list[ConnectResult]] | None = None
+        for i in range(first, n - 1):
             for j in range(n, i + 1, -1):
-                new = tail_from(tree[chain[i]].config, [poses[j], *poses[j + 1 :]])
-                if new is None:
-                    continue
-                candidate = segments[:i] + new
-                if cost == "torque" and (
-                    costs_of_segments(candidate, dT)["torque"] > current_cost["torque"]
-                ):
-                    continue
-                parent = chain[i]
-                new_chain = chain[: i + 1]
-                for result in new:
-                    assert result.end is not None
-                    tree.append(TreeNode(parent, result.end, result))
-                    parent = len(tree) - 1
-                    new_chain.append(parent)
-                chain = new_chain
-                kept = True
+                routes = [[poses[j], *poses[j + 1 :]]]
+                if j - i >= 3:  # or through one pose midway between the run's inner subgoals
+                    routes.append([_midway(poses[i + 1], poses[j - 1]), *routes[0]])
+                for route in routes:
+                    new = tail_from(tree[chain[i]].config, route)
+                    if new is None:
+                        continue
+                    candidate = segments[:i] + new
+                    if cost == "torque" and (
+                        costs_of_segments(candidate, dT)["torque"] > current_cost["torque"]
+                    ):
+                        continue
+                    kept = (i, new)
+                    break
+                if kept is not None:
+                    break
+            if kept is not None:
                 break
-            if kept:
-                break
-        if not kept:
+        if kept is None:
             break
+        i, new = kept
+        parent = chain[i]
+        new_chain = chain[: i + 1]
+        for result in new:
+            assert result.end is not None
+            tree.append(TreeNode(parent, result.end, result))
+            parent = len(tree) - 1
+            new_chain.append(parent)
+        chain = new_chain
+        first = i + 1
     if chain == list(plan.chain):
         stats = replace(plan.stats, connect_calls=plan.stats.connect_calls + calls)
         return replace(plan, stats=stats)
