@@ -17,7 +17,10 @@
   can actually move the object towards the goal from a node measures how good the
   node's hand configuration is for the goal. The tournament keeps the choice random
   (every node can win against smaller draws) and EST-like: it favours the promising
-  end of the tree without starving the rest.
+  end of the tree without starving the rest. Like EST's and KPIECE's weighting by past
+  expansion failures, a node's score grows with the number of its candidates that
+  failed (``failure_penalty``), so the search leaves a promising node whose
+  neighbourhood is blocked.
 
   Ideas measured with ``reorient reach`` and not kept (README, section Reach): goal
   bias (a fraction of candidates steered from the nearest node towards a target near the
@@ -31,6 +34,7 @@ each found plan (:mod:`reorient.shortcut`) and keeps the one of least cost.
 
 from __future__ import annotations
 
+import math
 import time
 from collections import Counter
 from dataclasses import dataclass, replace
@@ -82,14 +86,20 @@ class GuidedSettings:
 
     Attributes:
         tournament: RANDOM_SUBGOAL draws this many nodes uniformly (with replacement) and
-            grows the one of least remaining distance; 1 is the paper's uniform choice.
+            grows the one of least score; 1 is the paper's uniform choice.
+        failure_penalty: a node's score is its remaining distance times
+            ``1 + failure_penalty * (its failed expansions so far)``, so that a node whose
+            candidates keep failing (a hand configuration near a joint limit) gives way.
     """
 
     tournament: int = 16
+    failure_penalty: float = 0.2
 
     def __post_init__(self) -> None:
         if self.tournament < 1:
             raise ReorientError(f"tournament must be >= 1, got {self.tournament}")
+        if not (math.isfinite(self.failure_penalty) and self.failure_penalty >= 0.0):
+            raise ReorientError(f"failure_penalty must be >= 0, got {self.failure_penalty!r}")
 
 
 def plan(
@@ -128,6 +138,7 @@ class _Tree:
         self.R = np.empty((capacity, 3, 3))
         self.x = np.empty((capacity, 3))
         self.remaining = np.full(capacity, np.inf)
+        self.failed = np.zeros(capacity)
         self.R[0], self.x[0] = root.R_base_object, root.p_base_object
 
     def add(self, parent: int, result: ConnectResult) -> int:
@@ -138,6 +149,7 @@ class _Tree:
             self.R = np.concatenate((self.R, np.empty_like(self.R)))
             self.x = np.concatenate((self.x, np.empty_like(self.x)))
             self.remaining = np.concatenate((self.remaining, np.full(n, np.inf)))
+            self.failed = np.concatenate((self.failed, np.zeros(n)))
         self.nodes.append(TreeNode(parent, result.end, result))
         self.R[n], self.x[n] = result.end.R_base_object, result.end.p_base_object
         return n
@@ -226,7 +238,8 @@ def guided_search(
         n = len(tree.nodes)
         if gs.tournament > 1:
             drawn = rng.integers(n, size=gs.tournament)
-            index = int(drawn[np.argmin(tree.remaining[drawn])])
+            score = tree.remaining[drawn] * (1.0 + gs.failure_penalty * tree.failed[drawn])
+            index = int(drawn[np.argmin(score)])
         else:
             index = int(rng.integers(n))
         near = tree.nodes[index].config
@@ -234,6 +247,8 @@ def guided_search(
         x_new = sample_ball(rng, near.p_base_object, params.r_max)
         candidates += 1
         result = attempt(near, R_new, x_new)
+        if not result.success:
+            tree.failed[index] += 1.0
         if result.success and result.end is not None and try_goal(tree.add(index, result)):
             if progress is not None:
                 progress(candidates, len(tree.nodes), calls)
