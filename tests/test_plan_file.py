@@ -22,9 +22,10 @@ TOP_KEYS = {"format", "version", "success", "model", "task", "stats", "subgoals"
             "trajectory"}  # fmt: skip
 MODEL_KEYS = {"xml", "object_body", "object_geom", "hand_joints", "contact_geoms"}
 TASK_KEYS = {"R_init", "x_init", "q_init", "R_goal", "x_goal", "phi_max_deg", "r_max",
-             "segment_time", "sampler", "max_candidates", "seed"}  # fmt: skip
+             "segment_time", "sampler", "max_candidates", "seed", "strategy"}  # fmt: skip
 STATS_KEYS = {"candidates", "tree_nodes", "intermediate_subgoals", "connect_calls", "failures",
-              "direct_connection", "wall_time_s"}  # fmt: skip
+              "direct_connection", "wall_time_s", "goal_blockers", "cost_before", "cost_after",
+              "searches", "shortcut_time_s"}  # fmt: skip
 TRAJECTORY_KEYS = {"t", "segment", "object_quat", "object_pos", "q", "qd", "qdd",
                    "contact_points", "contact_forces", "torques"}  # fmt: skip
 

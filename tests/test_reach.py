@@ -113,8 +113,9 @@ def test_reach_rows_do_not_depend_on_the_number_of_processes(
 ) -> None:
     items = make_items([20.0], 2, 1, ["paper", "guided"], "haar", 60, validate=True)
     again = run_reach(items, jobs=2)
-    strip = [{k: v for k, v in r.items() if k != "wall_time_s"} for r in small_rows]
-    assert [{k: v for k, v in r.items() if k != "wall_time_s"} for r in again] == strip
+    timing = ("wall_time_s", "cpu_time_s")
+    strip = [{k: v for k, v in r.items() if k not in timing} for r in small_rows]
+    assert [{k: v for k, v in r.items() if k not in timing} for r in again] == strip
 
 
 # ---------------------------------------------------------------- the CLI
