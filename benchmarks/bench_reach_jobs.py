@@ -46,8 +46,11 @@ def main() -> None:
             if reference is None:
                 reference = key
             assert key == reference, "results depend on the number of processes"
+            cpu = sum(r["cpu_time_s"] for r in rows)
             print(f"round {k}: jobs {jobs}: {len(rows)} plans in {elapsed:.1f} s, "
-                  f"{rates[jobs]:.3f} plans/s", flush=True)
+                  f"{rates[jobs]:.3f} plans/s; the searches' CPU time {cpu:.1f} s "
+                  f"({cpu / elapsed / jobs:.0%} of {jobs} core{'s' if jobs > 1 else ''})",
+                  flush=True)
         print(f"round {k}: throughput ratio jobs {args.jobs} / jobs 1 = "
               f"{rates[args.jobs] / rates[1]:.2f}", flush=True)
 

@@ -178,8 +178,18 @@ def plan_reach_item(item: ReachItem) -> dict[str, Any]:
 def run_reach(items: list[ReachItem], jobs: int = 1, progress: Progress | None = None) -> list[
     dict[str, Any]
 ]:
-    """Plan every item on ``jobs`` processes; rows in the order of ``items``."""
-    return run_tasks(plan_reach_item, items, jobs, progress)
+    """Plan every item on ``jobs`` processes; rows in the order of ``items``.
+
+    The items are handed out largest goal angle first (the longest searches; longest
+    processing time first), so that no process is left with a long search at the end
+    while the others idle. The rows do not depend on that order.
+    """
+    order = sorted(range(len(items)), key=lambda i: -items[i].angle_deg)
+    rows = run_tasks(plan_reach_item, [items[i] for i in order], jobs, progress)
+    out: list[dict[str, Any]] = [{} for _ in items]
+    for position, row in zip(order, rows, strict=True):
+        out[position] = row
+    return out
 
 
 def _quantile(values: list[float], q: float) -> float:
