@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import statistics
+import time
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -75,7 +76,8 @@ def run_trial(scenario: Scenario, seed: int, simulate: bool = False) -> dict[str
     """Plan the paper's task once; validate (and simulate) a found plan.
 
     Returns:
-        A JSON-ready dict: scenario, seed, success, wall_time_s, candidates,
+        A JSON-ready dict: scenario, seed, success, wall_time_s, cpu_time_s (CPU time of
+        the search, shortcutting and best-of included), candidates,
         intermediate_subgoals, tree_nodes, connect_calls, direct_connection, failures,
         valid (None when no plan), and the simulation figures when asked.
     """
@@ -84,8 +86,10 @@ def run_trial(scenario: Scenario, seed: int, simulate: bool = False) -> dict[str
     hand = HandModel.default()
     task = paper_task(hand, parameters=scenario.parameters())
     shortcut = not (scenario.strategy == "paper" and scenario.best_of == 1)
+    cpu_started = time.process_time()
     plan = best_of(task, np.random.default_rng(seed), scenario.best_of, scenario.cost, shortcut,
                    seed=seed)  # fmt: skip
+    cpu_time = time.process_time() - cpu_started
     s = plan.stats
     row: dict[str, Any] = {
         "scenario": scenario.name,
@@ -100,6 +104,7 @@ def run_trial(scenario: Scenario, seed: int, simulate: bool = False) -> dict[str
         "failures": s.failures,
         "valid": None,
         "strategy": scenario.strategy,
+        "cpu_time_s": cpu_time,
         "cost_before": s.cost_before,
         "cost_after": s.cost_after,
     }
@@ -150,6 +155,7 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "success_rate": len(found) / len(rows) if rows else math.nan,
         "mean_wall_time_s": _mean(r["wall_time_s"] for r in rows),
         "median_wall_time_s": _median(r["wall_time_s"] for r in rows),
+        "median_cpu_time_s": _median(r["cpu_time_s"] for r in rows if "cpu_time_s" in r),
         "total_wall_time_s": sum(r["wall_time_s"] for r in rows),
         "mean_candidates": _mean(r["candidates"] for r in found),
         "mean_intermediate_subgoals": _mean(r["intermediate_subgoals"] for r in found),
@@ -187,6 +193,7 @@ def format_table(summaries: dict[str, dict[str, Any]], elapsed: dict[str, float]
     row("success rate", "95.0 %", "success_rate", pct)
     row("mean wall time per plan", "41.5 min", "mean_wall_time_s", lambda v: f"{v:.3f} s")
     row("median wall time per plan", "-", "median_wall_time_s", lambda v: f"{v:.3f} s")
+    row("median CPU time per plan", "-", "median_cpu_time_s", lambda v: f"{v:.3f} s")
     row("mean candidates (found)", "111.4", "mean_candidates", lambda v: f"{v:.1f}")
     row("mean intermediate subgoals", "4.5", "mean_intermediate_subgoals", lambda v: f"{v:.2f}")
     row("direct connection feasible", "never", "direct_connection_rate", pct)
