@@ -26,6 +26,10 @@ TASK_KEYS = {"R_init", "x_init", "q_init", "R_goal", "x_goal", "phi_max_deg", "r
 STATS_KEYS = {"candidates", "tree_nodes", "intermediate_subgoals", "connect_calls", "failures",
               "direct_connection", "wall_time_s", "goal_blockers", "cost_before", "cost_after",
               "searches", "shortcut_time_s"}  # fmt: skip
+#: Fields added after version 1 was fixed (issue 11): written always, optional on reading.
+OPTIONAL_TASK_KEYS = {"strategy"}
+OPTIONAL_STATS_KEYS = {"goal_blockers", "cost_before", "cost_after", "searches",
+                       "shortcut_time_s"}  # fmt: skip
 TRAJECTORY_KEYS = {"t", "segment", "object_quat", "object_pos", "q", "qd", "qdd",
                    "contact_points", "contact_forces", "torques"}  # fmt: skip
 
@@ -372,7 +376,7 @@ def test_not_an_object(tmp_path: Path, value: Any) -> None:
 MISSING = [
     *[((key,), key) for key in sorted(TOP_KEYS - {"format", "version"})],
     *[(("model", key), key) for key in sorted(MODEL_KEYS)],
-    *[(("task", key), key) for key in sorted(TASK_KEYS)],
+    *[(("task", key), key) for key in sorted(TASK_KEYS - OPTIONAL_TASK_KEYS)],
     *[(("trajectory", key), key) for key in sorted(TRAJECTORY_KEYS)],
 ]
 
@@ -420,7 +424,7 @@ def test_empty_t_with_nonempty_arrays_is_rejected(data: dict[str, Any], tmp_path
         read_plan(_write_json(tmp_path / "plan.json", copy))
 
 
-@pytest.mark.parametrize("key", sorted(STATS_KEYS))
+@pytest.mark.parametrize("key", sorted(STATS_KEYS - OPTIONAL_STATS_KEYS))
 def test_missing_stats_key(data: dict[str, Any], tmp_path: Path, key: str) -> None:
     copy = json.loads(json.dumps(data))
     del copy["stats"][key]
