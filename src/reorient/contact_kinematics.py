@@ -38,12 +38,20 @@ from numba import njit
 from numpy.typing import NDArray
 
 from reorient.surfaces import (
+    PLANE,
     Surface,
     SurfaceForms,
     align_kernel,
+    chart_rates_kernel,
     forms_kernel,
+    needs_rechart_kernel,
     project_kernel,
 )
+from reorient.surfaces.closest import PlacedSurface, contact_from_guess
+from reorient.surfaces.kernels import contact_newton_kernel
+
+#: Tolerance of the geometric re-projection of a curved finger's contact [m].
+NEWTON_TOLERANCE = 1e-12
 
 if TYPE_CHECKING:
     from reorient.hand_model import HandModel
@@ -247,7 +255,8 @@ def montana_kernel(
 
     With ``a = M_O xi_O_dot`` and ``b = M_F xi_F_dot``:
     ``(K_O + K~_F) a = (-w_y, w_x) - K~_F v_t``, ``b = R_psi (v_t + a)``,
-    ``psi_dot = w_z + T_O a + T_F b``, where ``K~_F = R_psi K_F R_psi``.
+    ``psi_dot = w_z + T_O a + T_F b``, where ``K~_F = R_psi K_F R_psi``; then
+    ``xi_O_dot = M_O^-1 a`` and ``xi_F_dot = M_F^-1 b``.
     """
     c, s = math.cos(psi), math.sin(psi)
     # R_psi = [[c, -s], [-s, -c]] (symmetric, its own inverse)
@@ -271,10 +280,10 @@ def montana_kernel(
     u0, u1 = v[0] + a0, v[1] + a1
     b0 = r00 * u0 + r01 * u1
     b1 = r01 * u0 + r11 * u1
-    out[0] = a0 / M_O[0, 0]
-    out[1] = a1 / M_O[1, 1]
-    out[2] = b0 / M_F[0, 0]
-    out[3] = b1 / M_F[1, 1]
+    # xi_dot = M^-1 (a, b): the plain division for a diagonal (orthogonal-chart) metric,
+    # bit for bit as before; a full metric (the ellipsoid's normal chart) is solved.
+    out[0], out[1] = chart_rates_kernel(M_O, a0, a1)
+    out[2], out[3] = chart_rates_kernel(M_F, b0, b1)
     out[4] = w[2] + T_O[0] * a0 + T_O[1] * a1 + T_F[0] * b0 + T_F[1] * b1
 
 
@@ -291,12 +300,24 @@ def eta_from_geometry(
     The object's point is the one whose normal opposes the plate's normal (the inverse
     Gauss map of the object's surface); the plate's point is the foot of the
     perpendicular from it; psi follows from the two frames. Alternating the two
-    projections converges in one pass for a plane fingertip and quickly for curved ones.
+    projections converges in one pass for a plane fingertip; a curved fingertip's contact is
+    solved by Newton on both chart points instead (the alternation diverges when the finger
+    is more curved than the object), and a contact it cannot find has an infinite gap.
     ``hand.set_state`` must be current.
     """
     R_base_SO, p_base_SO, R_base_SF, p_base_SF = surface_placements(
         hand, pair, R_base_object, p_base_object
     )
+    if pair.finger_surface.kind != PLANE:
+        solution = contact_from_guess(
+            PlacedSurface(pair.object_surface, R_base_SO, p_base_SO),
+            PlacedSurface(pair.finger_surface, R_base_SF, p_base_SF),
+            np.asarray(eta_guess, dtype=np.float64),
+            NEWTON_TOLERANCE,
+        )
+        if solution.iterations < 0:
+            return solution.eta, math.inf
+        return solution.eta, solution.gap
     xi_O = np.array(eta_guess[0:2], dtype=np.float64)
     xi_F = np.array(eta_guess[2:4], dtype=np.float64)
     for _ in range(iterations):
@@ -313,30 +334,58 @@ def eta_from_geometry(
     return np.array([xi_O[0], xi_O[1], xi_F[0], xi_F[1], psi]), gap
 
 
-def rechart_if_needed(pair: ContactPair, eta: FloatArray) -> tuple[ContactPair, FloatArray]:
-    """Change the object surface's chart when the contact nears a chart singularity.
+def _contact_frame_3(psi: float) -> FloatArray:
+    """R with ``[x_F y_F z_F] = [x_O y_O z_O] R`` (eq. (4)'s psi; symmetric, its own inverse)."""
+    c, s_ = math.cos(psi), math.sin(psi)
+    return np.array([[c, -s_, 0.0], [-s_, -c, 0.0], [0.0, 0.0, -1.0]])
 
-    The contact point and both frames are unchanged; xi_O and psi are re-expressed.
+
+def rechart_if_needed(pair: ContactPair, eta: FloatArray) -> tuple[ContactPair, FloatArray]:
+    """Change a surface's chart when the contact nears a singular point of it.
+
+    The object's surface and the finger's are tested (sphere and ellipsoid poles, a capsule's
+    tips); the contact point and both frames are unchanged, the chart coordinates and psi
+    are re-expressed in the new charts.
     """
-    surface = pair.object_surface
-    if not surface.needs_rechart(eta[0:2]):
+    obj, fin = pair.object_surface, pair.finger_surface
+    obj_due = obj.needs_rechart(eta[0:2])
+    fin_due = fin.needs_rechart(eta[2:4])
+    if not (obj_due or fin_due):
         return pair, eta
-    old_frame = surface.frame(eta[0:2])
-    new_surface, xi_new = surface.rechart(eta[0:2])
-    new_frame = new_surface.frame(xi_new)
-    # Express the finger's x axis (fixed) in the new object frame: psi changes by the
-    # angle between the old and new x axes of {Oi}.
-    R_psi3 = np.array(
-        [
-            [math.cos(eta[4]), -math.sin(eta[4]), 0.0],
-            [-math.sin(eta[4]), -math.cos(eta[4]), 0.0],
-            [0.0, 0.0, -1.0],
-        ]
-    )
-    R_S_Fi = old_frame @ R_psi3  # finger contact frame in {S_O} coordinates
-    psi_new = psi_from_frames(new_frame, R_S_Fi)
-    eta_new = np.array([xi_new[0], xi_new[1], eta[2], eta[3], psi_new])
-    return replace(pair, object_surface=new_surface), eta_new
+    eta_new = np.array(eta, dtype=np.float64)
+    new_pair = pair
+    if obj_due:
+        old_frame = obj.frame(eta[0:2])
+        new_surface, xi_new = obj.rechart(eta[0:2])
+        new_frame = new_surface.frame(xi_new)
+        # The finger's frame (fixed) expressed in {S_O}: psi changes by the angle between the
+        # old and new x axes of {Oi}.
+        R_S_Fi = old_frame @ _contact_frame_3(float(eta_new[4]))
+        eta_new[0:2] = xi_new
+        eta_new[4] = psi_from_frames(new_frame, R_S_Fi)
+        new_pair = replace(new_pair, object_surface=new_surface)
+    if fin_due:
+        old_frame = fin.frame(eta[2:4])
+        new_surface, xi_new = fin.rechart(eta[2:4])
+        new_frame = new_surface.frame(xi_new)
+        # The object's frame (fixed) expressed in {S_F}: [x_O y_O z_O] = F R_psi.
+        R_S_Oi = old_frame @ _contact_frame_3(float(eta_new[4]))
+        eta_new[2:4] = xi_new
+        eta_new[4] = psi_from_frames(R_S_Oi, new_frame)
+        new_pair = replace(new_pair, finger_surface=new_surface)
+    return new_pair, eta_new
+
+
+@njit(cache=True)
+def needs_rechart_at(
+    kinds: NDArray[np.int64], static: FloatArray, eta: FloatArray, chart_limits: FloatArray,
+    i: int,
+) -> bool:  # pragma: no cover - compiled  # fmt: skip
+    """True when contact i's object or finger chart point (in ``eta`` (5,)) nears a
+    singular point of its chart; ``chart_limits`` (n, 2) from :class:`ContactSystem`."""
+    return needs_rechart_kernel(
+        kinds[i, 0], static[i, 0:10], eta[0:2], chart_limits[i, 0]
+    ) or needs_rechart_kernel(kinds[i, 1], static[i, 22:32], eta[2:4], chart_limits[i, 1])
 
 
 # ---------------------------------------------------------------------------------------
@@ -447,6 +496,43 @@ def condition_kernel(J: FloatArray) -> float:  # pragma: no cover - compiled
     return math.sqrt(ev[-1] / ev[0])
 
 
+#: Columns of a contact's packed surfaces and placements in ``ContactSystem.static``; row 0
+#: continues with the null-space parameters (gain, speed scale, then per joint the range's
+#: middle and 1 / half-range^2).
+N_STATIC = 44
+
+
+@njit(cache=True)
+def nullspace_motion(
+    J: FloatArray, params: FloatArray, q: FloatArray, V: FloatArray, qd: FloatArray
+) -> None:  # pragma: no cover - compiled
+    """qd += (I - J^+ J) z: a motion that leaves eq. (6) satisfied (issue 12, item 5).
+
+    ``z = -k s grad h(q)`` descends the joint-limit cost ``h = 1/2 sum ((q - m) / r)^2``
+    (m the middle of each joint's range, r its half-width); ``s = |omega_O| + |v_O| / L``
+    is the object's speed (L the speed scale), so z vanishes where the object rests and
+    every segment still starts and ends at rest. ``params`` = row 0 of the packed static
+    array: ``params[N_STATIC]`` = k, ``[N_STATIC + 1]`` = L, then m and 1 / r^2 per joint.
+    """
+    nq = q.shape[0]
+    k = params[N_STATIC]
+    scale = params[N_STATIC + 1]
+    speed = math.sqrt(V[3] * V[3] + V[4] * V[4] + V[5] * V[5]) + math.sqrt(
+        V[0] * V[0] + V[1] * V[1] + V[2] * V[2]
+    ) / scale
+    if speed == 0.0:
+        return
+    z = np.empty(nq)
+    for a in range(nq):
+        mid = params[N_STATIC + 2 + a]
+        w = params[N_STATIC + 2 + nq + a]
+        z[a] = -k * speed * (q[a] - mid) * w
+    Jz = J @ z
+    correction = np.linalg.lstsq(J, Jz)[0]
+    for a in range(nq):
+        qd[a] += z[a] - correction[a]
+
+
 @njit(cache=True)
 def rates_kernel(
     kinds: NDArray[np.int64], static: FloatArray, R: FloatArray, x: FloatArray, V: FloatArray,
@@ -454,8 +540,14 @@ def rates_kernel(
     plate_geoms: NDArray[np.int64], plate_bodies: NDArray[np.int64],
     jacp_body: FloatArray, jacr_body: FloatArray, dofs: NDArray[np.int64], eta: FloatArray,
     out: FloatArray, J: FloatArray, jacp: FloatArray, want_condition: bool,
+    q: FloatArray | None = None,
 ) -> tuple[float, float]:  # pragma: no cover - compiled  # fmt: skip
     """Eqs. (3)-(6) for all contacts.
+
+    A redundant hand (more joints than constraint rows) takes the pseudo-inverse solution
+    of eq. (6) plus, when ``static[0, N_STATIC]`` (the null-space gain) is positive and
+    ``q`` is given, a joint-limit avoiding motion in the null space of J_A (see
+    :func:`nullspace_motion`).
 
     ``kinds`` (n, 3): object surface kind, finger surface kind, rolling flag; ``static``
     (n, 44): the two surfaces' parameters and placements (see :class:`ContactSystem`);
@@ -540,6 +632,8 @@ def rates_kernel(
             qd[:] = np.nan
     else:
         qd[:] = np.linalg.lstsq(J, rhs)[0]
+        if q is not None and m < nq and static.shape[1] > N_STATIC and static[0, N_STATIC] > 0:
+            nullspace_motion(J, static[0], q, V, qd)
     residual = 0.0
     for r in range(m):
         acc = -rhs[r]
@@ -580,8 +674,10 @@ def geometry_kernel(
 ) -> None:  # pragma: no cover - compiled  # fmt: skip
     """Move eta (in place) to the geometric contact near it; gaps := normal gaps [m].
 
-    The object's point is the one whose normal opposes the plate's (inverse Gauss map),
-    the plate's point the foot of the perpendicular from it; psi from the two frames.
+    For a plane finger the object's point is the one whose normal opposes the plate's
+    (inverse Gauss map), the plate's point the foot of the perpendicular from it; psi from
+    the two frames. A curved finger's contact is solved by Newton on both chart points
+    (``contact_newton_kernel``); a contact it cannot find gets an infinite gap.
     """
     n = eta.shape[0]
     R_SO = np.empty((3, 3))
@@ -605,6 +701,15 @@ def geometry_kernel(
     for i in range(n):
         _surface_frames(static, i, R, x, geom_xmat, geom_xpos, plate_geoms[i], R_plate,
                         R_SO, p_SO, R_SF, p_SF)  # fmt: skip
+        if kinds[i, 1] != PLANE:
+            # Curved finger: alternating projections diverge when the finger is more curved
+            # than the object; Newton on both chart points (docs/surfaces.md).
+            gap, its = contact_newton_kernel(
+                kinds[i, 0], static[i, 0:10], R_SO, p_SO, kinds[i, 1], static[i, 22:32],
+                R_SF, p_SF, eta[i], NEWTON_TOLERANCE,
+            )  # fmt: skip
+            gaps[i] = gap if its >= 0 else np.inf
+            continue
         for _ in range(iterations):
             forms_kernel(kinds[i, 1], static[i, 22:32], eta[i, 2:4], c, frF, M, K, T)
             _frame_point(R_SF, p_SF, frF, c, FF, pF)
@@ -719,9 +824,21 @@ class ContactSystem:
             )) for c in contacts
         ], dtype=np.float64)  # fmt: skip
         self.n_rows = sum(c.n_constraints for c in contacts)
+        gain = float(getattr(hand, "nullspace_gain", 0.0))
+        if gain > 0.0 and self.n_rows < hand.n_joints and len(contacts):
+            # Row 0 carries the null-space parameters (nullspace_motion); other rows pad.
+            lo, hi = hand.joint_range[:, 0], hand.joint_range[:, 1]
+            finite = np.isfinite(lo) & np.isfinite(hi) & (hi > lo)
+            mid = np.where(finite, 0.5 * (lo + hi), 0.0)
+            inv_r2 = np.where(finite, 1.0 / np.square(0.5 * np.where(finite, hi - lo, 1.0)), 0.0)
+            extra = np.concatenate(([gain, float(hand.object_radius)], mid, inv_r2))
+            pad = np.zeros((len(contacts), extra.size))
+            pad[0] = extra
+            self.static = np.hstack((self.static, pad))
         self.chart_limits = np.array(
-            [c.object_surface.chart_limit() for c in contacts], dtype=np.float64
-        )
+            [[c.object_surface.chart_limit(), c.finger_surface.chart_limit()] for c in contacts],
+            dtype=np.float64,
+        ).reshape(len(contacts), 2)
         # mj_jacBody of each contact's plate body, written by the compiled kernels: one
         # (3, nv) slab per contact, so any number of contacts per plate fits.
         nv = hand.model.nv
@@ -748,6 +865,7 @@ class ContactSystem:
             self.kinds, self.static, R, x, V, geom_xmat, geom_xpos, body_xpos,
             self.plate_geoms, self.plate_bodies, *self._finger_rows(jp, jr),
             hand.hand_dof_indices, eta, out, J, jacp, want_condition,
+            np.asarray(q, dtype=np.float64),
         )  # fmt: skip
         return KinematicRates(out, n, nq, J, float(residual), float(condition), jacp)
 

@@ -35,7 +35,12 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from reorient.contact_kinematics import condition_kernel, geometry_kernel, rates_kernel
+from reorient.contact_kinematics import (
+    condition_kernel,
+    geometry_kernel,
+    needs_rechart_at,
+    rates_kernel,
+)
 from reorient.mujoco_native import body_jacobians, closest_checked_pair, set_configuration
 from reorient.surfaces import edge_kernel
 
@@ -100,7 +105,8 @@ def evaluate(
     body_jacobians(model, data, plate_bodies, jp, jr)
     eta = y[nq:].reshape(n, 5)
     return rates_kernel(kinds, static, R, x, V, geom_xmat, geom_xpos, xpos, plate_geoms,
-                        plate_bodies, jp, jr, dofs, eta, out, J, jacp, want_condition)  # fmt: skip
+                        plate_bodies, jp, jr, dofs, eta, out, J, jacp, want_condition,
+                        y[:nq])  # fmt: skip
 
 
 @njit(cache=True)
@@ -311,7 +317,7 @@ def run_kinematic_pass(
         t_end = t1
         pending = True
         for i in range(n):
-            if abs(y[nq + 5 * i + 1]) > chart_limit[i]:
+            if needs_rechart_at(kinds, static, y[nq + 5 * i : nq + 5 * i + 5], chart_limit, i):
                 clock[0] = t_end
                 io[2] = RESUME
                 return RECHART
