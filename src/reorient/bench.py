@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 import statistics
-import time
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -95,8 +94,7 @@ def run_trial(
         goal: (axis, angle [rad]) of R_goal relative to C_init; the paper's when None.
 
     Returns:
-        A JSON-ready dict: scenario, seed, success, wall_time_s, cpu_time_s (CPU time of
-        the search, shortcutting and best-of included), candidates,
+        A JSON-ready dict: scenario, seed, success, wall_time_s, candidates,
         intermediate_subgoals, tree_nodes, connect_calls, direct_connection, failures,
         valid (None when no plan), and the simulation figures when asked.
     """
@@ -106,10 +104,8 @@ def run_trial(
     axis, angle = goal if goal is not None else (PAPER_GOAL_AXIS, PAPER_GOAL_ANGLE)
     task = paper_task(hand, axis, angle, parameters=scenario.parameters())
     shortcut = not (scenario.strategy == "paper" and scenario.best_of == 1)
-    cpu_started = time.process_time()
     plan = best_of(task, np.random.default_rng(seed), scenario.best_of, scenario.cost, shortcut,
                    seed=seed)  # fmt: skip
-    cpu_time = time.process_time() - cpu_started
     s = plan.stats
     row: dict[str, Any] = {
         "scenario": scenario.name,
@@ -124,7 +120,6 @@ def run_trial(
         "failures": s.failures,
         "valid": None,
         "strategy": scenario.strategy,
-        "cpu_time_s": cpu_time,
         "cost_before": s.cost_before,
         "cost_after": s.cost_after,
     }
@@ -207,7 +202,6 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "success_rate": len(found) / len(rows) if rows else math.nan,
         "mean_wall_time_s": _mean(r["wall_time_s"] for r in rows),
         "median_wall_time_s": _median(r["wall_time_s"] for r in rows),
-        "median_cpu_time_s": _median(r["cpu_time_s"] for r in rows if "cpu_time_s" in r),
         "total_wall_time_s": sum(r["wall_time_s"] for r in rows),
         "mean_candidates": _mean(r["candidates"] for r in found),
         "mean_intermediate_subgoals": _mean(r["intermediate_subgoals"] for r in found),
@@ -245,7 +239,6 @@ def format_table(summaries: dict[str, dict[str, Any]], elapsed: dict[str, float]
     row("success rate", "95.0 %", "success_rate", pct)
     row("mean wall time per plan", "41.5 min", "mean_wall_time_s", lambda v: f"{v:.3f} s")
     row("median wall time per plan", "-", "median_wall_time_s", lambda v: f"{v:.3f} s")
-    row("median CPU time per plan", "-", "median_cpu_time_s", lambda v: f"{v:.3f} s")
     row("mean candidates (found)", "111.4", "mean_candidates", lambda v: f"{v:.1f}")
     row("mean intermediate subgoals", "4.5", "mean_intermediate_subgoals", lambda v: f"{v:.2f}")
     row("direct connection feasible", "never", "direct_connection_rate", pct)
