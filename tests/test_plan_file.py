@@ -25,11 +25,10 @@ TASK_KEYS = {"R_init", "x_init", "q_init", "R_goal", "x_goal", "phi_max_deg", "r
              "segment_time", "sampler", "max_candidates", "seed", "strategy"}  # fmt: skip
 STATS_KEYS = {"candidates", "tree_nodes", "intermediate_subgoals", "connect_calls", "failures",
               "direct_connection", "wall_time_s", "goal_blockers", "cost_before", "cost_after",
-              "searches", "shortcut_time_s"}  # fmt: skip
+              "searches"}  # fmt: skip
 #: Fields added after version 1 was fixed (issue 11): written always, optional on reading.
 OPTIONAL_TASK_KEYS = {"strategy"}
-OPTIONAL_STATS_KEYS = {"goal_blockers", "cost_before", "cost_after", "searches",
-                       "shortcut_time_s"}  # fmt: skip
+OPTIONAL_STATS_KEYS = {"goal_blockers", "cost_before", "cost_after", "searches"}
 TRAJECTORY_KEYS = {"t", "segment", "object_quat", "object_pos", "q", "qd", "qdd",
                    "contact_points", "contact_forces", "torques"}  # fmt: skip
 

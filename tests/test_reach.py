@@ -208,7 +208,7 @@ def test_old_plan_files_without_the_new_fields_still_read(paper_plan: Plan) -> N
     data = plan_to_dict(paper_plan)
     assert data["version"] == 1 and data["task"]["strategy"] == "paper"
     del data["task"]["strategy"]
-    for key in ("goal_blockers", "cost_before", "cost_after", "searches", "shortcut_time_s"):
+    for key in ("goal_blockers", "cost_before", "cost_after", "searches"):
         del data["stats"][key]
     pf = plan_from_dict(data)
     assert pf.success and pf.n_samples > 0

@@ -9,7 +9,7 @@ The schema (every field is written; SI units, radians except fields ending in ``
                "segment_time", "sampler", "max_candidates", "seed", "strategy"},
       "stats": {"candidates", "tree_nodes", "intermediate_subgoals", "connect_calls",
                 "failures", "direct_connection", "wall_time_s", "goal_blockers",
-                "cost_before", "cost_after", "searches", "shortcut_time_s"},
+                "cost_before", "cost_after", "searches"},
       "subgoals": [{"R", "x", "q"}, ...],          # the plan's chain, C_init first, goal last
       "tree": [{"parent", "R", "x", "q"}, ...],     # every node, parent -1 for C_init
       "trajectory": {"t", "segment", "object_quat", "object_pos", "q", "qd", "qdd",
@@ -132,7 +132,6 @@ def plan_to_dict(plan: Plan, *, timing: bool = True) -> dict[str, Any]:
             "cost_before": dict(stats.cost_before),
             "cost_after": dict(stats.cost_after),
             "searches": stats.searches,
-            "shortcut_time_s": stats.shortcut_time_s if timing else None,
         },
         "subgoals": [_node(c.R_base_object, c.p_base_object, c.q) for c in chain_nodes],
         "tree": [

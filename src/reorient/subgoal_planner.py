@@ -145,7 +145,8 @@ class PlanStats:
             :func:`reorient.shortcut.plan_costs`); empty when not computed.
         cost_after: its costs after shortcutting; empty when not shortcut.
         searches: independent searches made (``--best-of``); this plan is the best.
-        shortcut_time_s: wall-clock time of shortcutting and choosing the best [s].
+        shortcut_time_s: wall-clock time of shortcutting and choosing the best [s] (not
+            written to plan files, which differ only in wall_time_s).
     """
 
     candidates: int
