@@ -6,9 +6,10 @@ The schema (every field is written; SI units, radians except fields ending in ``
       "model": {"xml", "object_body", "object_geom", "hand_joints", "contact_geoms",
                 optional "assets": {file name: base64}, "keyframe", "torque_limit"},
       "task": {"R_init", "x_init", "q_init", "R_goal", "x_goal", "phi_max_deg", "r_max",
-               "segment_time", "sampler", "max_candidates", "seed"},
+               "segment_time", "sampler", "max_candidates", "seed", "strategy"},
       "stats": {"candidates", "tree_nodes", "intermediate_subgoals", "connect_calls",
-                "failures", "direct_connection", "wall_time_s"},
+                "failures", "direct_connection", "wall_time_s", "goal_blockers",
+                "cost_before", "cost_after", "searches"},
       "subgoals": [{"R", "x", "q"}, ...],          # the plan's chain, C_init first, goal last
       "tree": [{"parent", "R", "x", "q"}, ...],     # every node, parent -1 for C_init
       "trajectory": {"t", "segment", "object_quat", "object_pos", "q", "qd", "qdd",
@@ -30,6 +31,11 @@ plan --no-timing``) writes as null, making the file identical byte for byte.
 
 Reading is the other way round: a plan file is untrusted data, checked field by field by
 :mod:`reorient.plan_schema` before any command uses it.
+
+``task.strategy`` and the stats from ``goal_blockers`` on were added later, without a new
+version: files without them still read (the strategy is then "paper"). ``cost_before`` and
+``cost_after`` map "duration" [s], "torque" [N^2 m^2 s] and "subgoals" to the plan's costs
+as found and after shortcutting (empty objects when not computed).
 """
 
 from __future__ import annotations
@@ -115,6 +121,7 @@ def plan_to_dict(plan: Plan, *, timing: bool = True) -> dict[str, Any]:
             "sampler": params.sampler,
             "max_candidates": params.max_candidates,
             "seed": plan.seed,
+            "strategy": params.strategy,
         },
         "stats": {
             "candidates": stats.candidates,
@@ -124,6 +131,10 @@ def plan_to_dict(plan: Plan, *, timing: bool = True) -> dict[str, Any]:
             "failures": dict(stats.failures),
             "direct_connection": stats.direct_connection,
             "wall_time_s": stats.wall_time_s if timing else None,
+            "goal_blockers": dict(stats.goal_blockers),
+            "cost_before": dict(stats.cost_before),
+            "cost_after": dict(stats.cost_after),
+            "searches": stats.searches,
         },
         "subgoals": [_node(c.R_base_object, c.p_base_object, c.q) for c in chain_nodes],
         "tree": [

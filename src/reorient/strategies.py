@@ -1,0 +1,321 @@
+"""Search strategies of the subgoal tree, chosen by name, and the best of several searches.
+
+``plan(task, rng)`` runs the strategy named by ``task.parameters.strategy``:
+
+- ``"paper"``: GENERATE_SUBGOAL exactly as the paper's Fig. 7
+  (:func:`reorient.subgoal_planner.generate_subgoal`), bit for bit.
+- ``"guided"``: the same tree of rest-to-rest CONNECT segments, the same goal attempt
+  from every new subgoal, and the same NEW_SUBGOAL draws around the chosen node (with
+  the Haar-uniform sampler by default), but RANDOM_SUBGOAL chooses the node to grow from
+  by how far its own goal attempt got: a *tournament* of ``tournament`` nodes drawn
+  uniformly, the one of least *remaining distance* wins. A node's goal attempt
+  CONNECT(C, goal) fails at time t_f of its segment, after covering the path fraction
+  ``d(t_f)`` of eq. (13); its remaining distance is
+  ``(1 - d(t_f)) * (angle(R, R_goal) + (phi_max / r_max) * |x - x_goal|)``. Rolling
+  makes the hand's configuration at a pose depend on the path to it, so the pose
+  distance alone says little (choosing by it was measured far worse); how far the hand
+  can actually move the object towards the goal from a node measures how good the
+  node's hand configuration is for the goal. The tournament keeps the choice random
+  (every node can win against smaller draws) and EST-like: it favours the promising
+  end of the tree without starving the rest. Like EST's and KPIECE's weighting by past
+  expansion failures, a node's score grows with the number of its candidates that
+  failed (``failure_penalty``), so the search leaves a promising node whose
+  neighbourhood is blocked.
+
+  Ideas measured with ``reorient reach`` and not kept (README, section Reach): goal
+  bias (a fraction of candidates steered from the nearest node towards a target near the
+  goal), extension on failure (a rest-to-rest CONNECT to the pose shortly before a failed
+  segment's failure joins the tree), node choice by joint-limit margin and by pose
+  distance to the goal. Each found fewer plans at the same candidate limit.
+
+:func:`best_of` runs N independent searches (generators spawned from ``rng``), shortcuts
+each found plan (:mod:`reorient.shortcut`) and keeps the one of least cost.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from reorient import so3
+from reorient.configuration import Configuration
+from reorient.connect import ConnectResult, connect, warm_up
+from reorient.errors import ReorientError
+from reorient.sampling import make_rotation_sampler, sample_ball
+from reorient.subgoal_planner import (
+    STRATEGY_NAMES,
+    Plan,
+    PlanStats,
+    ProgressCallback,
+    Task,
+    TreeNode,
+    blocker,
+    chain_to,
+    connect_settings,
+    generate_subgoal,
+)
+from reorient.trajectory import time_scaling
+
+FloatArray = NDArray[np.float64]
+
+#: The strategy ``reorient plan`` uses unless told otherwise.
+DEFAULT_STRATEGY = "guided"
+
+#: The orientation sampler each strategy uses unless told otherwise.
+DEFAULT_SAMPLERS = {"paper": "paper", "guided": "haar"}
+
+
+def default_sampler(strategy: str) -> str:
+    """The orientation sampler ``strategy`` uses unless told otherwise."""
+    try:
+        return DEFAULT_SAMPLERS[strategy]
+    except KeyError:
+        raise ReorientError(
+            f"unknown strategy {strategy!r}; expected one of {', '.join(STRATEGY_NAMES)}"
+        ) from None
+
+
+@dataclass(frozen=True)
+class GuidedSettings:
+    """Settings of the ``guided`` strategy (the default: the measured best, README).
+
+    Attributes:
+        tournament: RANDOM_SUBGOAL draws this many nodes uniformly (with replacement) and
+            grows the one of least score; 1 is the paper's uniform choice.
+        failure_penalty: a node's score is its remaining distance times
+            ``1 + failure_penalty * (its failed expansions so far)``, so that a node whose
+            candidates keep failing (a hand configuration near a joint limit) gives way.
+    """
+
+    tournament: int = 16
+    failure_penalty: float = 0.2
+
+    def __post_init__(self) -> None:
+        if self.tournament < 1:
+            raise ReorientError(f"tournament must be >= 1, got {self.tournament}")
+        if not (math.isfinite(self.failure_penalty) and self.failure_penalty >= 0.0):
+            raise ReorientError(f"failure_penalty must be >= 0, got {self.failure_penalty!r}")
+
+
+def plan(
+    task: Task,
+    rng: np.random.Generator,
+    progress: ProgressCallback | None = None,
+    seed: int | None = None,
+    guided: GuidedSettings | None = None,
+) -> Plan:
+    """Search a plan of ``task`` with the strategy of ``task.parameters.strategy``.
+
+    Args:
+        task: the task (its parameters name the strategy).
+        rng: the only source of randomness; the same seed gives the same plan.
+        progress: called as ``progress(candidates, tree_nodes, connect_calls)`` after
+            every candidate.
+        seed: recorded in the plan (informational).
+        guided: settings of the ``guided`` strategy (the defaults when None).
+
+    Returns:
+        The plan (successful or not) with its statistics.
+    """
+    name = task.parameters.strategy
+    if name == "paper":
+        return generate_subgoal(task, rng, progress, seed)
+    if name == "guided":
+        return guided_search(task, rng, progress, seed, guided or GuidedSettings())
+    raise ReorientError(f"unknown strategy {name!r}; expected one of {', '.join(STRATEGY_NAMES)}")
+
+
+class _Tree:
+    """The growing tree with its node poses and remaining distances as arrays."""
+
+    def __init__(self, root: Configuration, capacity: int) -> None:
+        self.nodes: list[TreeNode] = [TreeNode(-1, root, None)]
+        self.R = np.empty((capacity, 3, 3))
+        self.x = np.empty((capacity, 3))
+        self.remaining = np.full(capacity, np.inf)
+        self.failed = np.zeros(capacity)
+        self.R[0], self.x[0] = root.R_base_object, root.p_base_object
+
+    def add(self, parent: int, result: ConnectResult) -> int:
+        """Add the end of a passing segment as a child of ``parent``; its index."""
+        assert result.end is not None
+        n = len(self.nodes)
+        if n == len(self.R):
+            self.R = np.concatenate((self.R, np.empty_like(self.R)))
+            self.x = np.concatenate((self.x, np.empty_like(self.x)))
+            self.remaining = np.concatenate((self.remaining, np.full(n, np.inf)))
+            self.failed = np.concatenate((self.failed, np.zeros(n)))
+        self.nodes.append(TreeNode(parent, result.end, result))
+        self.R[n], self.x[n] = result.end.R_base_object, result.end.p_base_object
+        return n
+
+
+def guided_search(
+    task: Task,
+    rng: np.random.Generator,
+    progress: ProgressCallback | None = None,
+    seed: int | None = None,
+    settings: GuidedSettings | None = None,
+) -> Plan:
+    """The ``guided`` strategy (module docstring).
+
+    Args:
+        task: the task; its parameters give phi_max, r_max, the sampler and the limit.
+        rng: the only source of randomness; the same seed gives the same plan.
+        progress: called as ``progress(candidates, tree_nodes, connect_calls)`` after
+            every candidate.
+        seed: recorded in the plan (informational).
+        settings: the strategy's settings.
+
+    Returns:
+        The plan (successful or not) with its statistics; the counts mean what they mean
+        for the paper's strategy (a candidate is one NEW_SUBGOAL draw).
+    """
+    gs = settings or GuidedSettings()
+    params = task.parameters
+    connect_with = connect_settings(task)
+    dT = connect_with.segment_time
+    sampler = make_rotation_sampler(params.sampler, params.phi_max)
+    hand = task.hand
+    warm_up(hand, task.start)  # compilation is not the planner's time
+    started = time.perf_counter()
+    failures: Counter[str] = Counter()
+    blockers: Counter[str] = Counter()
+    tree = _Tree(task.start, 256)
+    goal_R = np.asarray(task.R_base_goal, dtype=np.float64)
+    goal_x = np.asarray(task.p_base_goal, dtype=np.float64)
+    weight = params.phi_max / params.r_max if params.r_max > 0.0 else 0.0
+    calls = 0
+    candidates = 0
+
+    def attempt(start: Configuration, R: FloatArray, x: FloatArray) -> ConnectResult:
+        nonlocal calls
+        calls += 1
+        result = connect(hand, start, R, x, connect_with)
+        if result.failure is not None:
+            failures[result.failure.reason.value] += 1
+        return result
+
+    def finish(success: bool, direct: bool) -> Plan:
+        chain = chain_to(tree.nodes, len(tree.nodes) - 1) if success else (0,)
+        stats = PlanStats(
+            candidates=candidates,
+            tree_nodes=len(tree.nodes),
+            intermediate_subgoals=max(len(chain) - 2, 0),
+            connect_calls=calls,
+            failures=dict(sorted(failures.items())),
+            direct_connection=direct,
+            wall_time_s=time.perf_counter() - started,
+            goal_blockers=dict(sorted(blockers.items())),
+        )
+        return Plan(success, task, tuple(tree.nodes), chain, stats, seed)
+
+    def try_goal(index: int) -> bool:
+        """CONNECT(node, goal); True when it passed (the goal joined the tree), else the
+        node's remaining distance is recorded."""
+        node = tree.nodes[index].config
+        result = attempt(node, goal_R, goal_x)
+        if result.success and result.end is not None:
+            tree.add(index, result)
+            return True
+        assert result.failure is not None
+        blockers[blocker(result)] += 1
+        covered = time_scaling(result.failure.time, dT)[0]
+        distance = so3.geodesic_angle(node.R_base_object, goal_R) + weight * float(
+            np.linalg.norm(node.p_base_object - goal_x)
+        )
+        tree.remaining[index] = (1.0 - covered) * distance
+        return False
+
+    if try_goal(0):
+        return finish(True, True)
+    while candidates < params.max_candidates:
+        n = len(tree.nodes)
+        if gs.tournament > 1:
+            drawn = rng.integers(n, size=gs.tournament)
+            score = tree.remaining[drawn] * (1.0 + gs.failure_penalty * tree.failed[drawn])
+            index = int(drawn[np.argmin(score)])
+        else:
+            index = int(rng.integers(n))
+        near = tree.nodes[index].config
+        R_new = sampler.sample_around(rng, near.R_base_object)
+        x_new = sample_ball(rng, near.p_base_object, params.r_max)
+        candidates += 1
+        result = attempt(near, R_new, x_new)
+        if not result.success:
+            tree.failed[index] += 1.0
+        if result.success and result.end is not None and try_goal(tree.add(index, result)):
+            if progress is not None:
+                progress(candidates, len(tree.nodes), calls)
+            return finish(True, False)
+        if progress is not None:
+            progress(candidates, len(tree.nodes), calls)
+    return finish(False, False)
+
+
+def best_of(
+    task: Task,
+    rng: np.random.Generator,
+    searches: int,
+    cost: str = "duration",
+    shortcut: bool = True,
+    progress: ProgressCallback | None = None,
+    seed: int | None = None,
+) -> Plan:
+    """The least-cost plan of ``searches`` independent searches, each shortcut first.
+
+    With ``searches == 1`` the one search uses ``rng`` itself (the same search as
+    :func:`plan`; without ``shortcut`` the very same plan, stats untouched); otherwise
+    search i uses the i-th generator of ``rng.spawn(searches)``.
+
+    Args:
+        task: the task.
+        rng: the only source of randomness.
+        searches: number of independent searches N >= 1.
+        cost: "duration", "torque" or "subgoals" (:data:`reorient.shortcut.COSTS`).
+        shortcut: shortcut every found plan before comparing.
+        progress: passed to each search.
+        seed: recorded in the plan.
+
+    Returns:
+        The best found plan (ties: the earliest search), its stats with ``searches``,
+        ``cost_before`` and ``cost_after``; or the last failed search when none found one.
+    """
+    from reorient.shortcut import COSTS, plan_costs, shortcut_plan
+
+    if cost not in COSTS:
+        raise ReorientError(f"unknown cost {cost!r}; expected one of {', '.join(COSTS)}")
+    if searches < 1:
+        raise ReorientError(f"best-of needs >= 1 searches, got {searches}")
+    if searches == 1 and not shortcut:
+        return plan(task, rng, progress, seed)
+    generators = [rng] if searches == 1 else rng.spawn(searches)
+    best: Plan | None = None
+    last: Plan | None = None
+    extra_time = 0.0
+    for generator in generators:
+        found = plan(task, generator, progress, seed)
+        last = found
+        if not found.success:
+            continue
+        started = time.perf_counter()
+        before = plan_costs(found)
+        improved = shortcut_plan(found, cost) if shortcut else found
+        after = plan_costs(improved)
+        extra_time += time.perf_counter() - started
+        improved = replace(
+            improved, stats=replace(improved.stats, cost_before=before, cost_after=after)
+        )
+        if best is None or after[cost] < best.stats.cost_after[cost]:
+            best = improved
+    chosen = best if best is not None else last
+    assert chosen is not None
+    return replace(
+        chosen,
+        stats=replace(chosen.stats, searches=searches, shortcut_time_s=extra_time),
+    )
