@@ -5,8 +5,32 @@ Re-orientation based on Randomized Techniques": random orientations on SO(3)
 (section III), GENERATE_SUBGOAL (section IV-A) and CONNECT (section IV-B).
 """
 
+import hashlib
+import os
+from pathlib import Path
+
 from reorient.errors import ModelError, PlanFileError, ReorientError
 
 __version__ = "0.1.0"
 
 __all__ = ["ModelError", "PlanFileError", "ReorientError", "__version__"]
+
+
+def _kernel_cache_dir() -> Path:
+    """Where numba caches the compiled kernels: one folder per version of the sources.
+
+    Numba's own cache checks only the source file of each compiled function, not the files
+    of the functions it inlines, so editing (or upgrading) one module could leave another
+    module's cached kernel running the old code. Keying the folder by a hash of every
+    source file of the package recompiles everything after any change instead.
+    """
+    package = Path(__file__).resolve().parent
+    digest = hashlib.sha256()
+    for path in sorted(package.rglob("*.py")):
+        digest.update(path.relative_to(package).as_posix().encode())
+        digest.update(path.read_bytes())
+    return package / "__pycache__" / f"numba-{digest.hexdigest()[:16]}"
+
+
+# Before any module of the package imports numba (a user's own NUMBA_CACHE_DIR wins).
+os.environ.setdefault("NUMBA_CACHE_DIR", str(_kernel_cache_dir()))
