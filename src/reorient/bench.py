@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from reorient.connect import ConnectSettings
 from reorient.executor import run_tasks
 from reorient.hand_model import HandModel
 from reorient.plan_file import plan_from_dict, plan_to_dict
@@ -41,6 +42,8 @@ class Scenario:
     sampler: str = "paper"
     phi_max_deg: float = 30.0
     max_candidates: int = 2000
+    friction_margin: float = 0.0
+    normal_force_ratio: float = 0.0
 
     def parameters(self) -> PlannerParameters:
         """The planner's parameters of this scenario."""
@@ -49,6 +52,9 @@ class Scenario:
             r_max=self.r_max,
             max_candidates=self.max_candidates,
             sampler=self.sampler,
+            connect=ConnectSettings(
+                friction_margin=self.friction_margin, normal_force_ratio=self.normal_force_ratio
+            ),
         )
 
 
@@ -84,9 +90,13 @@ def run_trial(scenario: Scenario, seed: int, simulate: bool = False) -> dict[str
         "direct_connection": s.direct_connection,
         "failures": s.failures,
         "valid": None,
+        "friction_margin": scenario.friction_margin,
+        "min_friction_margin": None,
     }
     if plan.success:
-        plan_file = plan_from_dict(plan_to_dict(plan))
+        data = plan_to_dict(plan)
+        row["min_friction_margin"] = data["stats"]["min_friction_margin"]
+        plan_file = plan_from_dict(data)
         row["valid"] = all(c.passed for c in validate_plan_file(plan_file))
         if simulate:
             from reorient.simulation import simulate_plan
@@ -137,6 +147,10 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "mean_intermediate_subgoals": _mean(r["intermediate_subgoals"] for r in found),
         "direct_connection_rate": _mean(1.0 if r["direct_connection"] else 0.0 for r in rows),
         "all_valid": all(r["valid"] for r in found),
+        "smallest_friction_margin": min(
+            (r["min_friction_margin"] for r in found if r.get("min_friction_margin") is not None),
+            default=math.nan,
+        ),
     }
     if found and "final_orientation_error_deg" in found[0]:
         out["median_final_orientation_error_deg"] = _median(
@@ -169,6 +183,7 @@ def format_table(summaries: dict[str, dict[str, Any]], elapsed: dict[str, float]
     row("mean intermediate subgoals", "4.5", "mean_intermediate_subgoals", lambda v: f"{v:.2f}")
     row("direct connection feasible", "never", "direct_connection_rate", pct)
     row("found plans pass validate", "-", "all_valid", lambda v: "yes" if v else "NO")
+    row("smallest friction margin", "-", "smallest_friction_margin", lambda v: f"{v:.3f}")
     if any("median_final_orientation_error_deg" in s for s in summaries.values()):
         row("median final orient. error", "-", "median_final_orientation_error_deg",
             lambda v: f"{v:.2f} deg")  # fmt: skip

@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 
 from reorient import kinematic_kernel as kk
 from reorient.configuration import Configuration
+from reorient.contact_forces import DEFAULT_MIN_NORMAL_FORCE
 from reorient.contact_kinematics import (
     ContactPair,
     contact_system,
@@ -56,6 +57,11 @@ class FailureReason(enum.Enum):
     TORQUE_LIMIT = "torque limit"
 
 
+#: The friction margin ``reorient plan`` and ``reorient bench`` use by default (chosen by
+#: measurement, docs/contact_forces.md); ConnectSettings' own default stays 0 (the paper).
+PLAN_FRICTION_MARGIN = 0.4
+
+
 @dataclass(frozen=True)
 class ConnectSettings:
     """Numerical settings and validity thresholds of CONNECT (documented in docs/connect.md).
@@ -80,6 +86,14 @@ class ConnectSettings:
             samples then follow the finer steps.
         max_qd_change: see ``max_halvings``.
         dynamics: run the dynamic pass after a successful kinematic pass.
+        friction_margin: fraction ``s`` of the friction cone held in reserve, in [0, 1): the
+            planned contact forces satisfy ``|f_t| <= (1 - s) mu f_n`` (the contact-force QP
+            is solved with ``mu_plan = (1 - s) mu``). 0 is the paper's planner.
+        min_normal_force: the least push of every finger into the object [N] (the QP's
+            ``f_min``).
+        normal_force_ratio: a further lower bound on every normal force, relative to the
+            object's weight: ``f_n >= normal_force_ratio * m |g|``; the larger of the two
+            bounds applies.
     """
 
     segment_time: float = 1.0
@@ -96,12 +110,31 @@ class ConnectSettings:
     dynamics: bool = True
     max_halvings: int = 4
     max_qd_change: float = 0.5
+    friction_margin: float = 0.0
+    min_normal_force: float = DEFAULT_MIN_NORMAL_FORCE
+    normal_force_ratio: float = 0.0
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.segment_time) and self.segment_time > 0):
             raise ReorientError(f"segment time must be positive, got {self.segment_time!r}")
         if self.steps < 1:
             raise ReorientError(f"steps must be >= 1, got {self.steps}")
+        if not (math.isfinite(self.friction_margin) and 0.0 <= self.friction_margin < 1.0):
+            raise ReorientError(
+                f"friction margin must be within [0, 1), got {self.friction_margin!r}"
+            )
+        for name in ("min_normal_force", "normal_force_ratio"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ReorientError(f"{name.replace('_', ' ')} must be >= 0, got {value!r}")
+
+    def planning_friction(self, mu: float) -> float:
+        """The friction coefficient the contact-force QP uses: ``(1 - s) mu``."""
+        return mu if self.friction_margin == 0.0 else (1.0 - self.friction_margin) * mu
+
+    def normal_force_bound(self, weight: float) -> float:
+        """The least normal force [N] for an object of ``weight`` [N]."""
+        return max(self.min_normal_force, self.normal_force_ratio * weight)
 
 
 @dataclass(frozen=True)

@@ -746,3 +746,23 @@ def _verified_rolling(
         residual, violation, min_normal, f_min, float(np.abs(wrench).max()),
         float(np.abs(x).max()),
     )  # fmt: skip
+
+
+def friction_margins(forces_in_contact: ArrayLike, mu: float) -> FloatArray:
+    """Per-force friction margin ``1 - |f_t| / (mu f_n)`` (1 = no tangential force, 0 = on
+    the cone, negative = outside it).
+
+    Args:
+        forces_in_contact: shape (..., 3), forces ON the object in their contact frames
+            {LOi} (``f_n = -f_z``) [N].
+        mu: the friction coefficient, > 0.
+
+    Returns:
+        Shape (...,); ``-inf`` where ``f_n <= 0`` (a pulling or vanishing contact).
+    """
+    f = np.asarray(forces_in_contact, dtype=np.float64)
+    f_n = -f[..., 2]
+    f_t = np.hypot(f[..., 0], f[..., 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.where(f_n > 0.0, 1.0 - f_t / (mu * np.where(f_n > 0.0, f_n, 1.0)), -np.inf)
+    return np.asarray(out, dtype=np.float64)

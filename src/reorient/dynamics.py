@@ -267,7 +267,10 @@ def dynamic_pass(
     points = geo[:, :, 0:3].copy()
     frames = geo[:, :, 3:12].reshape(n, n_c, 3, 3).copy()
     slip = geo[:, :, 22:24]
-    forces = _contact_forces(hand, modes, points, frames, s.p_base_object, wrench, slip)
+    mu = settings.planning_friction(hand.friction)
+    weight = hand.object_mass * float(np.linalg.norm(hand.gravity))
+    f_min = settings.normal_force_bound(weight)
+    forces = _contact_forces(hand, modes, points, frames, s.p_base_object, wrench, slip, mu, f_min)
     count = forces.count
     f_base = np.zeros((n, n_c, 3))
     f_contact = np.zeros((n, n_c, 3))
@@ -325,11 +328,15 @@ def dynamic_pass(
 
 def _contact_forces(
     hand: HandModel, modes: list[ContactMode], points: FloatArray, frames: FloatArray,
-    centers: FloatArray, wrench: FloatArray, slip: FloatArray,
+    centers: FloatArray, wrench: FloatArray, slip: FloatArray, mu: float, f_min: float,
 ) -> cf.RollingForceSequence:  # fmt: skip
-    """Forces of eqs. (7)-(9) at every sample, up to the first without feasible forces."""
+    """Forces of eqs. (7)-(9) at every sample, up to the first without feasible forces.
+
+    ``mu`` is the planning friction (the model's, less the margin), ``f_min`` [N] the least
+    normal force.
+    """
     if all(m is ContactMode.ROLLING for m in modes):
-        return cf.solve_rolling_sequence(points, frames, centers, wrench, hand.friction)
+        return cf.solve_rolling_sequence(points, frames, centers, wrench, mu, f_min)
     n, n_c = points.shape[0], points.shape[1]
     f_contact = np.zeros((n, n_c, 3))
     f_base = np.zeros((n, n_c, 3))
@@ -337,7 +344,7 @@ def _contact_forces(
     for k in range(n):
         problem = cf.build_contact_force_problem(
             points[k], frames[k], centers[k], wrench[k], _force_modes(modes, slip[k]),
-            hand.friction, slip_velocity_in_contact=slip[k],
+            mu, slip_velocity_in_contact=slip[k], f_min=f_min,
         )  # fmt: skip
         sol = cf.solve_contact_forces(problem)
         if not sol.feasible:

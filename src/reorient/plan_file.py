@@ -5,9 +5,10 @@ The schema (every field is written; SI units, radians except fields ending in ``
     { "format": "reorient-plan", "version": 1, "success": bool,
       "model": {"xml", "object_body", "object_geom", "hand_joints", "contact_geoms"},
       "task": {"R_init", "x_init", "q_init", "R_goal", "x_goal", "phi_max_deg", "r_max",
-               "segment_time", "sampler", "max_candidates", "seed"},
+               "segment_time", "sampler", "max_candidates", "seed",
+               "friction_margin", "min_normal_force_N"},
       "stats": {"candidates", "tree_nodes", "intermediate_subgoals", "connect_calls",
-                "failures", "direct_connection", "wall_time_s"},
+                "failures", "direct_connection", "wall_time_s", "min_friction_margin"},
       "subgoals": [{"R", "x", "q"}, ...],          # the plan's chain, C_init first, goal last
       "tree": [{"parent", "R", "x", "q"}, ...],     # every node, parent -1 for C_init
       "trajectory": {"t", "segment", "object_quat", "object_pos", "q", "qd", "qdd",
@@ -18,6 +19,12 @@ are the forces of each finger ON the object, in the base frame; a segment's firs
 sample repeats the previous segment's last time. A failed search has
 ``"success": false``, its stats and tree, ``subgoals`` = [C_init] and an empty
 trajectory. Files are written atomically.
+
+``task.friction_margin`` (the planner's reserve ``s``: planned forces satisfy
+``|f_t| <= (1 - s) mu f_n``) and ``task.min_normal_force_N`` (the least planned normal
+force) were added later; files without them are read as margin 0 and 0.1 N, the planner's
+behaviour before. ``stats.min_friction_margin`` is the smallest ``1 - |f_t| / (mu f_n)``
+over the plan's forces (null without a trajectory).
 """
 
 from __future__ import annotations
@@ -72,11 +79,23 @@ def _trajectory(plan: Plan) -> dict[str, list[Any]]:
     return out
 
 
+def min_friction_margin(plan: Plan) -> float | None:
+    """Smallest ``1 - |f_t| / (mu f_n)`` over the plan's contact forces (model's mu)."""
+    from reorient.contact_forces import friction_margins
+
+    forces = [s.samples.forces_contact for s in plan.segments]
+    arrays = [f for f in forces if f is not None and f.size]
+    if not plan.success or not arrays:
+        return None
+    return float(min(friction_margins(f, plan.task.hand.friction).min() for f in arrays))
+
+
 def plan_to_dict(plan: Plan) -> dict[str, Any]:
     """The plan as a JSON-ready dict in the ``reorient-plan`` v1 schema."""
     hand = plan.task.hand
     task = plan.task
     params = task.parameters
+    weight = hand.object_mass * float(np.linalg.norm(hand.gravity))
     start = task.start
     stats = plan.stats
     chain_nodes = [plan.tree[i].config for i in plan.chain]
@@ -103,6 +122,8 @@ def plan_to_dict(plan: Plan) -> dict[str, Any]:
             "sampler": params.sampler,
             "max_candidates": params.max_candidates,
             "seed": plan.seed,
+            "friction_margin": params.connect.friction_margin,
+            "min_normal_force_N": params.connect.normal_force_bound(weight),
         },
         "stats": {
             "candidates": stats.candidates,
@@ -112,6 +133,7 @@ def plan_to_dict(plan: Plan) -> dict[str, Any]:
             "failures": dict(stats.failures),
             "direct_connection": stats.direct_connection,
             "wall_time_s": stats.wall_time_s,
+            "min_friction_margin": min_friction_margin(plan),
         },
         "subgoals": [_node(c.R_base_object, c.p_base_object, c.q) for c in chain_nodes],
         "tree": [
@@ -173,6 +195,16 @@ class PlanFile:
     def stats(self) -> dict[str, Any]:
         """The ``stats`` section."""
         return self.data["stats"]  # type: ignore[no-any-return]
+
+    @property
+    def friction_margin(self) -> float:
+        """The planner's friction reserve ``s`` (0 for files written before it existed)."""
+        return float(self.task.get("friction_margin", 0.0))
+
+    @property
+    def min_normal_force(self) -> float:
+        """The least planned normal force [N] (0.1 N for files written before it existed)."""
+        return float(self.task.get("min_normal_force_N", 0.1))
 
     @property
     def n_samples(self) -> int:
@@ -279,6 +311,12 @@ def plan_from_dict(data: Any, name: str = "plan") -> PlanFile:
     for key in ("phi_max_deg", "r_max", "segment_time"):
         if isinstance(task[key], bool) or not isinstance(task[key], (int, float)):
             raise PlanFileError(f"task.{key} must be a number, got {task[key]!r}")
+    for key, low, high in (("friction_margin", 0.0, 1.0), ("min_normal_force_N", 0.0, math.inf)):
+        value = task.get(key, 0.0)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
+            low <= value < high
+        ):
+            raise PlanFileError(f"task.{key} must be a number in [{low}, {high}), got {value!r}")
     if not task["segment_time"] > 0:
         raise PlanFileError(f"task.segment_time must be > 0, got {task['segment_time']!r}")
     for key, entries in (("subgoals", data["subgoals"]), ("tree", data["tree"])):

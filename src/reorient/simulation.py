@@ -38,7 +38,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -47,15 +47,35 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from reorient import so3
+from reorient.controllers import (
+    CONTROLLERS,
+    DEFAULT_CONTROLLER,
+    ObjectGains,
+    control_torques,
+    object_correction,
+)
 from reorient.errors import ReorientError
-from reorient.hand_model import HandModel
+from reorient.hand_model import HandModel, contact_jacobian, contact_point_on_plate
 from reorient.plan_file import PlanFile
+
+__all__ = [
+    "CONTROLLERS",
+    "DEFAULT_CONTROLLER",
+    "ContactParameters",
+    "MonitorParameters",
+    "ObjectGains",
+    "PDGains",
+    "Perturbation",
+    "PhysicsRun",
+    "SimulationResult",
+    "control_torques",
+    "planned_friction_use",
+    "reference_at",
+    "simulate_plan",
+]
 
 FloatArray = NDArray[np.float64]
 
-#: Controllers: feedforward torques only, PD tracking only, or both.
-CONTROLLERS = ("ff", "pd", "ff+pd")
-DEFAULT_CONTROLLER = "ff+pd"
 
 _INTEGRATORS = {
     "euler": mujoco.mjtIntegrator.mjINT_EULER,
@@ -163,6 +183,74 @@ class MonitorParameters:
     record_rate: float = 200.0
 
 
+@dataclass(frozen=True)
+class Perturbation:
+    """Model errors of one simulated execution (``reorient robustness``): the simulated
+    world differs from the model the plan was made for.
+
+    Attributes:
+        mass_scale: the object's mass AND inertia are multiplied by this (> 0).
+        friction_scale: the plate-object friction coefficient is multiplied by this (> 0).
+        radius_offset: added to the sphere's radius [m] (the radius stays > 0).
+        com_offset: shape (3,), the centre of mass moves by this in the object frame [m]
+            (the geometry stays where it is).
+        joint_noise: the controller reads every joint angle with an independent error
+            uniform in ``[-joint_noise, joint_noise]`` [rad], new at every step (joint
+            velocities are read without noise).
+        delay: the torques act this long after they are computed [s] (rounded to steps).
+        start_offset: shape (3,), the object starts this far from the plan's initial
+            position, in {U} [m]; the fingers are closed onto it (each finger's joints move
+            by the least-norm step to tangency) and start there.
+        pose_noise: the measured object pose (``ff+pd+object``) has position errors
+            uniform in ``[-pose_noise, pose_noise]`` [m] per axis, and rotation-vector
+            errors of ``pose_noise / radius`` [rad] per axis, new at every measurement.
+        noise_seed: seed of the generator of the sensor noises.
+    """
+
+    mass_scale: float = 1.0
+    friction_scale: float = 1.0
+    radius_offset: float = 0.0
+    com_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    joint_noise: float = 0.0
+    delay: float = 0.0
+    start_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    pose_noise: float = 0.0
+    noise_seed: int = 0
+
+    def __post_init__(self) -> None:
+        values = (self.mass_scale, self.friction_scale, self.radius_offset, *self.com_offset,
+                  self.joint_noise, self.delay, *self.start_offset, self.pose_noise)  # fmt: skip
+        if not all(math.isfinite(v) for v in values):
+            raise ReorientError(f"perturbation values must be finite, got {self}")
+        if self.mass_scale <= 0.0:
+            raise ReorientError(f"the perturbed mass must be > 0 (scale {self.mass_scale:g})")
+        if self.friction_scale <= 0.0:
+            raise ReorientError(
+                f"the perturbed friction must be > 0 (scale {self.friction_scale:g})"
+            )
+        for name in ("joint_noise", "delay", "pose_noise"):
+            if getattr(self, name) < 0.0:
+                value = getattr(self, name)
+                raise ReorientError(f"{name.replace('_', ' ')} must be >= 0, got {value}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready fields."""
+        return {
+            "mass_scale": self.mass_scale,
+            "friction_scale": self.friction_scale,
+            "radius_offset_m": self.radius_offset,
+            "com_offset_m": list(self.com_offset),
+            "joint_noise_rad": self.joint_noise,
+            "delay_s": self.delay,
+            "start_offset_m": list(self.start_offset),
+            "pose_noise_m": self.pose_noise,
+            "noise_seed": self.noise_seed,
+        }
+
+
+NO_PERTURBATION = Perturbation()
+
+
 # ---------------------------------------------------------------------------- reference
 @dataclass(frozen=True)
 class Reference:
@@ -243,40 +331,6 @@ def planned_position(plan: PlanFile, t: float) -> FloatArray:
     return (1 - s) * plan.object_pos[i] + s * plan.object_pos[i + 1]
 
 
-# ---------------------------------------------------------------------------- controller
-def control_torques(
-    controller: str,
-    ref_q: FloatArray,
-    ref_qd: FloatArray,
-    ref_tau: FloatArray,
-    q: FloatArray,
-    qd: FloatArray,
-    kp: FloatArray,
-    kd: FloatArray,
-    torque_limit: FloatArray,
-    torque_scale: float = 1.0,
-) -> FloatArray:
-    """Joint torques of one controller, clipped to the actuators' force range.
-
-    Args:
-        controller: ``"ff"``, ``"pd"`` or ``"ff+pd"``.
-        ref_q, ref_qd, ref_tau: shape (n,), planned angles [rad], rates [rad/s], torques [N m].
-        q, qd: shape (n,), measured angles [rad] and rates [rad/s].
-        kp, kd: shape (n,), PD gains [N m/rad], [N m s/rad].
-        torque_limit: shape (n,), symmetric limits [N m].
-        torque_scale: factor on the feedforward torques (0 switches them off).
-
-    Returns:
-        shape (n,), the torques to apply [N m].
-    """
-    tau = np.zeros_like(q)
-    if controller in ("ff", "ff+pd"):
-        tau += torque_scale * ref_tau
-    if controller in ("pd", "ff+pd"):
-        tau += kp * (ref_q - q) + kd * (ref_qd - qd)
-    return np.clip(tau, -torque_limit, torque_limit)
-
-
 # ---------------------------------------------------------------------------- physics
 @dataclass(frozen=True)
 class ContactSnapshot:
@@ -308,14 +362,18 @@ class PhysicsRun:
     :meth:`end_step` (``mj_step2``: forces, constraint solve, integration).
     """
 
-    def __init__(self, xml: str, contact: ContactParameters) -> None:
-        """Compile ``xml`` and apply ``contact``.
+    def __init__(
+        self, xml: str, contact: ContactParameters, perturbation: Perturbation = NO_PERTURBATION
+    ) -> None:
+        """Compile ``xml``, apply ``contact``, then the model errors of ``perturbation``.
 
         Raises:
             ModelError: the XML does not compile or is not the hand-and-sphere model.
+            ReorientError: the perturbed radius is not positive.
         """
         self.hand = HandModel.from_xml_string(xml, source="of the plan")
         self.contact = contact
+        self.perturbation = perturbation
         m = self.hand.model
         m.opt.timestep = contact.timestep
         m.opt.integrator = _INTEGRATORS[contact.integrator]
@@ -330,6 +388,8 @@ class PhysicsRun:
             m.geom_margin[g] = contact.margin
             if contact.friction is not None:
                 m.geom_friction[g, 0] = contact.friction
+            m.geom_friction[g, 0] *= perturbation.friction_scale
+        self._perturb_object(perturbation)
         self._finger_of_geom = {int(g): i for i, g in enumerate(self.hand.plate_geom_ids)}
         self._actuators = np.array(
             [
@@ -341,6 +401,58 @@ class PhysicsRun:
         self._jac_a = np.zeros((3, m.nv))
         self._jac_b = np.zeros((3, m.nv))
         self._wrench = np.zeros(6)
+
+    def _perturb_object(self, perturbation: Perturbation) -> None:
+        """Mass, inertia, radius and centre of mass of the simulated object."""
+        m, g, b = self.hand.model, self.hand.object_geom_id, self.hand.object_body_id
+        m.body_mass[b] *= perturbation.mass_scale
+        m.body_inertia[b] *= perturbation.mass_scale
+        m.body_ipos[b] += np.asarray(perturbation.com_offset, dtype=np.float64)
+        radius = float(m.geom_size[g, 0]) + perturbation.radius_offset
+        if not radius > 0.0:
+            raise ReorientError(
+                f"the perturbed radius must be > 0 m, got {radius:g} "
+                f"({float(m.geom_size[g, 0]):g} + {perturbation.radius_offset:g})"
+            )
+        m.geom_size[g, 0] = radius
+        m.geom_rbound[g] = radius
+        m.geom_aabb[g, 3:6] = radius
+
+    def close_grasp(
+        self, q: FloatArray, R_base_object: FloatArray, p_base_object: FloatArray,
+        iterations: int = 8,
+    ) -> FloatArray:  # fmt: skip
+        """Joint angles near ``q`` whose plates touch the object at the given pose.
+
+        Per finger, Newton steps on its plate-object distance ``d(q)`` (MuJoCo's
+        ``mj_geomDistance``): a plate's material point moving by ``J_i dq`` changes ``d`` by
+        ``-n^T J_i dq`` (``n`` the face normal), so the least-norm step is
+        ``dq = d J_i^T n / |J_i^T n|^2``.
+
+        Returns:
+            shape (n_joints,), the closed grasp [rad] (the state is left set to it).
+        """
+        hand = self.hand
+        q = np.array(q, dtype=np.float64)
+        for _ in range(iterations):
+            hand.set_state(q, R_base_object, p_base_object)
+            gaps = np.array([hand.plate_object_distance(i) for i in range(hand.n_fingers)])
+            if float(np.abs(gaps).max()) < 1e-9:
+                break
+            points = np.array([contact_point_on_plate(hand, i) for i in range(hand.n_fingers)])
+            J = contact_jacobian(hand, points)
+            for f in range(hand.n_fingers):
+                rows = slice(3 * f, 3 * f + 3)
+                normal = hand.plate_pose(f)[0][:, 2]
+                g = J[rows, rows].T @ normal
+                q[rows] += gaps[f] * g / float(g @ g)
+        hand.set_state(q, R_base_object, p_base_object)
+        return q
+
+    @property
+    def object_radius(self) -> float:
+        """The simulated (perturbed) sphere radius [m]."""
+        return float(self.hand.model.geom_size[self.hand.object_geom_id, 0])
 
     @property
     def timestep(self) -> float:
@@ -498,6 +610,7 @@ class SimulationResult:
     slip_speed_m_s: FloatArray = field(repr=False)
     penetration_m: FloatArray = field(repr=False)
     plates_in_contact: NDArray[np.int64] = field(repr=False)
+    perturbation: Perturbation = NO_PERTURBATION
 
     def within(self, tolerance_deg: float) -> bool:
         """Whether the run reached the goal: final error <= tolerance and not dropped."""
@@ -541,6 +654,7 @@ class SimulationResult:
             "max_other_contacts": self.max_other_contacts,
             "torque_saturation": self.torque_saturation,
             "wall_time_s": self.wall_time_s,
+            "perturbation": self.perturbation.to_dict(),
             "t": self.t.tolist(),
             "object_quat": self.object_quat.tolist(),
             "object_pos": self.object_pos.tolist(),
@@ -664,22 +778,30 @@ def simulate_plan(
     contact: ContactParameters | None = None,
     monitor: MonitorParameters | None = None,
     hold_time: float = 0.0,
+    perturbation: Perturbation = NO_PERTURBATION,
+    object_gains: ObjectGains | None = None,
 ) -> SimulationResult:
     """Execute ``plan`` in MuJoCo's physics from its initial state and measure the outcome.
 
     The run starts at rest at the plan's first sample (q_init, the object's pose at t = 0)
     and lasts until the plan's last sample time plus ``hold_time``, during which the last
-    sample is held (its q, zero qd, its torques).
+    sample is held (its q, zero qd, its torques). With a ``perturbation`` the simulated
+    object, its friction, the joint sensors, the actuation and the start differ from the
+    plan's model (:class:`Perturbation`); the controller still uses the plan as made.
 
     Args:
         plan: a successful plan read by :func:`reorient.plan_file.read_plan`.
         controller: ``"ff"`` (planned torques only), ``"pd"`` (joint PD tracking of the
-            planned q, qd only) or ``"ff+pd"`` (both; default).
+            planned q, qd only), ``"ff+pd"`` (both; default) or ``"ff+pd+object"`` (both,
+            the PD reference corrected from the object's measured pose,
+            :mod:`reorient.controllers`).
         torque_scale: factor on the feedforward torques (1 = as planned, 0 = none).
         gains: PD gains; :class:`PDGains` defaults if None.
         contact: MuJoCo contact and integrator options; :class:`ContactParameters` if None.
         monitor: failure thresholds and the recording rate; defaults if None.
         hold_time: extra time at the end with the last sample held [s], >= 0.
+        perturbation: model errors of the simulated world (none by default).
+        object_gains: gains of ``ff+pd+object``; :class:`ObjectGains` defaults if None.
 
     Returns:
         The :class:`SimulationResult`.
@@ -700,7 +822,8 @@ def simulate_plan(
     monitor = monitor or MonitorParameters()
     wall0 = time.perf_counter()
 
-    run = PhysicsRun(plan.model["xml"], contact)
+    object_gains = object_gains or ObjectGains()
+    run = PhysicsRun(plan.model["xml"], contact, perturbation)
     hand = run.hand
     kp, kd = gains.arrays(hand.n_joints)
     dt = run.timestep
@@ -711,27 +834,56 @@ def simulate_plan(
     ref_qd = np.where((times > plan.t[-1])[:, None], 0.0, ref.qd)
     record_every = max(1, int(round(1.0 / (monitor.record_rate * dt))))
 
-    run.reset(plan.q[0], so3.quat_to_matrix(plan.object_quat[0]), plan.object_pos[0])
+    R0 = so3.quat_to_matrix(plan.object_quat[0])
+    run.reset(plan.q[0], R0, plan.object_pos[0])
+    pert = perturbation
+    if any(pert.start_offset) or pert.radius_offset != 0.0:
+        run.close_grasp(plan.q[0], R0, plan.object_pos[0] + np.asarray(pert.start_offset))
+    noise = np.random.default_rng(pert.noise_seed)
+    delay_steps = int(round(pert.delay / dt))
+    pending: list[FloatArray] = []  # torques computed, not yet acting (actuation delay)
+    correct_every = max(1, int(round(object_gains.period / dt)))
+    correction = np.zeros(hand.n_joints)
+    closed_loop = controller == "ff+pd+object"
     mon = _Monitor(plan, hand.n_fingers, monitor)
     limit = hand.torque_limit
     for k in range(n_steps + 1):
         run.begin_step()
         t = float(times[k])
-        q, qd = run.joint_state()
+        q_true, qd = run.joint_state()
+        q = q_true
+        if pert.joint_noise > 0.0:
+            q = q_true + noise.uniform(-pert.joint_noise, pert.joint_noise, q_true.shape)
         quat, p = run.object_state()
         snap = run.contacts()
+        if closed_loop and k % correct_every == 0:
+            R_meas, p_meas = so3.quat_to_matrix(quat), p
+            if pert.pose_noise > 0.0:
+                p_meas = p + noise.uniform(-pert.pose_noise, pert.pose_noise, 3)
+                tilt = noise.uniform(-1.0, 1.0, 3) * (pert.pose_noise / run.object_radius)
+                R_meas = so3.exp_map(tilt) @ R_meas
+            correction = object_correction(
+                hand, planned_orientation(plan, t), planned_position(plan, t), R_meas, p_meas,
+                object_gains,
+            )  # fmt: skip
         tau = control_torques(
-            controller, ref.q[k], ref_qd[k], ref.torques[k], q, qd, kp, kd, limit, torque_scale
-        )
+            controller, ref.q[k] + correction, ref_qd[k], ref.torques[k], q, qd, kp, kd, limit,
+            torque_scale,
+        )  # fmt: skip
         mon.step(t, dt, p, snap, bool(np.any(np.abs(tau) >= limit * (1 - 1e-9))))
         if k % record_every == 0 or k == n_steps:
-            mon.record(t, quat, p, q, int(snap.in_contact.sum()))
+            mon.record(t, quat, p, q_true, int(snap.in_contact.sum()))
         if k < n_steps:
+            if delay_steps:
+                pending.append(tau)
+                tau = pending.pop(0) if len(pending) > delay_steps else pending[0]
             run.end_step(tau)
             mon.max_friction_use = max(mon.max_friction_use, float(run.friction_use().max()))
     friction = contact.friction if contact.friction is not None else hand.friction
-    return _result(plan, mon, controller, torque_scale, gains, contact, hold_time, friction,
-                   time.perf_counter() - wall0)  # fmt: skip
+    friction *= pert.friction_scale
+    result = _result(plan, mon, controller, torque_scale, gains, contact, hold_time, friction,
+                     time.perf_counter() - wall0)  # fmt: skip
+    return replace(result, perturbation=pert) if pert != NO_PERTURBATION else result
 
 
 def _result(

@@ -13,7 +13,9 @@ tangency                  MuJoCo's plate-object distance: |d| <= 1e-5 m
 contact inside plate      contact point within the plate face rectangle (>= 0 m inside)
 rolling                   relative velocity of the two material points: <= 1e-6 m/s
 force balance (eq. 11)    sum of contact wrenches = M_O Vdot + h_O: <= 1e-6 (N, N m)
-friction cones (eq. 7)    |f_t| <= mu f_n, f_n >= 0 along the plate normal: 1e-8 N
+friction cones (eq. 7)    |f_t| <= (1 - s) mu f_n, f_n >= 0 along the plate normal: 1e-8 N
+                          (s = the plan's friction margin, task.friction_margin; 0 = eq. 7)
+normal force margin       f_n >= the plan's task.min_normal_force_N: 1e-8 N
 torques (eq. 12)          file torques = MuJoCo's mj_inverse with the contact forces: 1e-6
 sample grid               every multiple of the regular step dT/N present in each segment
 q = integral of qd        cubic Hermite rule between samples: 1e-3 rad
@@ -186,11 +188,13 @@ def _time_checks(plan: PlanFile) -> list[CheckResult]:
 def _sample_checks(
     plan: PlanFile, hand: HandModel, segments: list[ObjectTrajectory]
 ) -> list[CheckResult]:
-    mu = hand.friction
+    mu = (1.0 - plan.friction_margin) * hand.friction
+    f_min = plan.min_normal_force
     half = hand.plate_half_size
     n_c = plan.contact_points.shape[1]
     worst = {k: -math.inf for k in (
-        "tangency", "plate", "rolling", "balance", "cone", "normal", "torque_err", "torque_ratio",
+        "tangency", "plate", "rolling", "balance", "cone", "normal", "f_min", "torque_err",
+        "torque_ratio",
         "joint", "collision")}  # fmt: skip
     where: dict[str, str] = {}
 
@@ -229,6 +233,7 @@ def _sample_checks(
             f_t = float(np.linalg.norm(f - f_n * normal))
             note("cone", f_t - mu * f_n, k, f", contact {i}")
             note("normal", -f_n, k, f", contact {i}")
+            note("f_min", f_min - f_n, k, f", contact {i}")
             wrench[0:3] += f
             wrench[3:6] += np.cross(p - x, f)
         inertia = R @ hand.object_inertia @ R.T
@@ -251,8 +256,9 @@ def _sample_checks(
         ("contact inside plate (excess)", "plate", 1e-9, "m"),
         ("rolling: material points move together", "rolling", ROLLING_TOLERANCE, "m/s"),
         ("object force balance eq. (11)", "balance", BALANCE_TOLERANCE, "N|N m"),
-        ("friction cone |f_t| - mu f_n", "cone", CONE_TOLERANCE, "N"),
+        (f"friction cone |f_t| - {mu / hand.friction:.3g} mu f_n", "cone", CONE_TOLERANCE, "N"),
         ("pushing contact -f_n", "normal", 0.0, "N"),
+        (f"normal force margin {f_min:.3g} N - f_n", "f_min", CONE_TOLERANCE, "N"),
         ("torques = MuJoCo inverse dynamics", "torque_err", TORQUE_TOLERANCE, "N m"),
         ("torque / limit", "torque_ratio", 1.0, ""),
         ("joint range excess", "joint", 0.0, "rad"),

@@ -20,6 +20,7 @@ from reorient.bench import (
 )
 from reorient.commands import _args
 from reorient.commands._progress import ProgressLine, bar, with_compile_notice
+from reorient.commands.plan import add_margin_arguments
 from reorient.configuration import initial_configuration
 from reorient.connect import warm_up
 from reorient.errors import ReorientError
@@ -30,13 +31,15 @@ from reorient.sampling import ROTATION_METHODS
 def _scenarios(args: argparse.Namespace) -> list[Scenario]:
     if args.all_scenarios:
         return [
-            Scenario(s.name, s.r_max, s.sampler, s.phi_max_deg, args.max_candidates)
+            Scenario(s.name, s.r_max, s.sampler, s.phi_max_deg, args.max_candidates,
+                     args.friction_margin, args.normal_force_ratio)  # fmt: skip
             for s in SCENARIOS.values()
         ]
     name = "paper"
     if args.r_max != 0.03 or args.sampler != "paper":
         name = f"r_max={args.r_max:g},{args.sampler}"
-    return [Scenario(name, args.r_max, args.sampler, 30.0, args.max_candidates)]
+    return [Scenario(name, args.r_max, args.sampler, 30.0, args.max_candidates,
+                     args.friction_margin, args.normal_force_ratio)]  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -108,6 +111,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         action="store_true",
         help="run the paper's task, the paper's r_max = 0.005 m scenario and the haar sampler",
     )
+    add_margin_arguments(parser)
     parser.add_argument("--jobs", type=_args.positive_int, default=1, help="processes")
     parser.add_argument("--simulate", action="store_true", help="execute found plans in MuJoCo")
     parser.add_argument("--json", type=Path, default=None, metavar="OUT.json")

@@ -13,9 +13,9 @@ import numpy as np
 from reorient.atomic_io import check_writable
 from reorient.commands import _args
 from reorient.commands._progress import ProgressLine, with_compile_notice
-from reorient.connect import warm_up
+from reorient.connect import PLAN_FRICTION_MARGIN, ConnectSettings, warm_up
 from reorient.hand_model import HandModel
-from reorient.plan_file import write_plan
+from reorient.plan_file import min_friction_margin, write_plan
 from reorient.sampling import ROTATION_METHODS
 from reorient.subgoal_planner import (
     DEFAULT_MAX_CANDIDATES,
@@ -89,6 +89,43 @@ def add_planner_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="MJCF model (default: the packaged model of the paper's hand)",
     )
+    add_margin_arguments(parser)
+
+
+def friction_margin(text: str) -> float:
+    """argparse type of ``--friction-margin``: a number in [0, 1)."""
+    value = _args.finite_float(text)
+    if not 0.0 <= value < 1.0:
+        raise argparse.ArgumentTypeError(f"must be within [0, 1), got {text!r}")
+    return value
+
+
+def add_margin_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--friction-margin`` and ``--normal-force-ratio`` (``plan``, ``run``, ``bench``)."""
+    parser.add_argument(
+        "--friction-margin",
+        type=friction_margin,
+        metavar="S",
+        default=PLAN_FRICTION_MARGIN,
+        help="plan contact forces with |f_t| <= (1 - S) mu f_n; 0 is the paper's planner "
+        f"(default {PLAN_FRICTION_MARGIN:g})",
+    )
+    parser.add_argument(
+        "--normal-force-ratio",
+        type=_args.nonnegative_float,
+        metavar="R",
+        default=0.0,
+        help="least planned normal force of every finger, as a fraction of the object's "
+        "weight (default 0: 0.1 N)",
+    )
+
+
+def connect_settings_from_args(args: argparse.Namespace) -> ConnectSettings:
+    """CONNECT's settings with the margins of ``args`` (defaults when absent)."""
+    return ConnectSettings(
+        friction_margin=getattr(args, "friction_margin", PLAN_FRICTION_MARGIN),
+        normal_force_ratio=getattr(args, "normal_force_ratio", 0.0),
+    )
 
 
 def load_model(path: Path | None) -> HandModel:
@@ -104,6 +141,7 @@ def parameters_from_args(args: argparse.Namespace) -> PlannerParameters:
         segment_time=args.segment_time,
         max_candidates=args.max_candidates,
         sampler=args.sampler,
+        connect=connect_settings_from_args(args),
     )
 
 
@@ -119,6 +157,12 @@ def summary(plan: Plan, out: Path | None) -> str:
         f"  direct connection     {'feasible' if s.direct_connection else 'infeasible'}",
         f"  wall time             {s.wall_time_s:.3f} s",
     ]
+    settings = plan.task.parameters.connect
+    if plan.success:
+        lines.append(
+            f"  friction margin       planned {settings.friction_margin:g}, smallest over the"
+            f" plan {min_friction_margin(plan):.4f} (1 - |f_t| / (mu f_n))"
+        )
     if s.failures:
         lines.append(
             "  failed CONNECTs       " + ", ".join(f"{k}: {v}" for k, v in s.failures.items())
@@ -162,7 +206,8 @@ def run(args: argparse.Namespace) -> int:
                     "success": plan.success,
                     "out": str(out),
                     "seed": plan.seed,
-                    "stats": {**stats.__dict__},
+                    "stats": {**stats.__dict__, "min_friction_margin": min_friction_margin(plan)},
+                    "friction_margin": plan.task.parameters.connect.friction_margin,
                 }
             )
         )
