@@ -44,22 +44,34 @@ class ObjectGains:
 
     Attributes:
         gain: ``k``, fraction of the pose error corrected in the joint reference, in (0, 2].
+        integral: ``k_i`` [1/s], rate at which the correction is accumulated (integral
+            action: ``I += k_i T dq`` every period ``T``; the reference is
+            ``q_ref + k dq + I``), so that a persistent error (slip, a sagging heavier
+            object) is removed rather than only reduced to ``e / (1 + k)``.
         damping: damping ``lambda`` [m] of the least-squares solve of ``J_i dq_i = d_i``
             (keeps ``dq`` bounded near a singular finger).
         period: the correction is recomputed every this many seconds [s] (a pose sensor's
             rate; 2 ms = 500 Hz); the joint PD runs at every step.
         max_correction: largest ``|dq|_inf`` [rad] applied (a bad measurement cannot fling
             the fingers).
+        position: correct the position error as well (``e_x``); by default only the
+            orientation (``e_x = 0``), whose displacements ``e_R x (c_i - x)`` are tangent to
+            a sphere at its contacts, so the correction rolls the object without changing
+            how hard the fingers squeeze it.
     """
 
-    gain: float = 0.3
-    damping: float = 1e-2
+    gain: float = 0.5
+    integral: float = 10.0
+    damping: float = 0.03
     period: float = 0.002
     max_correction: float = 0.05
+    position: bool = False
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.gain) and 0.0 < self.gain <= 2.0):
             raise ReorientError(f"object gain must be within (0, 2], got {self.gain!r}")
+        if not (math.isfinite(self.integral) and self.integral >= 0.0):
+            raise ReorientError(f"object integral gain must be >= 0, got {self.integral!r}")
         for name in ("damping", "period", "max_correction"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
@@ -109,7 +121,7 @@ def object_correction(
     p_measured: FloatArray,
     gains: ObjectGains,
 ) -> FloatArray:
-    """Joint correction ``k dq`` that moves the grasped object from its measured pose to
+    """Joint step ``dq`` that moves the grasped object from its measured pose to
     the planned one (module docstring), at the hand's current state.
 
     Args:
@@ -121,9 +133,9 @@ def object_correction(
         gains: :class:`ObjectGains`.
 
     Returns:
-        shape (n_joints,), ``dq`` [rad], clipped to ``gains.max_correction``.
+        shape (n_joints,), ``dq`` [rad] (the controller scales it by ``k`` and integrates it).
     """
-    e_x = p_planned - p_measured
+    e_x = p_planned - p_measured if gains.position else np.zeros(3)
     e_R = so3.log_map(R_planned @ R_measured.T)
     points = np.array([contact_point_on_plate(hand, i) for i in range(hand.n_fingers)])
     J = contact_jacobian(hand, points)
@@ -134,4 +146,31 @@ def object_correction(
         rows = slice(3 * f, 3 * f + 3)
         Jf = J[rows, rows]
         dq[rows] = Jf.T @ np.linalg.solve(Jf @ Jf.T + lam2 * np.eye(3), d[rows])
-    return np.clip(gains.gain * dq, -gains.max_correction, gains.max_correction)
+    return dq
+
+
+class ObjectPoseCorrection:
+    """The state of the ``ff+pd+object`` correction: ``k dq + I``, clipped.
+
+    Call :meth:`update` every ``gains.period`` with the current poses; :attr:`value` is
+    the correction of the joint reference [rad], shape (n_joints,).
+    """
+
+    def __init__(self, n_joints: int, gains: ObjectGains) -> None:
+        """Zero correction and integral."""
+        self.gains = gains
+        self.integral = np.zeros(n_joints)
+        self.value = np.zeros(n_joints)
+
+    def update(
+        self, hand: HandModel, R_planned: FloatArray, p_planned: FloatArray,
+        R_measured: FloatArray, p_measured: FloatArray,
+    ) -> FloatArray:  # fmt: skip
+        """New correction from the pose error (:func:`object_correction`)."""
+        g = self.gains
+        dq = object_correction(hand, R_planned, p_planned, R_measured, p_measured, g)
+        limit = g.max_correction
+        if g.integral > 0.0:
+            self.integral = np.clip(self.integral + g.integral * g.period * dq, -limit, limit)
+        self.value = np.clip(g.gain * dq + self.integral, -limit, limit)
+        return self.value

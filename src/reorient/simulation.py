@@ -51,8 +51,8 @@ from reorient.controllers import (
     CONTROLLERS,
     DEFAULT_CONTROLLER,
     ObjectGains,
+    ObjectPoseCorrection,
     control_torques,
-    object_correction,
 )
 from reorient.errors import ReorientError
 from reorient.hand_model import HandModel, contact_jacobian, contact_point_on_plate
@@ -844,6 +844,7 @@ def simulate_plan(
     pending: list[FloatArray] = []  # torques computed, not yet acting (actuation delay)
     correct_every = max(1, int(round(object_gains.period / dt)))
     correction = np.zeros(hand.n_joints)
+    corrector = ObjectPoseCorrection(hand.n_joints, object_gains)
     closed_loop = controller == "ff+pd+object"
     mon = _Monitor(plan, hand.n_fingers, monitor)
     limit = hand.torque_limit
@@ -862,10 +863,9 @@ def simulate_plan(
                 p_meas = p + noise.uniform(-pert.pose_noise, pert.pose_noise, 3)
                 tilt = noise.uniform(-1.0, 1.0, 3) * (pert.pose_noise / run.object_radius)
                 R_meas = so3.exp_map(tilt) @ R_meas
-            correction = object_correction(
-                hand, planned_orientation(plan, t), planned_position(plan, t), R_meas, p_meas,
-                object_gains,
-            )  # fmt: skip
+            correction = corrector.update(
+                hand, planned_orientation(plan, t), planned_position(plan, t), R_meas, p_meas
+            )
         tau = control_torques(
             controller, ref.q[k] + correction, ref_qd[k], ref.torques[k], q, qd, kp, kd, limit,
             torque_scale,
