@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -40,6 +41,8 @@ BOUNDS = PerturbationBounds(
 
 def _plan(args: tuple[int, float, str]) -> str | None:
     seed, margin, path = args
+    if Path(path).exists():  # planned by an earlier run (plans are deterministic)
+        return path
     hand = HandModel.default()
     task = paper_task(hand, parameters=PlannerParameters(
         connect=ConnectSettings(friction_margin=margin)))  # fmt: skip
@@ -62,7 +65,8 @@ def main() -> None:
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     results: dict[str, Any] = {}
-    for margin, controllers in ((0.0, ("ff+pd",)), (args.margin, ("ff+pd", "ff+pd+object"))):
+    configs = ((args.margin, ("ff+pd+object",)), (0.0, ("ff+pd",)), (args.margin, ("ff+pd",)))
+    for margin, controllers in configs:
         items = [(s, margin, str(args.out / f"plan_m{margin:g}_s{s}.json"))
                  for s in range(args.plans)]  # fmt: skip
         paths = [p for p in run_tasks(_plan, items, args.jobs) if p is not None]
@@ -70,8 +74,10 @@ def main() -> None:
             name = f"margin {margin:g}, {controller}"
             started = time.perf_counter()
             rows = run_robustness(
-                make_trials(paths, BOUNDS, args.trials, args.seed, controller), args.jobs
-            )
+                make_trials(paths, BOUNDS, args.trials, args.seed, controller), args.jobs,
+                lambda done, total: print(f"  {done}/{total}", file=sys.stderr, flush=True)
+                if done % 10 == 0 else None,
+            )  # fmt: skip
             summary = summarize(rows)
             summary["elapsed_s"] = time.perf_counter() - started
             summary["plans"] = len(paths)

@@ -61,12 +61,14 @@ def test_plan_seed_2_writes_the_fixture_plan(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], paper_plan: Plan
 ) -> None:
     out = tmp_path / "plan.json"
-    code, stdout, err = _run(["plan", "--seed", str(paper_plan.seed), "--out", str(out)], capsys)
+    code, stdout, err = _run(["plan", "--seed", str(paper_plan.seed), "--friction-margin", "0",
+                              "--out", str(out)], capsys)  # fmt: skip
     assert code == 0, err
     assert [p.name for p in tmp_path.iterdir()] == ["plan.json"]  # no temporary file left
     written = json.loads(out.read_text())
     assert written["success"] is True and written["task"]["seed"] == paper_plan.seed
-    # The defaults are the paper's task: the same search as the fixture's, bit for bit.
+    # With margin 0 (the CLI's default is 0.4) the task is the paper's: the same search as
+    # the fixture's, bit for bit.
     assert _without_wall_time(written) == _without_wall_time(plan_to_dict(paper_plan))
     assert "FOUND" in stdout and str(out) in stdout
     assert f"intermediate subgoals {paper_plan.stats.intermediate_subgoals}" in stdout
@@ -77,7 +79,7 @@ def test_plan_as_a_subprocess_prints_json(tmp_path: Path, paper_plan: Plan) -> N
     out = tmp_path / "plan.json"
     proc = subprocess.run(
         [sys.executable, "-m", "reorient.cli", "plan", "--seed", str(paper_plan.seed),
-         "--out", str(out), "--json"],
+         "--friction-margin", "0", "--out", str(out), "--json"],
         capture_output=True, text=True, timeout=120, check=False,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr

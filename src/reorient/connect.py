@@ -55,6 +55,7 @@ class FailureReason(enum.Enum):
     WORKSPACE = "object outside workspace"
     NO_FORCES = "no friction-feasible contact forces"
     TORQUE_LIMIT = "torque limit"
+    UNRESOLVED_STEP = "step unresolved after the last halving"
 
 
 #: The friction margin ``reorient plan`` and ``reorient bench`` use by default (chosen by
@@ -94,6 +95,17 @@ class ConnectSettings:
         normal_force_ratio: a further lower bound on every normal force, relative to the
             object's weight: ``f_n >= normal_force_ratio * m |g|``; the larger of the two
             bounds applies.
+        between_samples: check joint ranges and collisions between consecutive samples
+            too: the joint ranges on the exact extrema of the cubic Hermite interpolant of
+            (theta, theta_dot), collisions at sub-samples no joint moves more than
+            ``between_resolution`` [rad] apart (``validate`` and ``simulate`` follow the
+            same interpolant). On the paper's task (seeds 0-5) the plans are the same bit
+            for bit with and without; only the reasons some rejected candidates fail
+            under change (docs/connect.md).
+        between_resolution: see ``between_samples`` [rad].
+        strict_steps: a step over which theta_dot still changes by more than
+            ``max_qd_change`` after ``max_halvings`` halvings fails ("step unresolved after
+            the last halving") instead of being accepted.
     """
 
     segment_time: float = 1.0
@@ -113,6 +125,9 @@ class ConnectSettings:
     friction_margin: float = 0.0
     min_normal_force: float = DEFAULT_MIN_NORMAL_FORCE
     normal_force_ratio: float = 0.0
+    between_samples: bool = True
+    between_resolution: float = 0.01
+    strict_steps: bool = True
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.segment_time) and self.segment_time > 0):
@@ -122,6 +137,10 @@ class ConnectSettings:
         if not (math.isfinite(self.friction_margin) and 0.0 <= self.friction_margin < 1.0):
             raise ReorientError(
                 f"friction margin must be within [0, 1), got {self.friction_margin!r}"
+            )
+        if not (math.isfinite(self.between_resolution) and self.between_resolution > 0.0):
+            raise ReorientError(
+                f"between-sample resolution must be > 0 rad, got {self.between_resolution!r}"
             )
         for name in ("min_normal_force", "normal_force_ratio"):
             value = getattr(self, name)
@@ -240,6 +259,7 @@ _FAILURE_CODES = {
     kk.F_CONTACT_LOST: FailureReason.CONTACT_LOST,
     kk.F_WORKSPACE: FailureReason.WORKSPACE,
     kk.F_COLLISION: FailureReason.COLLISION,
+    kk.F_UNRESOLVED: FailureReason.UNRESOLVED_STEP,
 }
 
 
@@ -260,6 +280,8 @@ def _failure_from_kernel(hand: HandModel, code: FloatArray, eta: FloatArray) -> 
         detail = f"normal gap {a:.3g} m"
     elif reason is FailureReason.WORKSPACE:
         detail = f"object {a:.4f} m from the centre"
+    elif reason is FailureReason.UNRESOLVED_STEP:
+        detail = f"theta_dot changes by {a:.3g} rad/s over the finest step"
     else:
         g1, g2 = hand.checked_geom_pairs[int(a)]
         detail = f"{g1} and {g2} at distance {b:.4g} m"
@@ -335,8 +357,10 @@ def kinematic_pass(
     cfg = np.array([
         s.plate_margin, s.max_condition, s.residual_tolerance, s.gap_tolerance, s.max_qd_change,
         center[0], center[1], center[2], s.workspace_radius, s.collision_margin,
+        s.between_resolution,
     ], dtype=np.float64)  # fmt: skip
-    icfg = np.array([s.max_halvings, s.collision_every, int(s.correct_drift)], dtype=np.int64)
+    icfg = np.array([s.max_halvings, s.collision_every, int(s.correct_drift),
+                     int(s.between_samples), int(s.strict_steps)], dtype=np.int64)  # fmt: skip
     traj = trajectory.packed()
     lo = np.ascontiguousarray(hand.joint_range[:, 0])
     hi = np.ascontiguousarray(hand.joint_range[:, 1])

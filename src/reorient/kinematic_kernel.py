@@ -13,9 +13,12 @@ Packed inputs (built by the driver):
 * ``traj`` (38,): ``R_A`` (9, row-major), ``R_A K`` (9), ``R_A K^2`` (9), ``x_A`` (3),
   ``x_B`` (3), the rotation axis in {U} (3), ``phi_E``, ``dT`` (see
   :class:`reorient.trajectory.ObjectTrajectory`, whose formulas these are).
-* ``cfg`` (10,): plate margin, max condition, residual tolerance, gap tolerance,
-  max theta_dot change, workspace centre (3), workspace radius, collision margin.
-* ``icfg`` (3,): max halvings, collision every n samples, correct drift (0/1).
+* ``cfg`` (11,): plate margin, max condition, residual tolerance, gap tolerance,
+  max theta_dot change, workspace centre (3), workspace radius, collision margin,
+  between-sample resolution [rad].
+* ``icfg`` (5,): max halvings, collision every n samples, correct drift (0/1), check
+  between samples (0/1), a step still over the theta_dot change after the last halving
+  fails (0/1).
 * ``stack`` (S, 3): pending steps ``(t, dt, depth)``, the next one last; ``io`` (4,):
   stack size, number of recorded samples, mode, RK4 steps taken (accepted or redone).
 
@@ -59,8 +62,12 @@ F_UNSOLVABLE = 4
 F_CONTACT_LOST = 5
 F_WORKSPACE = 6
 F_COLLISION = 7
+F_UNRESOLVED = 8
 
 N_METRICS = 5
+
+#: Most sub-samples of one step in the between-sample collision check.
+MAX_SUBSAMPLES = 64
 
 
 @njit(cache=True)
@@ -136,6 +143,113 @@ def _gap_step(out: FloatArray, jacp: FloatArray, nq: int, n: int, q: FloatArray)
 
 
 @njit(cache=True)
+def hermite(q0: float, v0: float, q1: float, v1: float, h: float, s: float) -> float:
+    """The cubic Hermite interpolant of (q0, v0) at s = 0 and (q1, v1) at s = 1, step h."""
+    s2 = s * s
+    s3 = s2 * s
+    return ((2.0 * s3 - 3.0 * s2 + 1.0) * q0 + (s3 - 2.0 * s2 + s) * h * v0
+            + (-2.0 * s3 + 3.0 * s2) * q1 + (s3 - s2) * h * v1)  # fmt: skip
+
+
+@njit(cache=True)
+def hermite_range_excess(
+    q0: float, v0: float, q1: float, v1: float, h: float, lo: float, hi: float
+) -> tuple[float, float]:  # pragma: no cover - compiled
+    """Largest ``max(lo - q(s), q(s) - hi)`` of the Hermite interpolant over s in (0, 1).
+
+    Exact: the extrema of the cubic are the roots of its derivative
+    ``a s^2 + b s + c`` with ``a = 6 (q0 - q1) + 3 h (v0 + v1)``,
+    ``b = -6 (q0 - q1) - h (4 v0 + 2 v1)``, ``c = h v0``. Returns ``(excess, s)``
+    (``-inf, 0`` when the cubic has no interior extremum).
+    """
+    a = 6.0 * (q0 - q1) + 3.0 * h * (v0 + v1)
+    b = -6.0 * (q0 - q1) - h * (4.0 * v0 + 2.0 * v1)
+    c = h * v0
+    best = -np.inf
+    s_best = 0.0
+    roots = np.empty(2)
+    count = 0
+    if abs(a) < 1e-300:
+        if abs(b) > 1e-300:
+            roots[0] = -c / b
+            count = 1
+    else:
+        disc = b * b - 4.0 * a * c
+        if disc >= 0.0:
+            r = math.sqrt(disc)
+            roots[0] = (-b - r) / (2.0 * a)
+            roots[1] = (-b + r) / (2.0 * a)
+            count = 2
+    for m in range(count):
+        s = roots[m]
+        if 0.0 < s < 1.0:
+            q = hermite(q0, v0, q1, v1, h, s)
+            e = max(lo - q, q - hi)
+            if e > best:
+                best = e
+                s_best = s
+    return best, s_best
+
+
+@njit(cache=True)
+def between_samples(
+    model: np.uint64, data: np.uint64, qpos: FloatArray, hand_qpos: IntArray, object_qpos: int,
+    quat: FloatArray, geom_xpos: FloatArray, geom_rbound: FloatArray,
+    checked_pairs: NDArray[np.int32], lo: FloatArray, hi: FloatArray, traj: FloatArray,
+    t: float, h: float, y0: FloatArray, qd0: FloatArray, y1: FloatArray, qd1: FloatArray,
+    resolution: float, collision_margin: float, collisions: bool, result: FloatArray,
+) -> int:  # pragma: no cover - compiled  # fmt: skip
+    """Joint ranges and collisions strictly between two accepted samples.
+
+    The joints follow the cubic Hermite interpolant of (theta, theta_dot) at both ends (the
+    curve ``validate`` integrates), the object eq. (13). Joint ranges: the interpolant's
+    exact extrema (:func:`hermite_range_excess`). Collisions (when ``collisions``): at
+    ``n - 1`` interior sub-samples with ``n = ceil(max_j max(|dq_j|, h |qd_j|) /
+    resolution)`` (at most :data:`MAX_SUBSAMPLES`), so that no joint moves more than
+    ``resolution`` [rad] between two checked states. MuJoCo's state is left at a
+    sub-sample: the caller restores it.
+
+    Returns:
+        0 when clear, else F_JOINT_RANGE (``result`` = t, joint, angle) or F_COLLISION
+        (``result`` = t, pair, distance).
+    """
+    nq = hand_qpos.shape[0]
+    for j in range(nq):
+        e, s = hermite_range_excess(y0[j], qd0[j], y1[j], qd1[j], h, lo[j], hi[j])
+        if e > 0.0:
+            result[0] = t + s * h
+            result[1] = j
+            result[2] = hermite(y0[j], qd0[j], y1[j], qd1[j], h, s)
+            return F_JOINT_RANGE
+    if not collisions:
+        return 0
+    travel = 0.0
+    for j in range(nq):
+        travel = max(travel, abs(y1[j] - y0[j]), h * abs(qd0[j]), h * abs(qd1[j]))
+    n = min(MAX_SUBSAMPLES, int(math.ceil(travel / resolution)))
+    if n < 2:
+        return 0
+    q = np.empty(nq)
+    R = np.empty((3, 3))
+    x = np.empty(3)
+    V = np.empty(6)
+    for m in range(1, n):
+        s = m / n
+        for j in range(nq):
+            q[j] = hermite(y0[j], qd0[j], y1[j], qd1[j], h, s)
+        object_pose(traj, t + s * h, R, x, V)
+        set_configuration(model, data, qpos, hand_qpos, object_qpos, quat, q, R, x)
+        pair, dist = closest_checked_pair(model, data, geom_xpos, geom_rbound, checked_pairs,
+                                          collision_margin)  # fmt: skip
+        if pair >= 0:
+            result[0] = t + s * h
+            result[1] = pair
+            result[2] = dist
+            return F_COLLISION
+    return 0
+
+
+@njit(cache=True)
 def run_kinematic_pass(
     model: np.uint64, data: np.uint64, qpos: FloatArray, hand_qpos: IntArray, object_qpos: int,
     quat: FloatArray, geom_xmat: FloatArray, geom_xpos: FloatArray, xpos: FloatArray,
@@ -160,6 +274,7 @@ def run_kinematic_pass(
     plate_margin, max_condition, residual_tol, gap_tol = cfg[0], cfg[1], cfg[2], cfg[3]
     max_qd_change, ws_radius, collision_margin = cfg[4], cfg[8], cfg[9]
     max_halvings, collision_every, correct_drift = icfg[0], icfg[1], icfg[2] != 0
+    check_between, strict_steps, resolution = icfg[3] != 0, icfg[4] != 0, cfg[10]
     out = np.empty(nout)
     J = np.empty((n_rows, nq))
     jacp = np.empty((n, 3, nq))
@@ -177,6 +292,9 @@ def run_kinematic_pass(
     d2 = np.empty(ny)
     d3 = np.empty(ny)
     gaps = np.empty(n)
+    between = np.zeros(3)
+    between_code = 0
+    unresolved = 0.0
     residual = 0.0
     cond = 0.0
     gap = 0.0
@@ -238,6 +356,13 @@ def run_kinematic_pass(
                                                   checked_pairs, collision_margin)  # fmt: skip
                 if pair >= 0:
                     code, fa, fb = F_COLLISION, pair, dist
+            if code == 0 and unresolved > 0.0:
+                code, fa, fb = F_UNRESOLVED, unresolved, 0.0
+            t_fail = t_end
+            if between_code != 0:  # it happened before this sample
+                code, t_fail, fa, fb = between_code, between[0], between[1], between[2]
+            between_code = 0
+            unresolved = 0.0
             # --- record
             rec_t[k] = t_end
             rec_y[k, :] = y
@@ -255,7 +380,7 @@ def run_kinematic_pass(
             rec_metrics[k, 4] = gap
             io[1] = k + 1
             if code != 0:
-                failure[0], failure[1], failure[2], failure[3] = code, t_end, fa, fb
+                failure[0], failure[1], failure[2], failure[3] = code, t_fail, fa, fb
                 clock[0] = t_end
                 return FAILED
         # --- the next step
@@ -289,18 +414,27 @@ def run_kinematic_pass(
                               geom_xpos, xpos, dofs, jp, jr, kinds, static, plate_geoms,
                               plate_bodies, traj, t1, y1, end_out, end_J, end_jacp, R, x, V,
                               False)  # fmt: skip
+        qd_change = 0.0
+        for a in range(nq):
+            qd_change = max(qd_change, abs(end_out[a] - out[a]))
         if depth < max_halvings:
-            refine = _max_abs_gap(end_out, nq, n) > gap_tol
-            if not refine:
-                for a in range(nq):
-                    if abs(end_out[a] - out[a]) > max_qd_change:
-                        refine = True
-                        break
+            refine = _max_abs_gap(end_out, nq, n) > gap_tol or qd_change > max_qd_change
             if refine:
                 stack[top, 0], stack[top, 1], stack[top, 2] = t + 0.5 * dt, 0.5 * dt, depth + 1
                 stack[top + 1, 0], stack[top + 1, 1], stack[top + 1, 2] = t, 0.5 * dt, depth + 1
                 io[0] = top + 2
                 continue
+        elif strict_steps and qd_change > max_qd_change:
+            unresolved = qd_change  # fails at this step's end sample (named, not accepted)
+        if check_between:
+            k = io[1]
+            between_code = between_samples(
+                model, data, qpos, hand_qpos, object_qpos, quat, geom_xpos, geom_rbound,
+                checked_pairs, lo, hi, traj, t, t1 - t, y, out, y1, end_out, resolution,
+                collision_margin, k % collision_every == 0 or t1 >= duration, between,
+            )  # fmt: skip
+            # back to the step's end state (R, x are still those of t1)
+            set_configuration(model, data, qpos, hand_qpos, object_qpos, quat, y1[:nq], R, x)
         # accept the step
         y[:] = y1
         out[:] = end_out
