@@ -359,3 +359,109 @@ def test_samples_of_a_dynamic_failure_stop_at_the_failure(
     }
     assert set(lengths.values()) == {n}, lengths
     assert s.t[-1] == pytest.approx(result.failure.time)
+
+
+# ------------------------------------------------------------- checks between samples
+
+
+def test_hermite_range_excess_is_the_exact_extremum() -> None:
+    """Against a dense grid: the grid's maximum is below the exact one by at most
+    max|q''| ds^2 / 8 (ds = 1e-5), and never above it."""
+    from reorient.kinematic_kernel import hermite, hermite_range_excess
+
+    rng = np.random.default_rng(3)
+    s = np.linspace(0.0, 1.0, 100_001)[1:-1]
+    for _ in range(200):
+        q0, q1 = rng.uniform(-1.0, 1.0, 2)
+        v0, v1 = rng.uniform(-20.0, 20.0, 2)
+        h = float(rng.uniform(0.005, 0.1))
+        lo, hi = -0.5, 0.5
+        exact, s_best = hermite_range_excess(q0, v0, q1, v1, h, lo, hi)
+        q = np.array([hermite(q0, v0, q1, v1, h, float(x)) for x in s[::50]])
+        qs = (2 * s**3 - 3 * s**2 + 1) * q0 + (s**3 - 2 * s**2 + s) * h * v0 \
+            + (-2 * s**3 + 3 * s**2) * q1 + (s**3 - s**2) * h * v1
+        np.testing.assert_allclose(q, qs[::50], atol=1e-14)
+        grid = float(np.max(np.maximum(lo - qs, qs - hi)))
+        interior_max = grid > max(lo - q0, q0 - hi, lo - q1, q1 - hi) + 1e-9
+        if interior_max:  # the interpolant's extremum is inside (0, 1): found exactly
+            bound = (abs(6 * (q0 - q1)) * 2 + 6 * h * (abs(v0) + abs(v1))) * 1e-10 / 8
+            assert grid - 1e-15 <= exact <= grid + bound + 1e-15
+            assert 0.0 < s_best < 1.0
+
+
+def _candidates(hand: HandModel, c_init: Configuration, n: int):  # type: ignore[no-untyped-def]
+    """(R, x) drawn as GENERATE_SUBGOAL draws them from C_init (seed 0)."""
+    from reorient.sampling import make_rotation_sampler, sample_ball
+
+    sampler = make_rotation_sampler("paper", math.radians(30.0))
+    rng = np.random.default_rng(0)
+    for _ in range(n):
+        yield sampler.sample_around(rng, c_init.R_base_object), sample_ball(
+            rng, c_init.p_base_object, 0.03
+        )
+
+
+def test_collisions_between_samples_are_found_and_real(
+    hand: HandModel, c_init: Configuration
+) -> None:
+    """A candidate whose sampled states are clear until 0.1 s later than a penetration that
+    the continuous check reports between them; the binding path (MuJoCo's contacts at the
+    Hermite-interpolated state) confirms the penetration."""
+    from reorient.kinematic_kernel import hermite
+    from reorient.trajectory import ObjectTrajectory
+
+    centre = tuple(float(v) for v in c_init.p_base_object)
+    on = ConnectSettings(dynamics=False, workspace_center=centre)  # type: ignore[arg-type]
+    off = ConnectSettings(dynamics=False, workspace_center=centre,  # type: ignore[arg-type]
+                          between_samples=False, strict_steps=False)  # fmt: skip
+    found = 0
+    for R, x in _candidates(hand, c_init, 400):
+        a, b = connect(hand, c_init, R, x, off), connect(hand, c_init, R, x, on)
+        if not (b.failure and b.failure.reason is FailureReason.COLLISION and a.failure):
+            continue
+        if not b.failure.time < a.failure.time - 1e-9:
+            continue
+        # the sampled states at and before the between-sample failure were clear
+        s = a.samples
+        k = int(np.searchsorted(s.t, b.failure.time))  # s.t[k - 1] < t_f < s.t[k]
+        assert s.t[k - 1] < b.failure.time < s.t[k]
+        h = float(s.t[k] - s.t[k - 1])
+        u = (b.failure.time - s.t[k - 1]) / h
+        q = np.array([hermite(s.q[k - 1, j], s.qd[k - 1, j], s.q[k, j], s.qd[k, j], h, u)
+                      for j in range(hand.n_joints)])  # fmt: skip
+        traj = ObjectTrajectory.between(c_init.R_base_object, c_init.p_base_object, R, x, 1.0)
+        R_t, x_t = traj.pose(b.failure.time)
+        hand.set_state(q, R_t, x_t)
+        hits = hand.unexpected_contacts(0.0)
+        assert hits, b.failure.detail
+        assert any(f"{g1} and {g2}" in b.failure.detail for g1, g2, _ in hits)
+        found += 1
+        if found == 3:
+            break
+    assert found == 3
+
+
+def test_a_step_still_too_coarse_after_the_last_halving_is_a_named_failure(
+    hand: HandModel, c_init: Configuration
+) -> None:
+    """With strict steps, a step over which theta_dot changes by more than max_qd_change at
+    the finest step fails by name at that step; without, the same step is accepted (its
+    change is measured in the accepted samples)."""
+    centre = tuple(float(v) for v in c_init.p_base_object)
+    on = ConnectSettings(dynamics=False, workspace_center=centre)  # type: ignore[arg-type]
+    off = ConnectSettings(dynamics=False, workspace_center=centre,  # type: ignore[arg-type]
+                          strict_steps=False)  # fmt: skip
+    finest = on.segment_time / on.steps / 2**on.max_halvings
+    for R, x in _candidates(hand, c_init, 400):
+        b = connect(hand, c_init, R, x, on)
+        if b.failure is None or b.failure.reason is not FailureReason.UNRESOLVED_STEP:
+            continue
+        a = connect(hand, c_init, R, x, off)
+        s = a.samples
+        k = int(np.flatnonzero(np.isclose(s.t, b.failure.time, rtol=0, atol=1e-12))[0])
+        assert s.t[k] - s.t[k - 1] == pytest.approx(finest, abs=1e-12)
+        change = float(np.abs(s.qd[k] - s.qd[k - 1]).max())
+        assert change > on.max_qd_change
+        assert f"{change:.3g}" in b.failure.detail
+        return
+    raise AssertionError("no unresolved step among 400 candidates")
