@@ -65,13 +65,16 @@ def geometric_gaps(hand: HandModel, q: FloatArray, R: FloatArray, x: FloatArray)
 
 
 def assert_stopped_at_failure(result: ConnectResult, reason: FailureReason) -> float:
-    """The result failed for ``reason``, the samples stop at the failure time, no C_B."""
+    """The result failed for ``reason``, the samples stop at the failure (the last sample,
+    or between it and the one before when the check between samples found it), no C_B."""
     assert not result.success
     assert result.failure is not None
     assert result.failure.reason is reason, result.failure
     assert result.end is None
     t = result.samples.t
-    assert result.failure.time == pytest.approx(float(t[-1]), abs=1e-12)
+    assert result.failure.time <= float(t[-1]) + 1e-12
+    if len(t) > 1:
+        assert result.failure.time > float(t[-2])
     # Samples every dT / steps, or closer where a step was halved (max_halvings).
     assert t[0] == 0.0
     assert np.all(np.diff(t) > 0.0)

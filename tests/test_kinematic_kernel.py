@@ -407,10 +407,15 @@ def test_refined_samples_lie_on_the_dyadic_grid(hand: HandModel, c_init: Configu
     R_B = Rotation.from_rotvec([0.0, math.radians(20.0), 0.0]).as_matrix()
     x_B = c_init.p_base_object + [0.01, 0.005, -0.005]
     dT, steps = 0.05, 10
-    base = ConnectSettings(segment_time=dT, steps=steps, dynamics=False)
+    # strict_steps off: some finest steps still change theta_dot by more than 0.5 rad/s
+    # (with it on, this segment fails by name, test_connect.py)
+    base = ConnectSettings(segment_time=dT, steps=steps, dynamics=False, strict_steps=False)
     coarse = connect(hand, c_init, R_B, x_B, replace(base, max_halvings=0))
     fine = connect(hand, c_init, R_B, x_B, base)
     assert coarse.success and fine.success, (coarse.failure, fine.failure)
+    strict = connect(hand, c_init, R_B, x_B, replace(base, strict_steps=True))
+    assert strict.failure is not None
+    assert strict.failure.reason is FailureReason.UNRESOLVED_STEP
     h = dT / steps
     # (k - 1) h + h: the sums of the step lengths, exact to 1 ulp
     np.testing.assert_allclose(coarse.samples.t, np.arange(steps + 1) * h, rtol=0, atol=1e-16)
@@ -451,13 +456,22 @@ def test_the_last_sample_is_checked_for_collisions(hand: HandModel, c_init: Conf
     a check at every sample that is where the segment fails, so checking only every 1000th
     sample (i.e. at t = 0 and at the end) must fail there too."""
     x_B = c_init.p_base_object + [0.0, 0.0, -0.017]
-    every = ConnectSettings(segment_time=0.7, collision_every=1, dynamics=False)
+    every = ConnectSettings(segment_time=0.7, collision_every=1, dynamics=False,
+                            between_samples=False)  # fmt: skip
     result = connect(hand, c_init, c_init.R_base_object, x_B, every)
     assert result.failure is not None and result.failure.reason is FailureReason.COLLISION
     assert len(result.samples.t) == every.steps + 1  # the last sample
     assert result.failure.time == pytest.approx(0.7, abs=1e-12)
     sparse = connect(hand, c_init, c_init.R_base_object, x_B, replace(every, collision_every=1000))
     assert sparse.failure is not None and sparse.failure.reason is FailureReason.COLLISION
+    # Checked between samples as well, the link enters the sphere before the last sample:
+    # within the last step (0.63 s, 0.7 s), whether every sample is checked or only the last.
+    for n in (1, 1000):
+        between = connect(hand, c_init, c_init.R_base_object, x_B,
+                          replace(every, collision_every=n, between_samples=True))  # fmt: skip
+        assert between.failure is not None
+        assert between.failure.reason is FailureReason.COLLISION
+        assert 0.63 < between.failure.time < 0.7
     # the last sample is at dT exactly (the Samples docstring), not an ulp short of it
     assert sparse.samples.t[-1] == 0.7 and result.samples.t[-1] == 0.7
 

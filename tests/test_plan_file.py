@@ -15,7 +15,13 @@ import pytest
 
 from reorient import plan_file, so3
 from reorient.errors import PlanFileError
-from reorient.plan_file import TRAJECTORY_FIELDS, plan_to_dict, read_plan, write_plan
+from reorient.plan_file import (
+    TRAJECTORY_FIELDS,
+    plan_from_dict,
+    plan_to_dict,
+    read_plan,
+    write_plan,
+)
 from reorient.subgoal_planner import Plan, Task, generate_subgoal
 
 TOP_KEYS = {"format", "version", "success", "model", "task", "stats", "subgoals", "tree",
@@ -25,6 +31,9 @@ TASK_KEYS = {"R_init", "x_init", "q_init", "R_goal", "x_goal", "phi_max_deg", "r
              "segment_time", "sampler", "max_candidates", "seed"}  # fmt: skip
 STATS_KEYS = {"candidates", "tree_nodes", "intermediate_subgoals", "connect_calls", "failures",
               "direct_connection", "wall_time_s"}  # fmt: skip
+#: Fields added by issue 13, written always, optional when read (older files lack them).
+OPTIONAL_TASK_KEYS = {"friction_margin", "min_normal_force_N"}
+OPTIONAL_STATS_KEYS = {"min_friction_margin"}
 TRAJECTORY_KEYS = {"t", "segment", "object_quat", "object_pos", "q", "qd", "qdd",
                    "contact_points", "contact_forces", "torques"}  # fmt: skip
 
@@ -74,8 +83,8 @@ def test_top_level_and_sections_have_exactly_the_schema_keys(data: dict[str, Any
     assert data["version"] == 1 and isinstance(data["version"], int)
     assert data["success"] is True
     assert set(data["model"]) == MODEL_KEYS
-    assert set(data["task"]) == TASK_KEYS
-    assert set(data["stats"]) == STATS_KEYS
+    assert set(data["task"]) == TASK_KEYS | OPTIONAL_TASK_KEYS
+    assert set(data["stats"]) == STATS_KEYS | OPTIONAL_STATS_KEYS
     assert set(data["trajectory"]) == TRAJECTORY_KEYS == set(TRAJECTORY_FIELDS)
     assert all(set(node) == {"R", "x", "q"} for node in data["subgoals"])
     assert all(set(node) == {"parent", "R", "x", "q"} for node in data["tree"])
@@ -218,7 +227,9 @@ def test_trajectory_values_are_the_plans_samples(data: dict[str, Any], paper_pla
 def test_failed_plan_schema(failed_plan: Plan, tmp_path: Path) -> None:
     raw = json.loads(write_plan(tmp_path / "failed.json", failed_plan).read_text())
     assert set(raw) == TOP_KEYS and raw["success"] is False
-    assert set(raw["stats"]) == STATS_KEYS and set(raw["task"]) == TASK_KEYS
+    assert set(raw["stats"]) == STATS_KEYS | OPTIONAL_STATS_KEYS
+    assert set(raw["task"]) == TASK_KEYS | OPTIONAL_TASK_KEYS
+    assert raw["stats"]["min_friction_margin"] is None  # no trajectory
     assert len(raw["subgoals"]) == 1
     assert raw["subgoals"][0] == {k: raw["task"][f"{k}_init"] for k in ("R", "x", "q")}
     assert len(raw["tree"]) == raw["stats"]["tree_nodes"] >= 1
@@ -433,3 +444,21 @@ def test_success_must_be_a_boolean(data: dict[str, Any], tmp_path: Path) -> None
     copy["success"] = "false"
     with pytest.raises(PlanFileError):
         read_plan(_write_json(tmp_path / "plan.json", copy))
+
+
+def test_files_without_the_margin_fields_read_as_margin_0(paper_plan_path: Path) -> None:
+    """Files written before issue 13 lack the margin fields: margin 0 and 0.1 N."""
+    data = json.loads(paper_plan_path.read_text())
+    for key in OPTIONAL_TASK_KEYS:
+        del data["task"][key]
+    del data["stats"]["min_friction_margin"]
+    plan = plan_from_dict(data)
+    assert plan.friction_margin == 0.0 and plan.min_normal_force == 0.1
+
+
+@pytest.mark.parametrize("value", [-0.1, 1.0, "0.2", True])
+def test_bad_friction_margin_field_is_rejected(paper_plan_path: Path, value: object) -> None:
+    data = json.loads(paper_plan_path.read_text())
+    data["task"]["friction_margin"] = value
+    with pytest.raises(PlanFileError, match="friction_margin"):
+        plan_from_dict(data)
