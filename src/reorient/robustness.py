@@ -278,6 +278,7 @@ _PANELS: tuple[tuple[str, str, Callable[[dict[str, Any]], float]], ...] = (
 def plot_report(rows: Sequence[dict[str, Any]], path: Any, title: str = "") -> Any:
     """Final orientation error against each perturbation, one panel each, as PNG.
 
+    Only perturbations that vary over the runs get a panel (all of them if none does).
     Dropped runs are drawn as red crosses; the 0.1 rad and 0.4 rad thresholds as lines.
     Written atomically with matplotlib's Agg canvas. Returns the path.
     """
@@ -286,13 +287,17 @@ def plot_report(rows: Sequence[dict[str, Any]], path: Any, title: str = "") -> A
 
     from reorient.atomic_io import atomic_write
 
-    fig = Figure(figsize=(11.0, 6.0), dpi=110)
+    columns = [(label, unit, np.array([value(r["perturbation"]) for r in rows]))
+               for label, unit, value in _PANELS]  # fmt: skip
+    varying = [c for c in columns if c[2].size and np.ptp(c[2]) > 0.0] or columns
+    n_cols = min(3, len(varying))
+    n_rows = -(-len(varying) // n_cols)
+    fig = Figure(figsize=(3.7 * n_cols, 3.0 * n_rows + 0.4), dpi=110)
     FigureCanvasAgg(fig)
     errors = np.array([r["final_orientation_error_deg"] for r in rows])
     dropped = np.array([bool(r["dropped"]) for r in rows])
-    for j, (label, unit, value) in enumerate(_PANELS):
-        ax = fig.add_subplot(2, 3, j + 1)
-        x = np.array([value(r["perturbation"]) for r in rows])
+    for j, (label, unit, x) in enumerate(varying):
+        ax = fig.add_subplot(n_rows, n_cols, j + 1)
         ax.plot(x[~dropped], errors[~dropped], "o", ms=3, color="C0", alpha=0.7)
         if dropped.any():
             ax.plot(x[dropped], errors[dropped], "x", ms=5, color="C3", label="dropped")
