@@ -128,7 +128,12 @@ def test_bad_guided_settings_are_refused() -> None:
 #: GUIDED_BUDGET candidates (seed 0: 350 candidates) and the paper's strategy, with either
 #: sampler, finds none within the same budget (seed 0; with the haar sampler not even
 #: within 2000): axis 3 of ``reorient reach``'s goal axes.
-HARD_GOALS = [((0.07450411191116509, -0.9310558995829765, 0.3571890944024789), 30.0)]
+#: 30 deg goals (axes drawn from seed 7) that the paper's strategy misses within the budget
+#: with either sampler (and still at 600 candidates), found by guided at 331 and 258.
+HARD_GOALS = [
+    ((0.11251663010909582, -0.9931591773409472, -0.031222690664738276), 30.0),
+    ((-0.17846471749248885, -0.9621565782328234, 0.2059248978963709), 30.0),
+]
 GUIDED_BUDGET = 400
 
 

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from reorient.connect import ConnectSettings
 from reorient.executor import ExecutorOptions, run_tasks
 from reorient.hand_model import HandModel
 from reorient.plan_file import plan_from_dict, plan_to_dict
@@ -56,6 +57,8 @@ class Scenario:
     strategy: str = "paper"
     best_of: int = 1
     cost: str = "duration"
+    friction_margin: float = 0.0
+    normal_force_ratio: float = 0.0
 
     def parameters(self) -> PlannerParameters:
         """The planner's parameters of this scenario."""
@@ -65,6 +68,9 @@ class Scenario:
             max_candidates=self.max_candidates,
             sampler=self.sampler,
             strategy=self.strategy,
+            connect=ConnectSettings(
+                friction_margin=self.friction_margin, normal_force_ratio=self.normal_force_ratio
+            ),
         )
 
 
@@ -122,9 +128,13 @@ def run_trial(
         "strategy": scenario.strategy,
         "cost_before": s.cost_before,
         "cost_after": s.cost_after,
+        "friction_margin": scenario.friction_margin,
+        "min_friction_margin": None,
     }
     if plan.success:
-        plan_file = plan_from_dict(plan_to_dict(plan))
+        data = plan_to_dict(plan)
+        row["min_friction_margin"] = data["stats"]["min_friction_margin"]
+        plan_file = plan_from_dict(data)
         row["valid"] = all(c.passed for c in validate_plan_file(plan_file))
         if simulate:
             from reorient.simulation import simulate_plan
@@ -211,6 +221,10 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
                                      if r.get("cost_before")),
         "mean_segments_shortcut": _mean(r["cost_after"]["subgoals"] + 1 for r in found
                                         if r.get("cost_after")),
+        "smallest_friction_margin": min(
+            (r["min_friction_margin"] for r in found if r.get("min_friction_margin") is not None),
+            default=math.nan,
+        ),
     }
     if found and "final_orientation_error_deg" in found[0]:
         out["median_final_orientation_error_deg"] = _median(
@@ -245,6 +259,7 @@ def format_table(summaries: dict[str, dict[str, Any]], elapsed: dict[str, float]
     row("found plans pass validate", "-", "all_valid", lambda v: "yes" if v else "NO")
     row("mean segments, as found", "-", "mean_segments_found", lambda v: f"{v:.2f}")
     row("mean segments, shortcut", "-", "mean_segments_shortcut", lambda v: f"{v:.2f}")
+    row("smallest friction margin", "-", "smallest_friction_margin", lambda v: f"{v:.3f}")
     if any("median_final_orientation_error_deg" in s for s in summaries.values()):
         row("median final orient. error", "-", "median_final_orientation_error_deg",
             lambda v: f"{v:.2f} deg")  # fmt: skip

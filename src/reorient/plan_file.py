@@ -6,10 +6,11 @@ The schema (every field is written; SI units, radians except fields ending in ``
       "model": {"xml", "object_body", "object_geom", "hand_joints", "contact_geoms",
                 optional "assets": {file name: base64}, "keyframe", "torque_limit"},
       "task": {"R_init", "x_init", "q_init", "R_goal", "x_goal", "phi_max_deg", "r_max",
-               "segment_time", "sampler", "max_candidates", "seed", "strategy"},
+               "segment_time", "sampler", "max_candidates", "seed", "strategy",
+               "friction_margin", "min_normal_force_N"},
       "stats": {"candidates", "tree_nodes", "intermediate_subgoals", "connect_calls",
                 "failures", "direct_connection", "wall_time_s", "goal_blockers",
-                "cost_before", "cost_after", "searches"},
+                "cost_before", "cost_after", "searches", "min_friction_margin"},
       "subgoals": [{"R", "x", "q"}, ...],          # the plan's chain, C_init first, goal last
       "tree": [{"parent", "R", "x", "q"}, ...],     # every node, parent -1 for C_init
       "trajectory": {"t", "segment", "object_quat", "object_pos", "q", "qd", "qdd",
@@ -36,6 +37,12 @@ Reading is the other way round: a plan file is untrusted data, checked field by 
 version: files without them still read (the strategy is then "paper"). ``cost_before`` and
 ``cost_after`` map "duration" [s], "torque" [N^2 m^2 s] and "subgoals" to the plan's costs
 as found and after shortcutting (empty objects when not computed).
+
+``task.friction_margin`` (the planner's reserve ``s``: planned forces satisfy
+``|f_t| <= (1 - s) mu f_n``) and ``task.min_normal_force_N`` (the least planned normal
+force) were added later; files without them are read as margin 0 and 0.1 N, the planner's
+behaviour before. ``stats.min_friction_margin`` is the smallest ``1 - |f_t| / (mu f_n)``
+over the plan's forces (null without a trajectory).
 """
 
 from __future__ import annotations
@@ -89,6 +96,17 @@ def _trajectory(plan: Plan) -> dict[str, list[Any]]:
     return out
 
 
+def min_friction_margin(plan: Plan) -> float | None:
+    """Smallest ``1 - |f_t| / (mu f_n)`` over the plan's contact forces (model's mu)."""
+    from reorient.contact_forces import friction_margins
+
+    forces = [s.samples.forces_contact for s in plan.segments]
+    arrays = [f for f in forces if f is not None and f.size]
+    if not plan.success or not arrays:
+        return None
+    return float(min(friction_margins(f, plan.task.hand.friction).min() for f in arrays))
+
+
 def plan_to_dict(plan: Plan, *, timing: bool = True) -> dict[str, Any]:
     """The plan as a JSON-ready dict in the ``reorient-plan`` v1 schema.
 
@@ -101,6 +119,7 @@ def plan_to_dict(plan: Plan, *, timing: bool = True) -> dict[str, Any]:
     hand = plan.task.hand
     task = plan.task
     params = task.parameters
+    weight = hand.object_mass * float(np.linalg.norm(hand.gravity))
     start = task.start
     stats = plan.stats
     chain_nodes = [plan.tree[i].config for i in plan.chain]
@@ -122,6 +141,8 @@ def plan_to_dict(plan: Plan, *, timing: bool = True) -> dict[str, Any]:
             "max_candidates": params.max_candidates,
             "seed": plan.seed,
             "strategy": params.strategy,
+            "friction_margin": params.connect.friction_margin,
+            "min_normal_force_N": params.connect.normal_force_bound(weight),
         },
         "stats": {
             "candidates": stats.candidates,
@@ -135,6 +156,7 @@ def plan_to_dict(plan: Plan, *, timing: bool = True) -> dict[str, Any]:
             "cost_before": dict(stats.cost_before),
             "cost_after": dict(stats.cost_after),
             "searches": stats.searches,
+            "min_friction_margin": min_friction_margin(plan),
         },
         "subgoals": [_node(c.R_base_object, c.p_base_object, c.q) for c in chain_nodes],
         "tree": [
@@ -217,6 +239,16 @@ class PlanFile:
     def stats(self) -> dict[str, Any]:
         """The ``stats`` section."""
         return self.data["stats"]  # type: ignore[no-any-return]
+
+    @property
+    def friction_margin(self) -> float:
+        """The planner's friction reserve ``s`` (0 for files written before it existed)."""
+        return float(self.task.get("friction_margin", 0.0))
+
+    @property
+    def min_normal_force(self) -> float:
+        """The least planned normal force [N] (0.1 N for files written before it existed)."""
+        return float(self.task.get("min_normal_force_N", 0.1))
 
     @property
     def n_samples(self) -> int:

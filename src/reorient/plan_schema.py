@@ -566,6 +566,16 @@ def check_plan_dict(data: Any, name: str = "plan", *, check_model: bool = True) 
                                   limits.MAX_CANDIDATES))  # fmt: skip
     if task["seed"] is not None:
         r.number(task["seed"], "task.seed", limits.SEED)
+    # Optional fields of later issues (older files lack them: margin 0, 0.1 N, "paper").
+    if "friction_margin" in task:
+        r.number(task["friction_margin"], "task.friction_margin", limits.FRICTION_MARGIN)
+    if "min_normal_force_N" in task:
+        r.number(task["min_normal_force_N"], "task.min_normal_force_N", limits.MIN_NORMAL_FORCE_N)
+    if "strategy" in task:
+        from reorient.subgoal_planner import STRATEGY_NAMES
+
+        if task["strategy"] not in STRATEGY_NAMES:
+            r.fail("task.strategy", f"one of {', '.join(STRATEGY_NAMES)}", task["strategy"])
 
     # --- subgoals and tree -------------------------------------------------------------
     subgoals = _nodes(r, data["subgoals"], "subgoals", limits.MAX_SUBGOALS, nq, False)

@@ -23,6 +23,7 @@ from reorient.bench import (
 from reorient.commands import _args
 from reorient.commands._executor import add_executor_arguments, executor_options_from_args
 from reorient.commands._progress import ProgressLine, bar, with_compile_notice
+from reorient.commands.plan import add_margin_arguments
 from reorient.configuration import initial_configuration
 from reorient.connect import warm_up
 from reorient.errors import ReorientError
@@ -37,7 +38,8 @@ def _scenarios(args: argparse.Namespace) -> list[Scenario]:
     if args.all_scenarios:
         return [
             Scenario(s.name, s.r_max, s.sampler, s.phi_max_deg, args.max_candidates,
-                     s.strategy, args.best_of, args.cost)  # fmt: skip
+                     s.strategy, args.best_of, args.cost, args.friction_margin,
+                     args.normal_force_ratio)  # fmt: skip
             for s in SCENARIOS.values()
         ]
     sampler = args.sampler or default_sampler(args.strategy)
@@ -48,7 +50,8 @@ def _scenarios(args: argparse.Namespace) -> list[Scenario]:
     if args.best_of > 1:
         name = f"{name}:best-of-{args.best_of}-{args.cost}"
     return [Scenario(name, args.r_max, sampler, 30.0, args.max_candidates, args.strategy,
-                     args.best_of, args.cost)]  # fmt: skip
+                     args.best_of, args.cost, args.friction_margin,
+                     args.normal_force_ratio)]  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -139,6 +142,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         action="store_true",
         help="run the paper's task, the paper's r_max = 0.005 m scenario and the haar sampler",
     )
+    add_margin_arguments(parser, default=0.0)  # the paper's planner, as the table compares
     parser.add_argument("--jobs", type=_args.jobs, default=1,
                         help=_args.help_with("processes (default 1)", limits.JOBS))
     parser.add_argument("--simulate", action="store_true", help="execute found plans in MuJoCo")

@@ -14,9 +14,9 @@ from reorient import limits
 from reorient.atomic_io import check_writable
 from reorient.commands import _args
 from reorient.commands._progress import ProgressLine, with_compile_notice
-from reorient.connect import warm_up
+from reorient.connect import PLAN_FRICTION_MARGIN, ConnectSettings, warm_up
 from reorient.hand_model import HandModel
-from reorient.plan_file import write_plan
+from reorient.plan_file import min_friction_margin, write_plan
 from reorient.plan_schema import check_model_values
 from reorient.sampling import ROTATION_METHODS
 from reorient.shortcut import COSTS
@@ -158,6 +158,49 @@ def add_strategy_arguments(parser: argparse.ArgumentParser, default: str) -> Non
         help="keep the plan as found (by default found plans are shortcut, except for "
         "--strategy paper with --best-of 1, which gives the paper's plan)",
     )
+    add_margin_arguments(parser)
+
+
+def friction_margin(text: str) -> float:
+    """argparse type of ``--friction-margin``: a number in [0, 1)."""
+    value = _args.finite_float(text)
+    if not 0.0 <= value < 1.0:
+        raise argparse.ArgumentTypeError(f"must be within [0, 1), got {text!r}")
+    return value
+
+
+def add_margin_arguments(
+    parser: argparse.ArgumentParser, default: float = PLAN_FRICTION_MARGIN
+) -> None:
+    """``--friction-margin`` and ``--normal-force-ratio`` (``plan``, ``run``, ``bench``).
+
+    ``bench`` reproduces the paper and defaults to 0 (its planner); ``plan`` and ``run``
+    default to :data:`reorient.connect.PLAN_FRICTION_MARGIN`.
+    """
+    parser.add_argument(
+        "--friction-margin",
+        type=friction_margin,
+        metavar="S",
+        default=default,
+        help="plan contact forces with |f_t| <= (1 - S) mu f_n; 0 is the paper's planner "
+        f"(default {default:g})",
+    )
+    parser.add_argument(
+        "--normal-force-ratio",
+        type=_args.nonnegative_float,
+        metavar="R",
+        default=0.0,
+        help="least planned normal force of every finger, as a fraction of the object's "
+        "weight (default 0: 0.1 N)",
+    )
+
+
+def connect_settings_from_args(args: argparse.Namespace) -> ConnectSettings:
+    """CONNECT's settings with the margins of ``args`` (defaults when absent)."""
+    return ConnectSettings(
+        friction_margin=getattr(args, "friction_margin", PLAN_FRICTION_MARGIN),
+        normal_force_ratio=getattr(args, "normal_force_ratio", 0.0),
+    )
 
 
 def wants_shortcut(args: argparse.Namespace) -> bool:
@@ -207,6 +250,7 @@ def parameters_from_args(args: argparse.Namespace) -> PlannerParameters:
         max_candidates=args.max_candidates,
         sampler=args.sampler or default_sampler(args.strategy),
         strategy=args.strategy,
+        connect=connect_settings_from_args(args),
     )
 
 
@@ -232,6 +276,12 @@ def summary(plan: Plan, out: Path | None) -> str:
                 f"  cost {key:<16} {s.cost_before[key]:.4g} found, {s.cost_after[key]:.4g} "
                 "after shortcutting"
             )
+    settings = plan.task.parameters.connect
+    if plan.success:
+        lines.append(
+            f"  friction margin       planned {settings.friction_margin:g}, smallest over the"
+            f" plan {min_friction_margin(plan):.4f} (1 - |f_t| / (mu f_n))"
+        )
     if s.failures:
         lines.append(
             "  failed CONNECTs       " + ", ".join(f"{k}: {v}" for k, v in s.failures.items())
@@ -277,7 +327,8 @@ def run(args: argparse.Namespace) -> int:
                     "success": plan.success,
                     "out": str(out),
                     "seed": plan.seed,
-                    "stats": {**stats.__dict__},
+                    "stats": {**stats.__dict__, "min_friction_margin": min_friction_margin(plan)},
+                    "friction_margin": plan.task.parameters.connect.friction_margin,
                 }
             )
         )
