@@ -163,6 +163,25 @@ def test_bench_with_the_ray_backend(
     )
 
 
+def test_reach_with_the_ray_backend(
+    ray_instance: Any, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """reach sends its plans through the same executor as bench: the same rows as local."""
+    rows = {}
+    for backend in ("ray", "local"):
+        out = tmp_path / f"reach_{backend}.json"
+        code, _, err = run_cli(
+            ["reach", "--angles", "20", "--axes", "2", "--seeds", "1", "--max-candidates", "50",
+             "--backend", backend, "--jobs", "2", "--json", str(out)],
+            capsys,
+        )  # fmt: skip
+        assert code == 0, err
+        rows[backend] = [
+            (r["axis"], r["success"], r["candidates"]) for r in json.loads(out.read_text())["plans"]
+        ]
+    assert rows["ray"] == rows["local"] and len(rows["ray"]) == 4  # 2 axes x 2 strategies
+
+
 def test_missing_ray_is_one_line_and_exit_2(tmp_path: Path) -> None:
     """Without the ray package (its import blocked) --backend ray fails before any work."""
     code = (

@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from reorient.errors import ReorientError
-from reorient.executor import Progress, run_tasks
+from reorient.executor import ExecutorOptions, Progress, run_tasks
 from reorient.hand_model import HandModel
 from reorient.strategies import GuidedSettings
 from reorient.subgoal_planner import STRATEGY_NAMES, PlannerParameters, paper_task
@@ -175,17 +175,21 @@ def plan_reach_item(item: ReachItem) -> dict[str, Any]:
     return row
 
 
-def run_reach(items: list[ReachItem], jobs: int = 1, progress: Progress | None = None) -> list[
-    dict[str, Any]
-]:
+def run_reach(
+    items: list[ReachItem],
+    jobs: int = 1,
+    progress: Progress | None = None,
+    options: ExecutorOptions | None = None,
+) -> list[dict[str, Any]]:
     """Plan every item on ``jobs`` processes; rows in the order of ``items``.
 
     The items are handed out largest goal angle first (the longest searches; longest
     processing time first), so that no process is left with a long search at the end
-    while the others idle. The rows do not depend on that order.
+    while the others idle. The rows do not depend on that order. ``options`` chooses the
+    backend (local processes or Ray), timeouts, retries and the results file for --resume.
     """
     order = sorted(range(len(items)), key=lambda i: -items[i].angle_deg)
-    rows = run_tasks(plan_reach_item, [items[i] for i in order], jobs, progress)
+    rows = run_tasks(plan_reach_item, [items[i] for i in order], jobs, progress, options=options)
     out: list[dict[str, Any]] = [{} for _ in items]
     for position, row in zip(order, rows, strict=True):
         out[position] = row

@@ -26,7 +26,7 @@ import numpy as np
 
 from reorient.controllers import CONTROLLERS, DEFAULT_CONTROLLER
 from reorient.errors import ReorientError
-from reorient.executor import run_tasks
+from reorient.executor import ExecutorOptions, run_tasks
 from reorient.plan_file import PlanFile, read_plan
 from reorient.sampling import sample_ball
 from reorient.simulation import Perturbation, simulate_plan
@@ -217,10 +217,14 @@ def make_trials(
 
 
 def run_robustness(
-    trials: Sequence[Trial], jobs: int = 1, progress: Callable[[int, int], None] | None = None
+    trials: Sequence[Trial],
+    jobs: int = 1,
+    progress: Callable[[int, int], None] | None = None,
+    options: ExecutorOptions | None = None,
 ) -> list[dict[str, Any]]:
-    """Run the trials on ``jobs`` processes (:func:`reorient.executor.run_tasks`)."""
-    return run_tasks(run_trial, list(trials), jobs, progress)
+    """Run the trials on ``jobs`` processes (:func:`reorient.executor.run_tasks`); ``options``
+    chooses the backend (local or Ray), timeouts, retries and the results file."""
+    return run_tasks(run_trial, list(trials), jobs, progress, options=options)
 
 
 def summarize(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:

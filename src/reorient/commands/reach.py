@@ -10,6 +10,7 @@ from typing import Any
 
 from reorient.atomic_io import atomic_open, check_writable
 from reorient.commands import _args
+from reorient.commands._executor import add_executor_arguments, executor_options_from_args
 from reorient.commands._progress import ProgressLine, bar, with_compile_notice
 from reorient.configuration import initial_configuration
 from reorient.connect import warm_up
@@ -59,6 +60,7 @@ def run(args: argparse.Namespace) -> int:
     plot_path = check_writable(args.plot) if args.plot else None
     if plot_path is not None and plot_path.suffix.lower() != ".png":
         raise ReorientError(f"--plot {plot_path} must be a .png file")
+    options = executor_options_from_args(args)
     items = []
     for strategy in args.strategy:
         sampler = args.sampler or default_sampler(strategy)
@@ -75,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
 
     started = time.perf_counter()
     try:
-        rows = run_reach(items, args.jobs, show)
+        rows = run_reach(items, args.jobs, show, options)
     finally:
         progress.close()
     elapsed = time.perf_counter() - started
@@ -158,4 +160,5 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     )  # fmt: skip
     parser.add_argument("--json", type=Path, default=None, metavar="OUT.json")
     parser.add_argument("--plot", type=Path, default=None, metavar="FIG.png")
+    add_executor_arguments(parser)
     parser.set_defaults(func=run)

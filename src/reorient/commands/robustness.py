@@ -20,6 +20,7 @@ from pathlib import Path
 
 from reorient.atomic_io import atomic_open, check_writable
 from reorient.commands import _args
+from reorient.commands._executor import add_executor_arguments, executor_options_from_args
 from reorient.commands._progress import ProgressLine, bar
 from reorient.controllers import CONTROLLERS, DEFAULT_CONTROLLER
 from reorient.errors import ReorientError
@@ -87,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
         progress.update(f"robustness: {bar(done, total)} runs", force=True)
 
     try:
-        rows = run_robustness(trials, args.jobs, show)
+        rows = run_robustness(trials, args.jobs, show, executor_options_from_args(args))
     finally:
         progress.close()
     elapsed = time.perf_counter() - started
@@ -159,4 +160,5 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     parser.add_argument("--jobs", type=_args.positive_int, default=1, help="processes")
     parser.add_argument("--json", type=Path, default=None, metavar="OUT.json")
     parser.add_argument("--report", type=Path, default=None, metavar="DIR")
+    add_executor_arguments(parser)
     parser.set_defaults(func=run)
