@@ -18,7 +18,9 @@ from reorient import cli, so3
 from reorient.configuration import initial_configuration
 from reorient.connect import ConnectResult, ConnectSettings, connect
 from reorient.hand_model import HandModel
+from reorient.plan_file import read_plan, write_plan
 from reorient.subgoal_planner import PlannerParameters, generate_subgoal, paper_task
+from reorient.validation import validate_plan_file
 
 pytestmark = pytest.mark.skipif(not SCENE.is_file(), reason=f"{SCENE} not present")
 SETTINGS = ConnectSettings(workspace_radius=0.03)
@@ -103,7 +105,9 @@ def test_nullspace_motion_keeps_eq6_and_moves_away_from_joint_limits(grasp_file:
     assert np.allclose(plain.samples.R_base_object, steered.samples.R_base_object, atol=1e-12)
 
 
-def test_a_30_degree_goal_is_planned_on_the_allegro_hand(grasp_file: Path) -> None:
+def test_a_30_degree_goal_is_planned_on_the_allegro_hand(
+    grasp_file: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     hand = _hand(grasp_file)
     task = paper_task(
         hand,
@@ -115,3 +119,14 @@ def test_a_30_degree_goal_is_planned_on_the_allegro_hand(grasp_file: Path) -> No
     assert plan.success, plan.stats.failures
     final = plan.segments[-1].samples.R_base_object[-1]
     assert so3.rotation_angle(final.T @ task.R_base_goal) < 1e-9
+    # The plan file alone, in a folder without the model or its meshes, validates: every
+    # check, including the torques against MuJoCo's mj_inverse (Allegro's joints have
+    # damping, which the planned torques must overcome) and the cones along the capsules'
+    # normals.
+    alone = tmp_path / "elsewhere"
+    alone.mkdir()
+    write_plan(alone / "plan.json", plan)
+    monkeypatch.chdir(alone)
+    checks = validate_plan_file(read_plan(alone / "plan.json"))
+    assert [c.name for c in checks if not c.passed] == []
+    assert len(read_plan(alone / "plan.json").model["assets"]) == 11  # the hand's meshes

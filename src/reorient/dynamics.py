@@ -264,6 +264,9 @@ def dynamic_pass(
     )  # fmt: skip
     geo = out[:, nq + 5 * n_c :].reshape(n, n_c, 24)
     qd = out[:, :nq].copy()
+    passive = hand.passive_torques(s.q, qd)  # joint damping and springs (None: there are none)
+    if passive is not None:
+        tau += passive
     points = geo[:, :, 0:3].copy()
     frames = geo[:, :, 3:12].reshape(n, n_c, 3, 3).copy()
     slip = geo[:, :, 22:24]

@@ -568,6 +568,29 @@ class HandModel:
         return self._native
 
     # ------------------------------------------------------------------ dynamics
+    def passive_torques(self, q: ArrayLike, qd: ArrayLike) -> FloatArray | None:
+        """Torques the actuators add to cancel the joints' own damping and springs.
+
+        MuJoCo's passive force is ``-b qd - k (q - q_spring)`` (``dof_damping``,
+        ``jnt_stiffness``, ``qpos_spring``); an actuator that follows a planned motion must
+        supply its negative on top of ``M qdd + c`` (as ``mj_inverse`` counts it).
+
+        Args:
+            q, qd: shape (..., n_joints), joint angles [rad] and velocities [rad/s].
+
+        Returns:
+            Shape (..., n_joints) [N m], or None when the hand has neither damping nor springs
+            (the paper's hand).
+        """
+        m = self.model
+        damping = m.dof_damping[self._hand_dof_adr]
+        jids = [j.joint_id for j in self.description.joints]
+        stiffness = m.jnt_stiffness[jids]
+        if not (np.any(damping) or np.any(stiffness)):
+            return None
+        spring = m.qpos_spring[self._hand_qpos_adr]
+        return damping * np.asarray(qd) + stiffness * (np.asarray(q) - spring)  # type: ignore[no-any-return]
+
     def update_dynamics(self) -> None:
         """Bring the mass matrix and bias forces up to date for the current qpos/qvel.
 
@@ -704,6 +727,26 @@ class HandModel:
                 m, d, -forces[i], np.zeros(3), points[i], int(self.plate_body_ids[i]), external
             )
         return (d.qfrc_inverse - external)[self._hand_dof_adr].copy()
+
+    def finger_surface_at(self, i: int, point_in_base: ArrayLike) -> tuple[float, FloatArray]:
+        """How far a point is off finger i's curved contact surface, and that surface's normal.
+
+        For a curved contact geom (sphere, capsule, ellipsoid, cylinder) in the current state:
+        the distance [m] from the point to the nearest point of the surface, and the unit
+        outward normal there (base frame), the direction the finger pushes along.
+        Box (plate) contacts are checked against their face by the callers.
+        """
+        g = int(self.plate_geom_ids[i])
+        cache = self.__dict__.setdefault("_finger_surfaces", {})
+        if g not in cache:
+            cache[g] = surface_from_geom(self.model, g)
+        geom = cache[g]
+        R_geom, p_geom = self.plate_pose(i)
+        p = np.asarray(point_in_base, dtype=np.float64)
+        local = geom.R_geom_surface.T @ (R_geom.T @ (p - p_geom) - geom.p_geom_surface)
+        u = geom.surface.project(local)
+        excess = float(np.linalg.norm(local - geom.surface.point(u)))
+        return excess, R_geom @ geom.R_geom_surface @ geom.surface.frame(u)[:, 2]
 
     # ------------------------------------------------------------------ initial grasp
     def _curved_contact(self, i: int) -> tuple[FloatArray, FloatArray]:

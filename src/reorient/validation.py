@@ -10,7 +10,7 @@ it. Checks and thresholds:
 start / goal poses        first / last sample = C_init / (R_goal, x_goal): 1e-9 rad, m
 trajectory (eq. 13)       object poses between subgoals follow GENERATE_TRAJ: 1e-9
 tangency                  MuJoCo's plate-object distance: |d| <= 1e-5 m
-contact inside plate      contact point within the plate face rectangle (>= 0 m inside)
+contact on the finger     a plate: within the face rectangle; a curved tip: on its surface
 rolling                   relative velocity of the two material points: <= 1e-6 m/s
 force balance (eq. 11)    sum of contact wrenches = M_O Vdot + h_O: <= 1e-6 (N, N m)
 friction cones (eq. 7)    |f_t| <= (1 - s) mu f_n, f_n >= 0 along the plate normal: 1e-8 N
@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
@@ -191,6 +192,8 @@ def _sample_checks(
     mu = (1.0 - plan.friction_margin) * hand.friction
     f_min = plan.min_normal_force
     half = hand.plate_half_size
+    plates = [int(hand.model.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_BOX)
+              for g in hand.plate_geom_ids]  # fmt: skip
     n_c = plan.contact_points.shape[1]
     worst = {k: -math.inf for k in (
         "tangency", "plate", "rolling", "balance", "cone", "normal", "f_min", "torque_err",
@@ -222,13 +225,17 @@ def _sample_checks(
             f = plan.contact_forces[k, i]
             note("tangency", abs(hand.plate_object_distance(i)), k, f", contact {i}")
             R_bp, p_bp = hand.plate_pose(i)
-            local = R_bp.T @ (p - p_bp)
-            outside = max(abs(local[0]) - half[0], abs(local[1]) - half[1], abs(local[2] - half[2]))
+            if plates[i]:
+                local = R_bp.T @ (p - p_bp)
+                outside = max(abs(local[0]) - half[0], abs(local[1]) - half[1],
+                              abs(local[2] - half[2]))  # fmt: skip
+                normal = R_bp[:, 2]  # the plate face's outward normal: the push direction
+            else:  # a curved fingertip: on its surface, pushing along its normal there
+                outside, normal = hand.finger_surface_at(i, p)
             note("plate", outside, k, f", contact {i}")
             jacp, _ = hand.point_jacobian(i, p)
             v_obj = V[0:3] + np.cross(V[3:6], p - x)
             note("rolling", float(np.linalg.norm(v_obj - jacp @ qd)), k, f", contact {i}")
-            normal = R_bp[:, 2]  # the plate face's outward normal: the push direction
             f_n = float(f @ normal)
             f_t = float(np.linalg.norm(f - f_n * normal))
             note("cone", f_t - mu * f_n, k, f", contact {i}")
@@ -253,7 +260,7 @@ def _sample_checks(
         )
     table = (
         ("plate tangency |distance|", "tangency", TANGENCY_TOLERANCE, "m"),
-        ("contact inside plate (excess)", "plate", 1e-9, "m"),
+        ("contact inside plate or on fingertip (excess)", "plate", 1e-9, "m"),
         ("rolling: material points move together", "rolling", ROLLING_TOLERANCE, "m/s"),
         ("object force balance eq. (11)", "balance", BALANCE_TOLERANCE, "N|N m"),
         (f"friction cone |f_t| - {mu / hand.friction:.3g} mu f_n", "cone", CONE_TOLERANCE, "N"),
