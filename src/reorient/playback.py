@@ -207,7 +207,7 @@ def simulation_track(
         raise ReorientError("times must be non-decreasing")
     gains = gains or PDGains()
     contact = contact or ContactParameters()
-    run = PhysicsRun(plan.model["xml"], contact)
+    run = PhysicsRun(plan.model, contact)
     hand = run.hand
     kp, kd = gains.arrays(hand.n_joints)
     dt = run.timestep

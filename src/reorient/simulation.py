@@ -38,6 +38,7 @@ from __future__ import annotations
 import math
 import os
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -54,7 +55,7 @@ from reorient.controllers import (
     ObjectPoseCorrection,
     control_torques,
 )
-from reorient.errors import ReorientError
+from reorient.errors import ModelError, ReorientError
 from reorient.hand_model import HandModel, contact_jacobian, contact_point_on_plate
 from reorient.plan_file import PlanFile
 
@@ -363,15 +364,22 @@ class PhysicsRun:
     """
 
     def __init__(
-        self, xml: str, contact: ContactParameters, perturbation: Perturbation = NO_PERTURBATION
+        self,
+        xml: str | Mapping[str, Any],
+        contact: ContactParameters,
+        perturbation: Perturbation = NO_PERTURBATION,
     ) -> None:
-        """Compile ``xml``, apply ``contact``, then the model errors of ``perturbation``.
+        """Compile ``xml`` (MJCF text, or a plan file's ``model`` section with its assets),
+        apply ``contact``, then the model errors of ``perturbation``.
 
         Raises:
             ModelError: the XML does not compile or is not the hand-and-sphere model.
             ReorientError: the perturbed radius is not positive.
         """
-        self.hand = HandModel.from_xml_string(xml, source="of the plan")
+        if isinstance(xml, str):
+            self.hand = HandModel.from_xml_string(xml, source="of the plan")
+        else:  # the plan file's model section: its XML, assets and description
+            self.hand = HandModel.from_plan_model(xml, "of the plan")
         self.contact = contact
         self.perturbation = perturbation
         m = self.hand.model
@@ -391,13 +399,26 @@ class PhysicsRun:
             m.geom_friction[g, 0] *= perturbation.friction_scale
         self._perturb_object(perturbation)
         self._finger_of_geom = {int(g): i for i, g in enumerate(self.hand.plate_geom_ids)}
-        self._actuators = np.array(
-            [
-                mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "f" + j[1:].replace("_j", "_m"))
-                for j in self.hand.joint_names
-            ],
-            dtype=np.intp,
+        # Each joint's actuator (HandDescription), and how its ctrl becomes a joint torque:
+        # MuJoCo's affine actuator, tau = gear (gain ctrl + b0 + b1 gear q + b2 gear qd), which
+        # covers motors (b = 0) and position servos (b1 = -kp, b2 = -kv).
+        joints = self.hand.description.joints
+        missing = [j.name for j in joints if j.actuator_id < 0]
+        if missing:
+            raise ModelError(f"model of the plan: no actuator drives joint(s) {missing}")
+        self._actuators = np.array([j.actuator_id for j in joints], dtype=np.intp)
+        acts = self._actuators
+        self._gear = m.actuator_gear[acts, 0].astype(np.float64)
+        self._gain = m.actuator_gainprm[acts, 0].astype(np.float64)
+        affine = m.actuator_biastype[acts] == int(mujoco.mjtBias.mjBIAS_AFFINE)
+        self._bias = np.where(affine[:, None], m.actuator_biasprm[acts, 0:3], 0.0)
+        self._ctrl_range = np.where(
+            m.actuator_ctrllimited[acts][:, None].astype(bool),
+            m.actuator_ctrlrange[acts],
+            np.array([-np.inf, np.inf]),
         )
+        self._torque_motors = bool(not np.any(self._bias) and np.all(self._gain == 1.0)
+                                   and np.all(self._gear == 1.0))  # fmt: skip
         self._jac_a = np.zeros((3, m.nv))
         self._jac_b = np.zeros((3, m.nv))
         self._wrench = np.zeros(6)
@@ -408,15 +429,20 @@ class PhysicsRun:
         m.body_mass[b] *= perturbation.mass_scale
         m.body_inertia[b] *= perturbation.mass_scale
         m.body_ipos[b] += np.asarray(perturbation.com_offset, dtype=np.float64)
-        radius = float(m.geom_size[g, 0]) + perturbation.radius_offset
-        if not radius > 0.0:
+        offset = perturbation.radius_offset
+        if offset == 0.0:
+            return  # the model's own size, bounding sphere and box
+        sphere = int(m.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_SPHERE)
+        axes = slice(0, 1) if sphere else slice(0, 3)  # a sphere's radius, else semi-axes
+        size = m.geom_size[g, axes] + offset
+        if not np.all(size > 0.0):
             raise ReorientError(
-                f"the perturbed radius must be > 0 m, got {radius:g} "
-                f"({float(m.geom_size[g, 0]):g} + {perturbation.radius_offset:g})"
+                f"the perturbed radius must be > 0 m, got {float(size.min()):g} "
+                f"({float(m.geom_size[g, axes].min()):g} + {offset:g})"
             )
-        m.geom_size[g, 0] = radius
-        m.geom_rbound[g] = radius
-        m.geom_aabb[g, 3:6] = radius
+        m.geom_size[g, axes] = size
+        m.geom_rbound[g] += offset
+        m.geom_aabb[g, 3:6] += offset
 
     def close_grasp(
         self, q: FloatArray, R_base_object: FloatArray, p_base_object: FloatArray,
@@ -469,9 +495,22 @@ class PhysicsRun:
         mujoco.mj_step1(self.hand.model, self.hand.data)
 
     def end_step(self, torques: FloatArray) -> None:
-        """``mj_step2`` with joint ``torques`` (9,) [N m] on the motors; advances one step."""
-        self.hand.data.ctrl[self._actuators] = torques
-        mujoco.mj_step2(self.hand.model, self.hand.data)
+        """``mj_step2`` with joint ``torques`` (n_joints,) [N m]; advances one step.
+
+        Each actuator gets the ctrl that makes it apply the torque (for a position servo,
+        ``q + tau / kp``, clipped to its ctrlrange).
+        """
+        d = self.hand.data
+        if self._torque_motors:  # the paper's motors: ctrl is the torque
+            d.ctrl[self._actuators] = torques
+        else:
+            q, qd = self.hand.joint_positions(), self.hand.joint_velocities()
+            g = self._gear
+            force = np.asarray(torques) / g
+            b = self._bias
+            ctrl = (force - b[:, 0] - b[:, 1] * g * q - b[:, 2] * g * qd) / self._gain
+            d.ctrl[self._actuators] = np.clip(ctrl, self._ctrl_range[:, 0], self._ctrl_range[:, 1])
+        mujoco.mj_step2(self.hand.model, d)
 
     def time(self) -> float:
         """Simulated time [s]."""
@@ -769,6 +808,25 @@ def _check_plan(plan: PlanFile) -> None:
         raise ReorientError("trajectory.t decreases; expected non-decreasing sample times")
 
 
+#: The fastest joint mode the default PD gains may set [rad/s]: a fifth of the explicit
+#: stability bound 2 / dt at the 0.5 ms step (see :func:`stable_gains`).
+MAX_PD_FREQUENCY = 400.0
+
+
+def stable_gains(hand: HandModel, kp: FloatArray, kd: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """The default PD gains, capped per joint for the hand's own inertia (current state).
+
+    ``kp_j <= M_jj w^2`` and ``kd_j <= 2 M_jj w`` with ``w`` = :data:`MAX_PD_FREQUENCY` and
+    ``M_jj`` the joint's diagonal inertia (armature included). The paper's hand (``M_jj``
+    of 1e-3 to 5e-2 kg m^2) keeps kp = 20 and kd = 0.5 unchanged; a small hand such as the
+    Allegro (``M_jj`` about 1e-5 kg m^2) gets gains its links can follow without the
+    explicit PD loop going unstable.
+    """
+    M = np.diag(hand.hand_mass_matrix()) + hand.model.dof_armature[hand.hand_dof_indices]
+    w = MAX_PD_FREQUENCY
+    return np.minimum(kp, M * w * w), np.minimum(kd, 2.0 * M * w)
+
+
 def simulate_plan(
     plan: PlanFile,
     controller: str = DEFAULT_CONTROLLER,
@@ -796,7 +854,8 @@ def simulate_plan(
             the PD reference corrected from the object's measured pose,
             :mod:`reorient.controllers`).
         torque_scale: factor on the feedforward torques (1 = as planned, 0 = none).
-        gains: PD gains; :class:`PDGains` defaults if None.
+        gains: PD gains; if None, :class:`PDGains` defaults capped for the hand's inertia
+            (:func:`stable_gains`).
         contact: MuJoCo contact and integrator options; :class:`ContactParameters` if None.
         monitor: failure thresholds and the recording rate; defaults if None.
         hold_time: extra time at the end with the last sample held [s], >= 0.
@@ -817,13 +876,14 @@ def simulate_plan(
             f"torque_scale must be finite and hold_time >= 0, got {torque_scale}, {hold_time}"
         )
     _check_plan(plan)
+    auto_gains = gains is None
     gains = gains or PDGains()
     contact = contact or ContactParameters()
     monitor = monitor or MonitorParameters()
     wall0 = time.perf_counter()
 
     object_gains = object_gains or ObjectGains()
-    run = PhysicsRun(plan.model["xml"], contact, perturbation)
+    run = PhysicsRun(plan.model, contact, perturbation)
     hand = run.hand
     kp, kd = gains.arrays(hand.n_joints)
     dt = run.timestep
@@ -836,6 +896,8 @@ def simulate_plan(
 
     R0 = so3.quat_to_matrix(plan.object_quat[0])
     run.reset(plan.q[0], R0, plan.object_pos[0])
+    if auto_gains:
+        kp, kd = stable_gains(run.hand, kp, kd)
     pert = perturbation
     if any(pert.start_offset) or pert.radius_offset != 0.0:
         run.close_grasp(plan.q[0], R0, plan.object_pos[0] + np.asarray(pert.start_offset))
