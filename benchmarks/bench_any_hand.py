@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from reorient import cli
+from reorient.connect import PLAN_FRICTION_MARGIN, ConnectSettings
 from reorient.hand_model import HandModel
 from reorient.plan_file import plan_from_dict, plan_to_dict
 from reorient.subgoal_planner import PlannerParameters, generate_subgoal, paper_task
@@ -59,7 +60,11 @@ def run_object(
     hand = HandModel.from_xml_path(grasp, keyframe="grasp", torque_limit=0.7)
     rows = []
     for axis in goal_axes(args.axes):
-        parameters = PlannerParameters(r_max=0.01, max_candidates=args.max_candidates)
+        parameters = PlannerParameters(
+            r_max=0.01,
+            max_candidates=args.max_candidates,
+            connect=ConnectSettings(friction_margin=PLAN_FRICTION_MARGIN),  # as `reorient plan`
+        )
         task = paper_task(hand, goal_axis=axis, goal_angle=math.radians(args.angle),
                           parameters=parameters)  # fmt: skip
         plan = generate_subgoal(task, np.random.default_rng(args.seed), seed=args.seed)
@@ -81,7 +86,8 @@ def run_object(
         rows.append(row)
         print(f"  {label}: axis {np.round(axis, 2)} found {plan.success} "
               f"({plan.stats.candidates} candidates, {plan.stats.wall_time_s:.2f} s) "
-              f"valid {row.get('valid')} sim {row.get('final_orientation_error_deg')}",
+              f"valid {row.get('valid')} {row.get('failed_checks', '')} "
+              f"sim {row.get('final_orientation_error_deg')}",
               file=sys.stderr, flush=True)  # fmt: skip
     found = [r for r in rows if r["success"]]
     errors = [r["final_orientation_error_deg"] for r in found

@@ -16,9 +16,10 @@ import pytest
 from model_paths import ALLEGRO_SCENE as SCENE  # noqa: E402
 from reorient import cli, so3
 from reorient.configuration import initial_configuration
-from reorient.connect import ConnectResult, ConnectSettings, connect
+from reorient.connect import PLAN_FRICTION_MARGIN, ConnectResult, ConnectSettings, connect
 from reorient.hand_model import HandModel
-from reorient.plan_file import read_plan, write_plan
+from reorient.model_io import ModelSource
+from reorient.plan_file import plan_from_dict, plan_to_dict, read_plan, write_plan
 from reorient.subgoal_planner import PlannerParameters, generate_subgoal, paper_task
 from reorient.validation import validate_plan_file
 
@@ -130,3 +131,46 @@ def test_a_30_degree_goal_is_planned_on_the_allegro_hand(
     checks = validate_plan_file(read_plan(alone / "plan.json"))
     assert [c.name for c in checks if not c.passed] == []
     assert len(read_plan(alone / "plan.json").model["assets"]) == 11  # the hand's meshes
+
+
+def test_position_servos_apply_the_planned_torques(grasp_file: Path) -> None:
+    """ctrl from PhysicsRun's affine map: MuJoCo's own actuator force is the torque asked."""
+    from reorient.simulation import ContactParameters, PhysicsRun
+
+    hand = _hand(grasp_file)
+    run = PhysicsRun(
+        {"xml": hand.xml, "assets": ModelSource(hand.xml, hand.assets).assets_to_json(),
+         "contact_geoms": list(hand.description.contact_geoms), "keyframe": "grasp",
+         "torque_limit": 0.7},
+        ContactParameters(),
+    )  # fmt: skip
+    c = initial_configuration(hand)
+    run.reset(c.q, c.R_base_object, c.p_base_object)
+    tau = np.linspace(-0.05, 0.05, hand.n_joints)
+    run.begin_step()
+    run.end_step(tau)  # writes ctrl, then mj_step2: actuation at the step's start, integration
+    # MuJoCo's own actuator forces of that step (mj_fwdActuation), in joint space.
+    dofs = [j.dof_adr for j in run.hand.description.joints]
+    np.testing.assert_allclose(run.hand.data.qfrc_actuator[dofs], tau, atol=1e-12)
+
+
+def test_a_plan_executes_in_mujoco_on_the_allegro_hand(grasp_file: Path) -> None:
+    from reorient.simulation import simulate_plan
+
+    hand = _hand(grasp_file)
+    task = paper_task(
+        hand,
+        goal_axis=(0.0, 1.0, 0.0),
+        goal_angle=math.radians(20.0),
+        # With the planner's friction margin, as `reorient plan` plans: forces on the cone's
+        # edge (margin 0) let the light ellipsoid slip out in MuJoCo.
+        parameters=PlannerParameters(
+            r_max=0.01, max_candidates=500, workspace_radius=0.03,
+            connect=ConnectSettings(friction_margin=PLAN_FRICTION_MARGIN),
+        ),
+    )
+    plan = generate_subgoal(task, np.random.default_rng(0), seed=0)
+    assert plan.success, plan.stats.failures
+    result = simulate_plan(plan_from_dict(plan_to_dict(plan)))
+    assert not result.dropped
+    assert result.final_orientation_error_deg < 2.0

@@ -196,9 +196,8 @@ def _sample_checks(
               for g in hand.plate_geom_ids]  # fmt: skip
     n_c = plan.contact_points.shape[1]
     worst = {k: -math.inf for k in (
-        "tangency", "plate", "rolling", "balance", "cone", "normal", "f_min", "torque_err",
-        "torque_ratio",
-        "joint", "collision")}  # fmt: skip
+        "tangency", "plate", "surface", "rolling", "balance", "cone", "normal", "f_min",
+        "torque_err", "torque_ratio", "joint", "collision")}  # fmt: skip
     where: dict[str, str] = {}
 
     def note(key: str, value: float, k: int, extra: str = "") -> None:
@@ -230,9 +229,10 @@ def _sample_checks(
                 outside = max(abs(local[0]) - half[0], abs(local[1]) - half[1],
                               abs(local[2] - half[2]))  # fmt: skip
                 normal = R_bp[:, 2]  # the plate face's outward normal: the push direction
+                note("plate", outside, k, f", contact {i}")
             else:  # a curved fingertip: on its surface, pushing along its normal there
-                outside, normal = hand.finger_surface_at(i, p)
-            note("plate", outside, k, f", contact {i}")
+                off, normal = hand.finger_surface_at(i, p)
+                note("surface", off, k, f", contact {i}")
             jacp, _ = hand.point_jacobian(i, p)
             v_obj = V[0:3] + np.cross(V[3:6], p - x)
             note("rolling", float(np.linalg.norm(v_obj - jacp @ qd)), k, f", contact {i}")
@@ -258,9 +258,13 @@ def _sample_checks(
             k,
             f", joint {hand.joint_names[int(np.argmax(ratio))]}",
         )
+    for key in ("plate", "surface"):  # a hand without plates, or without curved tips
+        if worst[key] == -math.inf:
+            worst[key], where[key] = 0.0, "no such contact"
     table = (
         ("plate tangency |distance|", "tangency", TANGENCY_TOLERANCE, "m"),
-        ("contact inside plate or on fingertip (excess)", "plate", 1e-9, "m"),
+        ("contact inside plate (excess)", "plate", 1e-9, "m"),
+        ("contact on the curved fingertip |distance|", "surface", TANGENCY_TOLERANCE, "m"),
         ("rolling: material points move together", "rolling", ROLLING_TOLERANCE, "m/s"),
         ("object force balance eq. (11)", "balance", BALANCE_TOLERANCE, "N|N m"),
         (f"friction cone |f_t| - {mu / hand.friction:.3g} mu f_n", "cone", CONE_TOLERANCE, "N"),
