@@ -174,3 +174,27 @@ def test_a_plan_executes_in_mujoco_on_the_allegro_hand(grasp_file: Path) -> None
     result = simulate_plan(plan_from_dict(plan_to_dict(plan)))
     assert not result.dropped
     assert result.final_orientation_error_deg < 2.0
+
+
+def test_video_draws_any_hand_and_report_says_what_it_cannot(
+    grasp_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from PIL import Image
+
+    hand = _hand(grasp_file)
+    task = paper_task(
+        hand, goal_axis=(0.0, 1.0, 0.0), goal_angle=math.radians(20.0),
+        parameters=PlannerParameters(r_max=0.01, max_candidates=500, workspace_radius=0.03),
+    )  # fmt: skip
+    plan = generate_subgoal(task, np.random.default_rng(0), seed=0)
+    assert plan.success
+    path = write_plan(tmp_path / "plan.json", plan)
+    gif = tmp_path / "plan.gif"
+    assert cli.main(["video", str(path), "--out", str(gif), "--size", "160x120", "--fps", "4"]) == 0
+    with Image.open(gif) as image:
+        assert image.size == (160, 120) and image.n_frames >= 4
+    capsys.readouterr()
+    assert cli.main(["report", str(path), "--out", str(tmp_path / "report")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "capsule" in err and "Traceback" not in err
+    assert not (tmp_path / "report").exists()

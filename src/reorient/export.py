@@ -287,7 +287,7 @@ def resample(plan: PlanFile, times: ArrayLike, frame: str = "base",
     if frame not in FRAMES:
         raise ReorientError(f"frame {frame!r} unknown; expected one of {FRAMES}")
     check_playable(plan)
-    hand = hand or HandModel.from_xml_string(plan.model["xml"], source="of the plan")
+    hand = hand or plan.hand("of the plan")
     tk = np.asarray(times, dtype=np.float64).reshape(-1)
     ref = reference_at(plan, tk)
     i, s = _intervals(plan.t, tk)

@@ -633,6 +633,23 @@ def figure_failures(plan: PlanFile) -> MplFigure:
 
 
 # ============================================================================ snapshots
+def require_drawable(hand: HandModel) -> None:
+    """The report's figures draw plates on fingers of three joints (the paper's hand).
+
+    Raises:
+        ReorientError: naming what this plan's hand has instead (other hands: use
+            ``reorient video``, ``simulate`` and ``validate``, which draw and check any hand).
+    """
+    types = sorted({f.contact_geom_type for f in hand.description.fingers})
+    sizes = sorted({len(f.joints) for f in hand.description.fingers})
+    if types != ["box"] or sizes != [3] or hand.n_fingers > len(FINGER_COLOURS):
+        raise ReorientError(
+            f"reorient report draws plate fingers of 3 joints (up to {len(FINGER_COLOURS)}) "
+            f"today; this plan's hand has {hand.n_fingers} fingers of {sizes} joints with "
+            f"{', '.join(types)} contacts (reorient video, simulate and validate take any hand)"
+        )
+
+
 def render_xml(xml: str, object_body: str, object_geom: str, size: tuple[int, int]) -> str:
     """The plan's MJCF with drawing aids for rendering (the plan itself is not changed).
 
@@ -649,6 +666,12 @@ def render_xml(xml: str, object_body: str, object_geom: str, size: tuple[int, in
         raise ReorientError(f"plan model XML does not parse: {exc}") from None
     body = root.find(f".//body[@name='{object_body}']")
     geom = root.find(f".//geom[@name='{object_geom}']")
+    label = object_geom.removeprefix("body:")
+    if geom is None and body is not None and label != object_geom and "#" in label:
+        # An unnamed geom, labelled body:<body>#<k> by the hand description.
+        owner, _, index = label.rpartition("#")
+        geoms = body.findall("geom") if owner == object_body else []
+        geom = geoms[int(index)] if index.isdigit() and int(index) < len(geoms) else None
     if body is None or geom is None:
         raise ReorientError(f"plan model has no body {object_body!r} or geom {object_geom!r}")
     asset = root.find("asset")
@@ -1152,6 +1175,7 @@ def build_report(
     path = Path(plan_path)
     plan = read_plan(path)
     hand = plan.hand(f"embedded in {path}")
+    require_drawable(hand)
     final = Path(out_dir)
     with atomic_folder(final) as folder:  # a temporary folder, moved into place at the end
         figures, notes = _write_snapshots(plan, folder)

@@ -577,9 +577,9 @@ def _orientation_error_deg(a: Track, b: Track, k: int) -> float:
     return math.degrees(so3.geodesic_angle(a.rotation(k), b.rotation(k)))
 
 
-def _rendering_hand(xml: str) -> HandModel:
+def _rendering_hand(plan: PlanFile, xml: str) -> HandModel:
     """A rendering copy of the plan's model, its plates translucent (the traces show)."""
-    hand = HandModel.from_xml_string(xml, source="plan model (rendering copy)")
+    hand = plan.hand("plan model (rendering copy)", xml)
     m = hand.model
     for g in hand.plate_geom_ids:
         mat = int(m.geom_matid[g])
@@ -624,7 +624,7 @@ def write_video(
     panel = (width - width // 2, height) if side else (width, height)
 
     xml = video_xml(plan, panel, settings.samples)
-    hand = _rendering_hand(xml)
+    hand = _rendering_hand(plan, xml)
     t0, t1 = float(plan.t[0]), float(plan.t[-1])
     times = frame_times(t0, t1, settings.fps, settings.speed)
     # The tracks hold the frame times and, for smooth traces at any frame rate, a fine grid.
@@ -634,7 +634,7 @@ def write_video(
     hands = [hand]
     if settings.simulation is not None:
         tracks.append(simulation_track(plan, rows_t, settings.simulation))
-        hands.append(_rendering_hand(xml))
+        hands.append(_rendering_hand(plan, xml))
     traces = [_Traces(len(tr.contact_fingers)) if settings.traces else None for tr in tracks]
     f_max = float(np.linalg.norm(plan.contact_forces, axis=-1).max(initial=0.0))
     force_scale = 1.2 * hand.object_radius / f_max if f_max > 0 and settings.forces else 0.0

@@ -26,7 +26,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from reorient.errors import ReorientError
-from reorient.hand_model import HandModel
 from reorient.plan_file import PlanFile
 from reorient.playback import Track, check_playable, frame_times, plan_track, simulation_track
 
@@ -169,9 +168,9 @@ def view_plan(
     from reorient.video import finger_colour
 
     m = plan.model
-    hand = HandModel.from_xml_string(
+    hand = plan.hand(
+        "plan model (viewer copy)",
         render_xml(m["xml"], m["object_body"], m["object_geom"], (640, 480)),
-        source="plan model (viewer copy)",
     )
     times = frame_times(float(plan.t[0]), float(plan.t[-1]), TRACK_RATE)
     planned = plan_track(plan, hand, times)
