@@ -35,6 +35,7 @@ from reorient.simulation import (
     planned_orientation,
     planned_position,
     reference_at,
+    stable_gains,
 )
 
 FloatArray = NDArray[np.float64]
@@ -205,6 +206,7 @@ def simulation_track(
     tk = np.asarray(times, dtype=np.float64)
     if tk.size > 1 and np.any(np.diff(tk) < 0):
         raise ReorientError("times must be non-decreasing")
+    auto_gains = gains is None
     gains = gains or PDGains()
     contact = contact or ContactParameters()
     run = PhysicsRun(plan.model, contact)
@@ -227,6 +229,8 @@ def simulation_track(
     obj_geom = hand.object_geom_id
 
     run.reset(plan.q[0], so3.quat_to_matrix(plan.object_quat[0]), plan.object_pos[0])
+    if auto_gains:  # as simulate_plan: the defaults capped for the hand's inertia
+        kp, kd = stable_gains(hand, kp, kd)
     limit = hand.torque_limit
     j = 0
     for k in range(n_steps + 1):
