@@ -24,6 +24,7 @@ import numpy as np
 import pytest
 
 from cli_helpers import run_cli
+from model_paths import ALLEGRO
 from reorient import mujoco_log
 from reorient.atomic_io import atomic_folder, atomic_open
 from reorient.errors import ModelError, PlanFileError, ReorientError, Terminated
@@ -164,7 +165,6 @@ def test_the_packaged_model_is_self_contained() -> None:
     check_embedded_mjcf(PACKAGED_XML, {})
 
 
-ALLEGRO = Path(__file__).resolve().parents[2] / "shared" / "models" / "wonik_allegro"
 
 
 @pytest.mark.skipif(not (ALLEGRO / "scene_right.xml").is_file(), reason="no Allegro model here")
