@@ -329,7 +329,7 @@ def test_simulate_hold_time_is_bounded(
 
 def test_every_bound_is_stated_in_help(capsys: pytest.CaptureFixture[str]) -> None:
     for argv, words in (
-        (["plan", "--help"], ("[0.05, 10] s", "[0, 0.1] m", "[1, 1e6]")),
+        (["plan", "--help"], ("[0.05, 2] s", "[0, 0.1] m", "[1, 1e6]")),
         (["simulate", "--help"], ("[0, 60] s", "300 s")),
         (["sample", "rotations", "--help"], ("[1, 1e6]",)),
     ):
@@ -726,3 +726,26 @@ def test_with_timing_files_differ_only_in_wall_time(
         assert isinstance(data["stats"].pop("wall_time_s"), float)
         texts.append(json.dumps(data))
     assert texts[0] == texts[1]
+
+
+@pytest.mark.parametrize("segment_time", ["0.3", "0.5", "2"])
+def test_every_accepted_segment_time_gives_a_plan_validate_accepts(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], segment_time: str
+) -> None:
+    """A value the tool accepts works end to end (the sample grid is recorded, not guessed)."""
+    out = tmp_path / "plan.json"
+    code, _, err = run_cli(
+        ["plan", "--strategy", "paper", "--segment-time", segment_time, "--out", str(out)], capsys
+    )
+    assert code == 0, err
+    code, stdout, err = run_cli(["validate", str(out)], capsys)
+    assert code == 0, stdout + err
+
+
+def test_a_segment_time_beyond_the_bound_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["plan", "--segment-time", "3", "--out", str(tmp_path / "p.json")]
+    code, _, err = run_cli(argv, capsys)
+    assert code == 2 and err.count("\n") == 1 and "[0.05, 2] s" in err
+    assert list(tmp_path.iterdir()) == []

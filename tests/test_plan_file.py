@@ -29,13 +29,13 @@ TOP_KEYS = {"format", "version", "success", "model", "task", "stats", "subgoals"
 MODEL_KEYS = {"xml", "object_body", "object_geom", "hand_joints", "contact_geoms"}
 TASK_KEYS = {"R_init", "x_init", "q_init", "R_goal", "x_goal", "phi_max_deg", "r_max",
              "segment_time", "sampler", "max_candidates", "seed", "strategy", "friction_margin",
-             "min_normal_force_N"}  # fmt: skip
+             "min_normal_force_N", "integration_steps"}  # fmt: skip
 STATS_KEYS = {"candidates", "tree_nodes", "intermediate_subgoals", "connect_calls", "failures",
               "direct_connection", "wall_time_s", "goal_blockers", "cost_before", "cost_after",
               "searches", "min_friction_margin"}  # fmt: skip
 #: Fields added after version 1 was fixed (issues 11 and 13): written always, optional on
 #: reading (older files lack them).
-OPTIONAL_TASK_KEYS = {"strategy", "friction_margin", "min_normal_force_N"}
+OPTIONAL_TASK_KEYS = {"strategy", "friction_margin", "min_normal_force_N", "integration_steps"}
 OPTIONAL_STATS_KEYS = {"goal_blockers", "cost_before", "cost_after", "searches",
                        "min_friction_margin"}  # fmt: skip
 TRAJECTORY_KEYS = {"t", "segment", "object_quat", "object_pos", "q", "qd", "qdd",

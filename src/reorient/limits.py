@@ -9,11 +9,10 @@ with its reason beside it:
 ==================  ===================  ==============================================
 name                range                why
 ==================  ===================  ==============================================
-segment_time        [0.05, 10] s         a segment of the paper's task takes 1 s; 10 RK4
-                                         steps per segment keep CONNECT's tolerances
-                                         across this range; shorter segments exceed the
-                                         torque limits, longer ones make a simulation of
-                                         a plan longer than ``simulated_time``
+segment_time        [0.05, 2] s          a segment of the paper's task takes 1 s; below
+                                         0.3 s no plan is found (torque limits); above
+                                         2 s validate's Hermite check rejects the plans
+                                         (measured 1.1e-3 rad at 3 and 5 s, limit 1e-3)
 r_max               [0, 0.1] m           the positional search ball; the hand's
                                          workspace is a few centimetres
 phi_max_deg         [0, 180] deg         a rotation angle
@@ -57,7 +56,7 @@ class Bound:
     lo_open: bool = False
 
     def describe(self) -> str:
-        """The interval as text, e.g. ``"in [0.05, 10] s"``."""
+        """The interval as text, e.g. ``"in [0.05, 2] s"``."""
         unit = f" {self.unit}" if self.unit else ""
         kind = "an integer" if self.integer else "a number"
         left = "(" if self.lo_open else "["
@@ -82,7 +81,9 @@ def _fmt(x: float) -> str:
     return f"{x:g}"
 
 
-SEGMENT_TIME = Bound("segment_time", 0.05, 10.0, "s")
+#: Up to 2 s: longer segments fail validate's Hermite check of q against qd (1.1e-3 rad at 3 and
+#: 5 s against its 1e-3 rad tolerance; issue 15), so the planner does not accept them.
+SEGMENT_TIME = Bound("segment_time", 0.05, 2.0, "s")
 R_MAX = Bound("r_max", 0.0, 0.1, "m")
 PHI_MAX_DEG = Bound("phi_max_deg", 0.0, 180.0, "deg")
 GOAL_ANGLE_DEG = Bound("goal_angle_deg", 0.0, 180.0, "deg")

@@ -139,6 +139,7 @@ def plan_to_dict(plan: Plan, *, timing: bool = True) -> dict[str, Any]:
             "segment_time": params.segment_time,
             "sampler": params.sampler,
             "max_candidates": params.max_candidates,
+            "integration_steps": params.connect.steps,
             "seed": plan.seed,
             "strategy": params.strategy,
             "friction_margin": params.connect.friction_margin,

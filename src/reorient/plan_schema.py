@@ -4,7 +4,7 @@ A plan file travels (mail, papers, downloads), so every field is checked before 
 command uses it: its type, its shape, its range (:mod:`reorient.limits`) and its
 consistency with the other fields. An error names the file and the field::
 
-    plan file 'p.json': task.segment_time must be a number in [0.05, 10] s, got 1e+300
+    plan file 'p.json': task.segment_time must be a number in [0.05, 2] s, got 1e+300
 
 The checks, by section (N samples, n_j joints, n_c contacts, n_s subgoals):
 
@@ -571,6 +571,8 @@ def check_plan_dict(data: Any, name: str = "plan", *, check_model: bool = True) 
         r.number(task["friction_margin"], "task.friction_margin", limits.FRICTION_MARGIN)
     if "min_normal_force_N" in task:
         r.number(task["min_normal_force_N"], "task.min_normal_force_N", limits.MIN_NORMAL_FORCE_N)
+    if "integration_steps" in task:
+        r.integer(task["integration_steps"], "task.integration_steps", 1, 10_000)
     if "strategy" in task:
         from reorient.subgoal_planner import STRATEGY_NAMES
 

@@ -155,7 +155,10 @@ def _time_checks(plan: PlanFile) -> list[CheckResult]:
     where = ""
     spacing = np.diff(plan.t)[plan.segment[1:] == plan.segment[:-1]]
     base = float(np.median(spacing)) if spacing.size else dT
-    n_regular = max(1, round(dT / base))
+    # The planner's regular steps per segment (recorded since the file format gained it;
+    # older files: guessed from the median spacing, which refined half steps can halve).
+    steps = plan.task.get("integration_steps")
+    n_regular = int(steps) if isinstance(steps, int) and steps >= 1 else max(1, round(dT / base))
     for seg in np.unique(plan.segment):
         local = plan.t[plan.segment == seg] - seg * dT
         error = max(abs(float(local[0])), abs(float(local[-1]) - dT))
