@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from reorient import limits
-from reorient.atomic_io import atomic_open, check_writable
+from reorient.atomic_io import atomic_folder, atomic_open, check_writable
 from reorient.bench import (
     PAPER_RESULTS,
     SCENARIOS,
@@ -107,8 +107,9 @@ def run(args: argparse.Namespace) -> int:
     if report_dir is not None:
         from reorient.report import bench_report
 
-        report_dir.mkdir(parents=True, exist_ok=True)
-        print(f"report: {bench_report(rows, report_dir)}")
+        with atomic_folder(report_dir) as folder:  # complete, or not at all
+            bench_report(rows, folder)
+        print(f"report: {report_dir / 'index.html'}")
     return 0
 
 
