@@ -340,6 +340,23 @@ def _contact_frame_3(psi: float) -> FloatArray:
     return np.array([[c, -s_, 0.0], [-s_, -c, 0.0], [0.0, 0.0, -1.0]])
 
 
+def _rechart_side(
+    surface: Surface, u: FloatArray, psi: float, is_object: bool
+) -> tuple[Surface, FloatArray, float]:
+    """One surface under a new chart: (surface, the point's new coordinates, new psi).
+
+    The other surface's contact frame is fixed; expressed in this surface's frame {S} it is
+    ``F R_psi`` (``[x y z]`` of this side's old frame times eq. (4)'s psi matrix), and psi
+    is re-read against the new frame (object first in :func:`psi_from_frames`).
+    """
+    old_frame = surface.frame(u)
+    new_surface, u_new = surface.rechart(u)
+    new_frame = new_surface.frame(u_new)
+    other = old_frame @ _contact_frame_3(psi)
+    psi_new = psi_from_frames(new_frame, other) if is_object else psi_from_frames(other, new_frame)
+    return new_surface, u_new, psi_new
+
+
 def rechart_if_needed(pair: ContactPair, eta: FloatArray) -> tuple[ContactPair, FloatArray]:
     """Change a surface's chart when the contact nears a singular point of it.
 
@@ -355,23 +372,12 @@ def rechart_if_needed(pair: ContactPair, eta: FloatArray) -> tuple[ContactPair, 
     eta_new = np.array(eta, dtype=np.float64)
     new_pair = pair
     if obj_due:
-        old_frame = obj.frame(eta[0:2])
-        new_surface, xi_new = obj.rechart(eta[0:2])
-        new_frame = new_surface.frame(xi_new)
-        # The finger's frame (fixed) expressed in {S_O}: psi changes by the angle between the
-        # old and new x axes of {Oi}.
-        R_S_Fi = old_frame @ _contact_frame_3(float(eta_new[4]))
+        new_surface, xi_new, eta_new[4] = _rechart_side(obj, eta[0:2], float(eta_new[4]), True)
         eta_new[0:2] = xi_new
-        eta_new[4] = psi_from_frames(new_frame, R_S_Fi)
         new_pair = replace(new_pair, object_surface=new_surface)
     if fin_due:
-        old_frame = fin.frame(eta[2:4])
-        new_surface, xi_new = fin.rechart(eta[2:4])
-        new_frame = new_surface.frame(xi_new)
-        # The object's frame (fixed) expressed in {S_F}: [x_O y_O z_O] = F R_psi.
-        R_S_Oi = old_frame @ _contact_frame_3(float(eta_new[4]))
+        new_surface, xi_new, eta_new[4] = _rechart_side(fin, eta[2:4], float(eta_new[4]), False)
         eta_new[2:4] = xi_new
-        eta_new[4] = psi_from_frames(R_S_Oi, new_frame)
         new_pair = replace(new_pair, finger_surface=new_surface)
     return new_pair, eta_new
 

@@ -31,6 +31,7 @@ from reorient.simulation import (
     PDGains,
     PhysicsRun,
     _intervals,
+    check_playable,
     control_torques,
     planned_orientation,
     planned_position,
@@ -79,17 +80,6 @@ class Track:
     def rotation(self, k: int) -> FloatArray:
         """``R_base_object`` at time index ``k``, shape (3, 3)."""
         return so3.quat_to_matrix(self.object_quat[k])
-
-
-def check_playable(plan: PlanFile) -> None:
-    """Raise a one-line ReorientError unless ``plan`` has a trajectory to replay."""
-    if not plan.success or plan.n_samples < 2:
-        raise ReorientError(
-            f"the plan has no trajectory (success={plan.success}, {plan.n_samples} samples); "
-            "expected a successful plan"
-        )
-    if np.any(np.diff(plan.t) < 0):
-        raise ReorientError("trajectory.t decreases; expected non-decreasing sample times")
 
 
 def contact_fingers(plan: PlanFile, hand: HandModel) -> tuple[int, ...]:

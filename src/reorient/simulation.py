@@ -798,7 +798,8 @@ def planned_friction_use(plan: PlanFile, friction: float) -> float:
 
 
 # ---------------------------------------------------------------------------- the run
-def _check_plan(plan: PlanFile) -> None:
+def check_playable(plan: PlanFile) -> None:
+    """Raise a one-line ReorientError unless ``plan`` has a trajectory to replay."""
     if not plan.success or plan.n_samples < 2:
         raise ReorientError(
             f"the plan has no trajectory (success={plan.success}, {plan.n_samples} samples); "
@@ -875,7 +876,7 @@ def simulate_plan(
         raise ReorientError(
             f"torque_scale must be finite and hold_time >= 0, got {torque_scale}, {hold_time}"
         )
-    _check_plan(plan)
+    check_playable(plan)
     auto_gains = gains is None
     gains = gains or PDGains()
     contact = contact or ContactParameters()
