@@ -611,6 +611,53 @@ def test_signal_during_imports_or_work_gives_one_line(
     _one_line(err, word)
 
 
+def test_console_script_starts_at_the_launcher() -> None:
+    """``reorient`` runs ``_reorient_entry.main``: its handlers come before the package."""
+    from importlib.metadata import entry_points
+
+    (script,) = [e for e in entry_points(group="console_scripts") if e.name == "reorient"]
+    assert script.value == "_reorient_entry:main"
+
+
+@pytest.mark.parametrize(
+    ("sig", "code", "word"),
+    [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated")],
+)
+def test_signal_before_the_package_is_imported_gives_one_line(
+    tmp_path: Path, sig: int, code: int, word: str
+) -> None:
+    """The signal arrives after the launcher's first lines, before ``import reorient``
+    (which the console script would do next): one line, the conventional code."""
+    source = (f"import os, _reorient_entry; os.kill(os.getpid(), {int(sig)}); "
+              "import time; time.sleep(5); import reorient.cli")  # fmt: skip
+    proc = subprocess.run([sys.executable, "-c", source], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=60)  # fmt: skip
+    assert proc.returncode == code, proc.stderr
+    _one_line(proc.stderr, word)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_launcher_keeps_an_ignored_sigint_and_the_library_installs_nothing() -> None:
+    """A background job's ignored SIGINT stays ignored; ``import reorient`` (a library
+    user) leaves Python's own handlers alone."""
+    ignored = subprocess.run(
+        [sys.executable, "-c",
+         "import signal, _reorient_entry; "
+         "print(signal.getsignal(signal.SIGINT) is signal.SIG_IGN)"],
+        capture_output=True, text=True, timeout=60,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
+    )  # fmt: skip
+    assert ignored.stdout.strip() == "True", ignored.stderr
+    library = subprocess.run(
+        [sys.executable, "-c",
+         "import signal, reorient, reorient.cli; "
+         "print(signal.getsignal(signal.SIGINT) is signal.default_int_handler, "
+         "signal.getsignal(signal.SIGTERM) is signal.SIG_DFL)"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert library.stdout.split() == ["True", "True"], library.stderr
+
+
 def test_sigterm_during_report_leaves_no_folder(paper_plan_path: Path, tmp_path: Path) -> None:
     out = tmp_path / "report"
     proc = _start_and_wait_for_handlers(["report", str(paper_plan_path), "--out", str(out),
