@@ -28,14 +28,10 @@ from numpy.typing import NDArray
 
 from reorient import contact_forces as cf
 from reorient import kinematic_kernel, mujoco_native
-from reorient.connect import (
-    ConnectResult,
-    ConnectSettings,
-    Failure,
-    FailureReason,
-)
+from reorient.checks import FailureReason
 from reorient.contact_kinematics import ContactMode, ContactSystem, contact_system
 from reorient.hand_model import HandModel
+from reorient.segments import ConnectResult, ConnectSettings, Failure
 from reorient.trajectory import ObjectTrajectory
 
 FloatArray = NDArray[np.float64]

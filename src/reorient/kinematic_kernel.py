@@ -38,6 +38,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from reorient import checks
 from reorient.contact_kinematics import (
     condition_kernel,
     geometry_kernel,
@@ -59,17 +60,18 @@ RECHART = 2
 START = 0  # evaluate and check the state at t = 0 (no correction), then integrate
 RESUME = 1  # the state at io's time is an accepted step end after a chart change
 
-# Failure codes (the driver maps them to FailureReason).
-F_JOINT_RANGE = 1
-F_LEFT_PLATE = 2
-F_SINGULAR = 3
-F_UNSOLVABLE = 4
-F_CONTACT_LOST = 5
-F_WORKSPACE = 6
-F_COLLISION = 7
-F_UNRESOLVED = 8
+# Failure codes, from the table of conditions (the driver maps them back to FailureReason).
+F_JOINT_RANGE = checks.code("joint_range")
+F_LEFT_PLATE = checks.code("finger_edge")
+F_SINGULAR = checks.code("condition_J_A")
+F_UNSOLVABLE = checks.code("eq6_residual")
+F_CONTACT_LOST = checks.code("contact_gap")
+F_WORKSPACE = checks.code("workspace")
+F_COLLISION = checks.code("collision")
+F_UNRESOLVED = checks.code("step_resolved")
 
-N_METRICS = 5
+#: Columns of the per-sample metrics record (the conditions with a metrics column).
+N_METRICS = len(checks.kernel_metrics())
 
 #: Most sub-samples of one step in the between-sample collision check.
 MAX_SUBSAMPLES = 64

@@ -1,0 +1,337 @@
+"""Every validity condition of a CONNECT segment, in one table.
+
+:data:`CONDITIONS` is the one list of what a segment must satisfy, in the order CONNECT
+checks it: a key, the condition, the stage that checks it, the :class:`FailureReason` a
+violation gives, the measured quantity and its unit, the threshold (the
+:class:`~reorient.segments.ConnectSettings` field that holds it, or the model quantity),
+the compiled kernel's failure code and metrics column, the key of
+:attr:`ConnectResult.worst <reorient.segments.ConnectResult.worst>` and why the condition
+exists. Everything else reads it:
+
+- the compiled kinematic kernel takes its failure codes from it
+  (:mod:`reorient.kinematic_kernel`);
+- CONNECT maps the kernel's codes to failure reasons and fills ``ConnectResult.worst``
+  from it (:mod:`reorient.connect`), and ``Failure.condition`` looks a failure's row up;
+- ``reorient validate`` names its checks and takes its tolerances from :data:`VALIDATION`
+  (:mod:`reorient.validation`);
+- the tables of ``docs/connect.md`` are :func:`markdown` of it (a test keeps them equal;
+  ``python -m reorient.checks`` prints them).
+
+This module imports nothing of the package but the error types, so that the compiled
+kernels can read it at import time.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+
+class FailureReason(enum.Enum):
+    """Why a connection failed (the value is the text used in reports and plan files)."""
+
+    CONTACT_LEFT_PLATE = "contact left plate"
+    JOINT_RANGE = "joint range exceeded"
+    SINGULAR = "J_A near singular"
+    UNSOLVABLE = "eq. (6) not solvable"
+    CONTACT_LOST = "contact lost"
+    COLLISION = "collision"
+    WORKSPACE = "object outside workspace"
+    NO_FORCES = "no friction-feasible contact forces"
+    TORQUE_LIMIT = "torque limit"
+    UNRESOLVED_STEP = "step unresolved after the last halving"
+
+
+#: Stages, in the order a segment goes through them.
+KINEMATIC = "kinematic (every sample)"
+BETWEEN = "between samples"
+DYNAMIC = "dynamic (every sample, after a valid kinematic pass)"
+STAGES = (KINEMATIC, BETWEEN, DYNAMIC)
+
+
+@dataclass(frozen=True)
+class Condition:
+    """One validity condition of a segment.
+
+    Attributes:
+        key: stable identifier (``"joint_range"``).
+        number: its number in the docs' tables (``"1"``, ``"1b"``).
+        condition: what must hold, in words.
+        stage: one of :data:`STAGES`.
+        reason: the failure a violation gives.
+        metric: the quantity measured.
+        unit: its unit ("" for a ratio).
+        threshold: the threshold in words; ``{field}`` is replaced by the default of that
+            :class:`~reorient.segments.ConnectSettings` field.
+        setting: the ConnectSettings field holding the threshold, or None when the model
+            gives it (joint ranges, torque limits, friction).
+        code: the compiled kinematic kernel's failure code, 0 when another stage checks it.
+        metric_column: column of the kernel's per-sample metrics record, -1 when none.
+        worst: key of ``ConnectResult.worst`` (the worst value over the samples), or None.
+        worst_is_max: whether the worst value is the largest (else the smallest).
+        why: why the condition exists and how the threshold was chosen.
+    """
+
+    key: str
+    number: str
+    condition: str
+    stage: str
+    reason: FailureReason
+    metric: str
+    unit: str
+    threshold: str
+    setting: str | None
+    code: int
+    metric_column: int
+    worst: str | None
+    worst_is_max: bool
+    why: str
+
+
+CONDITIONS: tuple[Condition, ...] = (
+    Condition(
+        "joint_range", "1", "every joint inside its range", KINEMATIC, FailureReason.JOINT_RANGE,
+        "largest excess of a joint over its range", "rad",
+        "the model's joint ranges (`hand.joint_range`, the paper's hand: docs/model.md); "
+        "no margin", None, 1, 0, "joint_range_excess_rad", True,
+        "hardware limits of the model",
+    ),
+    Condition(
+        "finger_edge", "2", "the contact point stays on its finger surface", KINEMATIC,
+        FailureReason.CONTACT_LEFT_PLATE,
+        "smallest distance of a contact to its finger surface's edge (a plate's rectangle, "
+        "a capsule's or an ellipsoid's usable patch)", "m",
+        "`plate_margin` = {plate_margin} m inside the edge", "plate_margin", 2, 1,
+        "plate_edge_distance_m", False,
+        "a contact at the very edge has no room left for the next segment nor for tracking "
+        "errors",
+    ),
+    Condition(
+        "condition_J_A", "3", "J_A well conditioned", KINEMATIC, FailureReason.SINGULAR,
+        "cond(J_A), from the eigenvalues of J_A^T J_A (relative error about eps cond^2, "
+        "4e-12 at 200)", "",
+        "`cond(J_A) < max_condition` = {max_condition}", "max_condition", 3, 2,
+        "condition_J_A", True,
+        "J_A^# amplifies errors by cond; at the paper's C_init cond = 5.74",
+    ),
+    Condition(
+        "eq6_residual", "4", "eq. (6) solvable", KINEMATIC, FailureReason.UNSOLVABLE,
+        "residual max |J_A theta_dot - G_A^T V_O|", "m/s",
+        "`residual_tolerance` = {residual_tolerance} m/s", "residual_tolerance", 4, 3,
+        "eq6_residual", True,
+        "with a sliding contact J_A has fewer rows than joints and is solved in least "
+        "squares; a residual means the object motion cannot be followed",
+    ),
+    Condition(
+        "contact_gap", "5", "contact kept", KINEMATIC, FailureReason.CONTACT_LOST,
+        "normal gap or penetration before the drift correction", "m",
+        "`gap_tolerance` = {gap_tolerance} m; a step that drifts farther (or over which "
+        "theta_dot changes by more than `max_qd_change` = {max_qd_change} rad/s) is first "
+        "redone in halves, up to `max_halvings` = {max_halvings} times, and its half steps "
+        "are checked and recorded", "gap_tolerance", 5, 4, "gap_before_correction_m", True,
+        "beyond RK4's error a gap means the integration is not following the contact",
+    ),
+    Condition(
+        "workspace", "6", "object inside the positional workspace", KINEMATIC,
+        FailureReason.WORKSPACE, "distance of the object's centre from the workspace centre",
+        "m",
+        "`workspace_radius` = {workspace_radius} m about `workspace_center` (the planner "
+        "sets x_init; None: the segment's start)", "workspace_radius", 6, -1, None, True,
+        "the paper's positional subgoals live in a ball of r_max = 0.03 m around x_init; with "
+        "`workspace_center=None` the centre is the segment's start position (test "
+        "`test_default_workspace_is_a_ball_about_the_start`)",
+    ),
+    Condition(
+        "collision", "7", "no other contact", KINEMATIC, FailureReason.COLLISION,
+        "MuJoCo's mj_geomDistance of every checked geom pair (hand.checked_geom_pairs, all "
+        "but the finger-object contacts)", "m",
+        "a pair at distance <= `collision_margin` = {collision_margin} m (touching or "
+        "penetrating) fails; pairs whose bounding spheres are farther apart are skipped; "
+        "every `collision_every` = {collision_every} steps and at the end",
+        "collision_margin", 7, -1, None, False,
+        "MuJoCo's collision detection on links, fingertips and the object; the same pairs "
+        "and distances as hand.unexpected_contacts",
+    ),
+    Condition(
+        "joint_range_between", "1b", "every joint inside its range between samples", BETWEEN,
+        FailureReason.JOINT_RANGE,
+        "exact extrema of each joint's cubic Hermite interpolant of (theta, theta_dot)", "rad",
+        "the model's joint ranges (`between_samples` = {between_samples})", "between_samples",
+        1, -1, None, True,
+        "validate integrates and simulate tracks the same interpolant; the extrema are the "
+        "roots in (0, 1) of its derivative",
+    ),
+    Condition(
+        "collision_between", "7b", "no other contact between samples", BETWEEN,
+        FailureReason.COLLISION, "mj_geomDistance at sub-samples of each step", "m",
+        "sub-samples no joint moves more than `between_resolution` = {between_resolution} rad "
+        "apart (at most 64 per step)", "between_resolution", 7, -1, None, False,
+        "a link can dip into the object between two clear samples (0.42 mm measured)",
+    ),
+    Condition(
+        "step_resolved", "5b", "the step resolves the motion", BETWEEN,
+        FailureReason.UNRESOLVED_STEP,
+        "change of theta_dot over the finest step", "rad/s",
+        "<= `max_qd_change` = {max_qd_change} rad/s after `max_halvings` = {max_halvings} "
+        "halvings (`strict_steps` = {strict_steps})", "strict_steps", 8, -1, None, True,
+        "a step still refined after the last halving would otherwise be accepted silently",
+    ),
+    Condition(
+        "contact_forces", "8", "friction-feasible contact forces exist for the required "
+        "wrench w = M_O Vdot_O + h_O (eq. (11))", DYNAMIC, FailureReason.NO_FORCES,
+        "least normal force of the least-norm solution of the force QP", "N",
+        "rolling: the Coulomb cone (7) with mu = (1 - `friction_margin`) mu_model "
+        "(`friction_margin` = {friction_margin} here, 0.4 in `reorient plan`) through an "
+        "inscribed 16-facet pyramid; sliding: eq. (8); every normal force >= "
+        "`min_normal_force` = {min_normal_force} N (and `normal_force_ratio` x the weight); "
+        "verified against the exact cone to 1e-8", "friction_margin", 0, -1,
+        "min_normal_force_N", False,
+        "least-norm forces, the paper's QP [10]; docs/contact_forces.md",
+    ),
+    Condition(
+        "torque_limit", "9", "joint torques within the actuator limits", DYNAMIC,
+        FailureReason.TORQUE_LIMIT, "largest |tau_j| / torque limit_j", "",
+        "<= 1 with the model's torque limits (`hand.torque_limit`: actuator force ranges, "
+        "or --torque-limit)", None, 0, -1, "torque_ratio", True,
+        "tau = M_H theta_ddot + h_H - tau_H (eqs. (10), (12)) plus passive joint torques",
+    ),
+)
+
+
+@dataclass(frozen=True)
+class ValidationCheck:
+    """One check of ``reorient validate`` on a plan file.
+
+    Attributes:
+        key: stable identifier.
+        name: the name printed in validate's table.
+        tolerance: the largest allowed value of the checked quantity (in ``unit``).
+        unit: its unit.
+        how: how it is computed, for the docs.
+    """
+
+    key: str
+    name: str
+    tolerance: float
+    unit: str
+    how: str
+
+
+#: The checks of ``reorient validate`` with their tolerances (reorient.validation).
+VALIDATION: tuple[ValidationCheck, ...] = (
+    ValidationCheck("start_pose", "start pose = C_init", 1e-9, "rad|m",
+                    "first sample against the embedded C_init"),
+    ValidationCheck("goal_pose", "goal pose reached", 1e-9, "rad|m",
+                    "last sample against (R_goal, x_goal)"),
+    ValidationCheck("trajectory", "object follows eq. (13)", 1e-9, "rad|m",
+                    "object poses between subgoals against GENERATE_TRAJ"),
+    ValidationCheck("tangency", "finger-object tangency |distance|", 1e-5, "m",
+                    "MuJoCo's distance of the finger geom and the object geom"),
+    ValidationCheck("surface", "contact on the curved fingertip |distance|", 1e-5, "m",
+                    "the contact point's distance from the fingertip's surface"),
+    ValidationCheck("rolling", "rolling: material points move together", 1e-6, "m/s",
+                    "relative velocity of the two material points at the contact"),
+    ValidationCheck("balance", "object force balance eq. (11)", 1e-6, "N|N m",
+                    "sum of contact wrenches = M_O Vdot + h_O"),
+    ValidationCheck("cone", "friction cone |f_t| - (1 - s) mu f_n", 1e-8, "N",
+                    "eq. (7) with the plan's friction margin s"),
+    ValidationCheck("f_min", "normal force margin f_min - f_n", 1e-8, "N",
+                    "the plan's task.min_normal_force_N"),
+    ValidationCheck("torque_err", "torques = MuJoCo inverse dynamics", 1e-6, "N m",
+                    "file torques against mj_inverse with the contact forces"),
+    ValidationCheck("hermite", "q = integral of qd (Hermite)", 1e-3, "rad",
+                    "cubic Hermite rule between samples"),
+)
+
+_BY_KEY = {c.key: c for c in CONDITIONS}
+_BY_REASON: dict[FailureReason, Condition] = {}
+for _c in CONDITIONS:  # the first row of a reason is its main one (1 before 1b)
+    _BY_REASON.setdefault(_c.reason, _c)
+_BY_CODE: dict[int, FailureReason] = {c.code: c.reason for c in CONDITIONS if c.code}
+_VALIDATION_BY_KEY = {v.key: v for v in VALIDATION}
+
+
+def condition(key: str) -> Condition:
+    """The row of ``key`` (``KeyError`` naming the keys that exist)."""
+    try:
+        return _BY_KEY[key]
+    except KeyError:
+        raise KeyError(f"no condition {key!r}; expected one of {', '.join(_BY_KEY)}") from None
+
+
+def for_reason(reason: FailureReason) -> Condition:
+    """The (main) condition whose violation gives ``reason``."""
+    return _BY_REASON[reason]
+
+
+def reason_of_code(code: int) -> FailureReason:
+    """The failure reason of the kinematic kernel's failure ``code``."""
+    return _BY_CODE[code]
+
+
+def code(key: str) -> int:
+    """The kinematic kernel's failure code of condition ``key``."""
+    value = condition(key).code
+    if value == 0:
+        raise KeyError(f"condition {key!r} is not checked by the kinematic kernel")
+    return value
+
+
+def validation_check(key: str) -> ValidationCheck:
+    """The validate check of ``key`` (``KeyError`` naming the keys that exist)."""
+    try:
+        return _VALIDATION_BY_KEY[key]
+    except KeyError:
+        keys = ", ".join(_VALIDATION_BY_KEY)
+        raise KeyError(f"no validation check {key!r}; expected one of {keys}") from None
+
+
+def kernel_metrics() -> tuple[Condition, ...]:
+    """The conditions whose value the kernel records per sample, by metrics column."""
+    rows = [c for c in CONDITIONS if c.metric_column >= 0]
+    return tuple(sorted(rows, key=lambda c: c.metric_column))
+
+
+def markdown(stage: str) -> str:
+    """The docs' table of the conditions of ``stage``, thresholds with the defaults filled in."""
+    from dataclasses import asdict
+
+    from reorient.segments import ConnectSettings
+
+    defaults = asdict(ConnectSettings())
+    lines = [
+        "| # | condition | failure reason | metric | threshold (default) | why |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for c in CONDITIONS:
+        if c.stage != stage:
+            continue
+        unit = f" [{c.unit}]" if c.unit else ""
+        threshold = c.threshold.format(**defaults)
+        lines.append(f"| {c.number} | {c.condition} | `{c.reason.value}` | {c.metric}{unit} "
+                     f"| {threshold} | {c.why} |")  # fmt: skip
+    return "\n".join(lines)
+
+
+def doc_block(stage: str) -> str:
+    """The table of ``stage`` as it stands in docs/connect.md, between its markers."""
+    return (f"<!-- conditions: {stage} (generated: python -m reorient.checks) -->\n"
+            f"{markdown(stage)}\n<!-- end conditions -->")  # fmt: skip
+
+
+def markdown_validation() -> str:
+    """The docs' table of validate's checks and tolerances."""
+    lines = ["| check | tolerance | how |", "| --- | --- | --- |"]
+    for v in VALIDATION:
+        lines.append(f"| {v.name} | {v.tolerance:g} {v.unit} | {v.how} |")
+    return "\n".join(lines)
+
+
+def _main() -> None:  # pragma: no cover - a documentation helper
+    for stage in STAGES:
+        print(doc_block(stage))
+        print()
+
+
+if __name__ == "__main__":  # pragma: no cover
+    _main()
