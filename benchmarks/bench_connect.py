@@ -117,9 +117,9 @@ def step_parts(hand: HandModel, settings: ConnectSettings, R_B, x_B) -> dict[str
     traj = ObjectTrajectory.between(start.R_base_object, start.p_base_object, R_B, x_B, 1.0)
     system = ContactSystem(hand, start.contacts)
     h = hand.native()
-    sy = (system.kinds, system.static, system.plate_geoms, system.plate_bodies)
+    sy = (system.kinds, system.static, system.finger_geoms, system.finger_bodies)
     n, nq = len(start.contacts), hand.n_joints
-    jp, jr = hand.plate_kinematics(jacobians=False)[3:5]
+    jp, jr = hand.finger_kinematics(jacobians=False)[3:5]
     t = 0.4
     R, x = traj.pose(t)
     R = np.ascontiguousarray(R)
@@ -132,7 +132,7 @@ def step_parts(hand: HandModel, settings: ConnectSettings, R_B, x_B) -> dict[str
     kk.evaluate(h.model, h.data, h.qpos, h.hand_qpos, h.object_qpos, h.quat, h.geom_xmat,
                 h.geom_xpos, h.xpos, h.hand_dofs, jp, jr, *sy, packed, t, y, out, J, jacp,
                 R, x.copy(), V.copy(), False)  # fmt: skip
-    bodies = system.plate_bodies
+    bodies = system.finger_bodies
     eta = start.eta.copy()
     R2, x2, V2 = np.empty((3, 3)), np.empty(3), np.empty(6)
     return {

@@ -73,7 +73,7 @@ def side_view(ax: plt.Axes, hand: HandModel) -> None:
     grasp = hand.initial_grasp()
     d, m = hand.data, hand.model
     anchors = [d.xanchor[m.joint(f"f0_j{k}").id][[0, 2]] for k in (1, 2, 3)]
-    R_plate, p_plate = hand.plate_pose(0)
+    R_plate, p_plate = hand.contact_geom_pose(0)
     hx, _, hz = hand.plate_half_size
     corners = [
         p_plate + R_plate @ np.array([sx * hx, 0.0, sz * hz])

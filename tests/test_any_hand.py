@@ -66,7 +66,7 @@ def test_rolling_on_capsules_keeps_every_contact_on_both_surfaces(grasp_file: Pa
         hand.set_state(s.q[k], s.R_base_object[k], s.p_base_object[k])
         d.qpos[:] = hand.data.qpos
         mujoco.mj_kinematics(m, d)
-        for i, g in enumerate(hand.plate_geom_ids):
+        for i, g in enumerate(hand.contact_geom_ids):
             # MuJoCo's distance between the capsule and the ellipsoid: touching (the gap
             # tolerance of CONNECT's drift correction, 10 um).
             gap = mujoco.mj_geomDistance(m, d, int(g), hand.object_geom_id, 0.1, None)
@@ -198,3 +198,33 @@ def test_video_draws_any_hand_and_report_says_what_it_cannot(
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "capsule" in err and "Traceback" not in err
     assert not (tmp_path / "report").exists()
+
+
+def test_contact_points_and_object_correction_on_capsule_fingertips(grasp_file: Path) -> None:
+    """``HandModel.contact_points`` finds each capsule contact on both surfaces, and the
+    closed-loop object correction moves every contact point by the rigid-body displacement
+    it asks for (to first order, with the damping's shrinkage), through each finger's own
+    joints (4 per finger here, not the paper's 3)."""
+    from reorient.controllers import ObjectGains, object_correction
+    from reorient.hand_model import contact_jacobian
+
+    hand = _hand(grasp_file)
+    c = initial_configuration(hand)
+    hand.set_state(c.q, c.R_base_object, c.p_base_object)
+    points, normals = hand.contact_points()
+    for i in range(hand.n_fingers):
+        assert abs(hand.contact_object_distance(i)) < 1e-4  # the synthesized grasp touches
+        excess, normal = hand.finger_surface_at(i, points[i])
+        assert excess < 2e-4
+        assert float(normal @ normals[i]) > 1.0 - 1e-9
+    gains = ObjectGains(damping=1e-4, position=True)
+    dx = np.array([0.0005, -0.0003, 0.0002])
+    dq = object_correction(hand, c.R_base_object, c.p_base_object + dx, c.R_base_object,
+                           c.p_base_object, gains)  # fmt: skip
+    J = contact_jacobian(hand, points)
+    assert J.shape == (3 * hand.n_fingers, hand.n_joints)
+    moved = (J @ dq).reshape(hand.n_fingers, 3)
+    np.testing.assert_allclose(moved, np.tile(dx, (hand.n_fingers, 1)), atol=2e-6)
+    for f in range(hand.n_fingers):  # each finger's point moves by its own joints only
+        others = np.setdiff1d(np.arange(hand.n_joints), hand.finger_joints[f])
+        assert np.all(J[3 * f : 3 * f + 3, others] == 0.0)

@@ -46,7 +46,7 @@ def plate_coordinates(hand: HandModel, result: ConnectResult, k: int) -> FloatAr
     hand.set_state(s.q[k], s.R_base_object[k], x)
     out = np.empty((3, 3))
     for i in range(3):
-        R_plate, p_plate = hand.plate_pose(i)
+        R_plate, p_plate = hand.contact_geom_pose(i)
         n = R_plate[:, 2]
         face = p_plate + hand.plate_half_size[2] * n
         out[i] = R_plate.T @ (x - float((x - face) @ n) * n - p_plate)
@@ -58,7 +58,7 @@ def geometric_gaps(hand: HandModel, q: FloatArray, R: FloatArray, x: FloatArray)
     hand.set_state(q, R, x)
     gaps = np.empty(3)
     for i in range(3):
-        R_plate, p_plate = hand.plate_pose(i)
+        R_plate, p_plate = hand.contact_geom_pose(i)
         n = R_plate[:, 2]
         gaps[i] = float((x - p_plate) @ n) - hand.plate_half_size[2] - hand.object_radius
     return gaps

@@ -63,7 +63,7 @@ def unskew(W: FloatArray) -> FloatArray:
 def plate_point(hand: HandModel, i: int, q: FloatArray, local: FloatArray) -> FloatArray:
     """Base-frame position of the point fixed at ``local`` in plate i's frame, at joints q."""
     hand.set_state(q, np.eye(3), np.zeros(3))
-    R, p = hand.plate_pose(i)
+    R, p = hand.contact_geom_pose(i)
     return p + R @ local
 
 
@@ -73,7 +73,7 @@ def geometric_contact(
     """Sphere-plane contact by geometry: (point on sphere in {O}, point on plate in the
     plate frame, plate normal in {U}). Sets the hand's state."""
     hand.set_state(q, R, x)
-    R_plate, p_plate = hand.plate_pose(i)
+    R_plate, p_plate = hand.contact_geom_pose(i)
     n = R_plate[:, 2]
     face = p_plate + hand.plate_half_size[2] * n
     foot = x - float((x - face) @ n) * n
@@ -129,7 +129,7 @@ def test_plate_point_jacobians_match_finite_differences(hand: HandModel) -> None
         for i in range(3):
             local = np.array([rng.uniform(-0.075, 0.075), rng.uniform(-0.035, 0.035), 0.005])
             p = plate_point(hand, i, q, local)
-            R0 = hand.plate_pose(i)[0]
+            R0 = hand.contact_geom_pose(i)[0]
             jacp, jacr = hand.point_jacobian(i, p)
             for j in range(9):
                 dq = np.zeros(9)
@@ -137,9 +137,9 @@ def test_plate_point_jacobians_match_finite_differences(hand: HandModel) -> None
                 col = plate_point(hand, i, q + dq, local) - plate_point(hand, i, q - dq, local)
                 np.testing.assert_allclose(jacp[:, j], col / (2 * h), rtol=0, atol=1e-8)
                 hand.set_state(q + dq, np.eye(3), np.zeros(3))
-                Rp = hand.plate_pose(i)[0]
+                Rp = hand.contact_geom_pose(i)[0]
                 hand.set_state(q - dq, np.eye(3), np.zeros(3))
-                Rm = hand.plate_pose(i)[0]
+                Rm = hand.contact_geom_pose(i)[0]
                 w = unskew((Rp - Rm) / (2 * h) @ R0.T)
                 np.testing.assert_allclose(jacr[:, j], w, rtol=0, atol=1e-8)
                 if j // 3 != i:  # other fingers' joints do not move plate i
@@ -177,7 +177,7 @@ def test_relative_velocity_eq3_is_the_motion_of_the_two_material_points(
         frame = contact_frame(hand, pair, c_init.eta[i], R, x)
         p = frame.p_base_object_point
         hand.set_state(q, R, x)
-        R_plate, p_plate = hand.plate_pose(i)
+        R_plate, p_plate = hand.contact_geom_pose(i)
         local = R_plate.T @ (p - p_plate)
 
         def obj_point(t: float, p: FloatArray = p) -> FloatArray:
@@ -187,9 +187,9 @@ def test_relative_velocity_eq3_is_the_motion_of_the_two_material_points(
             plate_point(hand, i, q + h * qd, local) - plate_point(hand, i, q - h * qd, local)
         ) / (2 * h)
         hand.set_state(q + h * qd, R, x)
-        Rp = hand.plate_pose(i)[0]
+        Rp = hand.contact_geom_pose(i)[0]
         hand.set_state(q - h * qd, R, x)
-        Rm = hand.plate_pose(i)[0]
+        Rm = hand.contact_geom_pose(i)[0]
         w_base = V[3:6] - unskew((Rp - Rm) / (2 * h) @ R_plate.T)
         R_Oi = frame.R_base_Oi
         v, w = relative_velocity(frame, x, V, qd)
@@ -260,7 +260,7 @@ def test_montana_rates_eq4_match_the_rate_of_the_geometric_contact(
         rows = []
         for i in range(3):
             jacp, _ = hand.point_jacobian(i, x)  # any point: only the normal row is used
-            rows.append(hand.plate_pose(i)[0][:, 2] @ jacp)
+            rows.append(hand.contact_geom_pose(i)[0][:, 2] @ jacp)
         A = np.array(rows)
         q = q + A.T @ np.linalg.solve(A @ A.T, gaps)
     config, gaps = configuration_from_pose(hand, contacts, R, x, q, config.eta)
@@ -323,7 +323,7 @@ def assert_matches_geometry(hand: HandModel, result: ConnectResult, tol: float) 
                 float(np.linalg.norm(obj_int - obj_geo)),
                 float(np.linalg.norm(plate_int - plate_geo)),
             )
-            R_plate = hand.plate_pose(i)[0]
+            R_plate = hand.contact_geom_pose(i)[0]
             xi_geo = pair.object_surface.project(pair.R_object_surface.T @ obj_geo)
             psi_err = abs(wrap(eta[4] - geometric_psi(pair, R, n, R_plate, xi_geo)))
             worst = max(worst, err, psi_err * hand.object_radius)
@@ -379,7 +379,7 @@ def test_rolling_contacts_do_not_slip(hand: HandModel, rolling_run: ConnectResul
         for i in range(3):
             p = s.contact_points[k, i]
             hand.set_state(q, R, x)
-            R_plate, p_plate = hand.plate_pose(i)
+            R_plate, p_plate = hand.contact_geom_pose(i)
             local = R_plate.T @ (p - p_plate)
             v_obj = (V[0:3] * 2 * h + (rotvec(V[3:6] * h) - rotvec(-V[3:6] * h)) @ (p - x)) / (
                 2 * h
@@ -437,7 +437,7 @@ def test_a_sliding_contact_moves_over_the_plate_along_its_slip(
     s = result.samples
     np.testing.assert_allclose(s.q[:, 0:3] - s.q[0, 0:3], 0.0, atol=1e-12)
     hand.set_state(s.q[0], s.R_base_object[0], s.p_base_object[0])
-    R_plate = hand.plate_pose(0)[0]
+    R_plate = hand.contact_geom_pose(0)[0]
     slip_base = np.einsum("kab,kb->ka", s.contact_frames[:, 0, :, 0:2], s.slip[:, 0])
     slip_distance = simpson(slip_base, x=s.t, axis=0)
     moved_on_plate = R_plate[:, 0:2] @ (s.eta[-1, 0, 2:4] - s.eta[0, 0, 2:4])
@@ -466,7 +466,7 @@ def test_sliding_slip_velocity_is_the_material_point_motion(
         R, x, q, qd, V = s.R_base_object[k], s.p_base_object[k], s.q[k], s.qd[k], s.V_object[k]
         p = s.contact_points[k, 0]
         hand.set_state(q, R, x)
-        R_plate, p_plate = hand.plate_pose(0)
+        R_plate, p_plate = hand.contact_geom_pose(0)
         local = R_plate.T @ (p - p_plate)
         v_obj = V[0:3] + (rotvec(V[3:6] * h) - rotvec(-V[3:6] * h)) @ (p - x) / (2 * h)
         v_plate = (

@@ -292,7 +292,7 @@ class MujocoPath:
         mujoco.mj_comPos(m, d)
         # Each plate feels the reaction -f_i at p_i: as a wrench at the body's centre of mass.
         d.xfrc_applied[:] = 0.0
-        for i, body in enumerate(self.hand.plate_body_ids):
+        for i, body in enumerate(self.hand.contact_body_ids):
             f = -forces_on_object[i]
             d.xfrc_applied[body, 0:3] += f
             d.xfrc_applied[body, 3:6] += np.cross(points[i] - d.xipos[body], f)
@@ -365,7 +365,7 @@ def test_joint_torques_equal_mujoco_inverse_dynamics(
         hand.update_dynamics()
         points, jacs = [], []
         for i in range(3):
-            R_plate, p_plate = hand.plate_pose(i)
+            R_plate, p_plate = hand.contact_geom_pose(i)
             p = p_plate + R_plate @ np.array(
                 [rng.uniform(-0.07, 0.07), rng.uniform(-0.03, 0.03), 0.005]
             )

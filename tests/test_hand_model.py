@@ -54,11 +54,11 @@ def test_default_model_names_and_order(hand: HandModel) -> None:
     assert hand.joint_names == tuple(f"f{i}_j{k}" for i in range(3) for k in (1, 2, 3))
     for i, idx in enumerate(hand.finger_joints):
         assert [hand.joint_names[j] for j in idx] == [f"f{i}_j1", f"f{i}_j2", f"f{i}_j3"]
-    assert hand.plate_geom_names == ("f0_plate", "f1_plate", "f2_plate")
+    assert hand.contact_geom_names == ("f0_plate", "f1_plate", "f2_plate")
     m = hand.model
     for i in range(3):
-        assert m.geom(f"f{i}_plate").id == hand.plate_geom_ids[i]
-        assert m.body(f"f{i}_link3").id == hand.plate_body_ids[i]
+        assert m.geom(f"f{i}_plate").id == hand.contact_geom_ids[i]
+        assert m.body(f"f{i}_link3").id == hand.contact_body_ids[i]
     assert m.body(hand.object_body_name).id == hand.object_body_id
     assert hand.object_geom_name == "object_geom"
 
@@ -125,7 +125,7 @@ def test_initial_grasp_is_tangent_at_plate_centres(hand: HandModel, grasp: Initi
     assert np.allclose(grasp.p_base_object[:2], 0.0, rtol=0, atol=1e-15)
     hand.set_state(grasp.q, grasp.R_base_object, grasp.p_base_object)
     for i in range(3):
-        assert abs(hand.plate_object_distance(i)) < 1e-9
+        assert abs(hand.contact_object_distance(i)) < 1e-9
         assert abs(plate_face_gap(hand, i)) < 1e-9
         assert np.allclose(grasp.contact_points_in_plate[i], [0, 0, 0.005], rtol=0, atol=1e-9)
         normal = grasp.contact_normals_in_base[i]
@@ -160,7 +160,7 @@ def test_plate_object_distance_is_signed(hand: HandModel, grasp: InitialGrasp) -
     normal = grasp.contact_normals_in_base[0]
     for delta in (1e-3, -1e-3):
         hand.set_state(grasp.q, grasp.R_base_object, grasp.p_base_object + delta * normal)
-        assert hand.plate_object_distance(0) == pytest.approx(delta, abs=1e-12)
+        assert hand.contact_object_distance(0) == pytest.approx(delta, abs=1e-12)
         assert plate_face_gap(hand, 0) == pytest.approx(delta, abs=1e-12)
 
 
@@ -210,7 +210,7 @@ def test_unexpected_contacts_ignore_the_three_grasp_contacts(
     hand: HandModel, grasp: InitialGrasp
 ) -> None:
     hand.set_state(grasp.q, grasp.R_base_object, grasp.p_base_object - [0, 0, 0.004])
-    assert all(hand.plate_object_distance(i) < -1e-3 for i in range(3))
+    assert all(hand.contact_object_distance(i) < -1e-3 for i in range(3))
     assert hand.unexpected_contacts(0.0) == []
     # Lowered far enough, the sphere hits the link-2 capsules: that is reported.
     hand.set_state(grasp.q, grasp.R_base_object, grasp.p_base_object - [0, 0, 0.05])
@@ -260,7 +260,7 @@ def test_set_state_object_velocity_convention(hand: HandModel) -> None:
 
 def _point_and_rotation(hand: HandModel, i: int, q: np.ndarray, local: np.ndarray):
     hand.set_state(q, np.eye(3), [0, 0, 0.3])
-    R_base_plate, p_base_plate = hand.plate_pose(i)
+    R_base_plate, p_base_plate = hand.contact_geom_pose(i)
     return p_base_plate + R_base_plate @ local, R_base_plate
 
 

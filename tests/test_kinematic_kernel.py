@@ -117,7 +117,7 @@ def kernel_evaluate(
     residual, cond = kk.evaluate(
         nat.model, nat.data, nat.qpos, nat.hand_qpos, nat.object_qpos, nat.quat,
         nat.geom_xmat, nat.geom_xpos, nat.xpos, nat.hand_dofs, jp, jr, system.kinds,
-        system.static, system.plate_geoms, system.plate_bodies, traj.packed(), t, y, out, J,
+        system.static, system.finger_geoms, system.finger_bodies, traj.packed(), t, y, out, J,
         jacp, R, x, V, want_condition,
     )  # fmt: skip
     return out, J, jacp, float(residual), float(cond), R, x, V
@@ -386,7 +386,7 @@ def test_each_sample_is_recorded_in_its_own_chart(
         for i, pair in enumerate(s.contacts[k]):
             p = object_point(pair, s.eta[k, i], R, x)
             np.testing.assert_allclose(p, s.contact_points[k, i], rtol=0, atol=1e-15)
-            R_plate, p_plate = hand.plate_pose(pair.finger)
+            R_plate, p_plate = hand.contact_geom_pose(pair.finger)
             local = pair.R_plate_surface @ pair.finger_surface.point(s.eta[k, i, 2:4])
             local = local + pair.p_plate_surface
             np.testing.assert_allclose(p, p_plate + R_plate @ local, rtol=0, atol=1e-9)

@@ -139,7 +139,7 @@ def test_body_jacobians_equal_mj_jacBody(hand: HandModel, c_init: Configuration)
     m, d = hand.model, hand.data
     nat = hand.native()
     rng = np.random.default_rng(103)
-    bodies = np.concatenate((hand.plate_body_ids[::-1], np.arange(1, m.nbody))).astype(np.int64)
+    bodies = np.concatenate((hand.contact_body_ids[::-1], np.arange(1, m.nbody))).astype(np.int64)
     jacp = np.full((len(bodies), 3, m.nv), np.nan)
     jacr = np.full((len(bodies), 3, m.nv), np.nan)
     ref_p, ref_r = np.zeros((3, m.nv)), np.zeros((3, m.nv))

@@ -154,13 +154,13 @@ def test_physics_run_applies_the_model_errors(paper_plan_path: Path) -> None:
     np.testing.assert_allclose(m1.body_inertia[b], 1.2 * m0.body_inertia[b])
     np.testing.assert_allclose(m1.body_ipos[b] - m0.body_ipos[b], p.com_offset)
     assert run.object_radius == pytest.approx(nominal.object_radius + 0.001)
-    for geom in [*run.hand.plate_geom_ids.tolist(), g]:
+    for geom in [*run.hand.contact_geom_ids.tolist(), g]:
         assert m1.geom_friction[geom, 0] == pytest.approx(0.75 * m0.geom_friction[geom, 0])
     # The start: object moved by 1 mm, fingers closed onto the larger sphere to tangency.
     R0 = so3.quat_to_matrix(plan.object_quat[0])
     start = plan.object_pos[0] + np.array([0.0, 0.0007, -0.0007])
     q = run.close_grasp(plan.q[0], R0, start)
-    gaps = [run.hand.plate_object_distance(i) for i in range(run.hand.n_fingers)]
+    gaps = [run.hand.contact_object_distance(i) for i in range(run.hand.n_fingers)]
     np.testing.assert_allclose(gaps, 0.0, atol=1e-9)
     assert 1e-4 < float(np.abs(q - plan.q[0]).max()) < 0.2
 

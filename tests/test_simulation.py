@@ -183,7 +183,7 @@ def test_slip_speed_matches_mujoco_constraint_velocity(plan_file: PlanFile) -> N
         snap = run.contacts()
         for c in range(d.ncon):
             adr = int(d.contact[c].efc_address)
-            finger = [int(g) for g in run.hand.plate_geom_ids].index(
+            finger = [int(g) for g in run.hand.contact_geom_ids].index(
                 int(d.contact[c].geom1) if d.contact[c].geom2 == run.hand.object_geom_id
                 else int(d.contact[c].geom2)
             )  # fmt: skip

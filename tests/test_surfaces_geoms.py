@@ -92,7 +92,7 @@ def test_box_face_is_the_face_as_a_bounded_plane(model: mujoco.MjModel, face: st
 def test_paper_plate_is_the_planes_the_planner_uses_bit_for_bit() -> None:
     hand = HandModel.default()
     pairs = plate_contact_pairs(hand)
-    for pair, g in zip(pairs, hand.plate_geom_ids, strict=True):
+    for pair, g in zip(pairs, hand.contact_geom_ids, strict=True):
         gs = surface_from_geom(hand.model, int(g), "+z")
         np.testing.assert_array_equal(gs.surface.params(), pair.finger_surface.params())
         np.testing.assert_array_equal(gs.R_geom_surface, pair.R_plate_surface)

@@ -64,7 +64,7 @@ def _object_placement(hand: HandModel) -> tuple[GeomSurface, FloatArray, FloatAr
 
 def _box_face_towards(hand: HandModel, finger: int, target_in_base: FloatArray) -> str:
     """The face of finger's box geom whose outward normal points most towards a point."""
-    R_geom, p_geom = hand.plate_pose(finger)
+    R_geom, p_geom = hand.contact_geom_pose(finger)
     direction = R_geom.T @ (np.asarray(target_in_base) - p_geom)
     k = int(np.argmax(np.abs(direction)))
     return ("+" if direction[k] >= 0.0 else "-") + "xyz"[k]
@@ -105,14 +105,14 @@ def contact_pairs(
         local_O = R_object_surface.T @ (in_object - p_object_surface)
         object_surface = obj.surface
         object_surface, _ = object_surface.rechart(object_surface.project(local_O))
-        g = int(hand.plate_geom_ids[i])
+        g = int(hand.contact_geom_ids[i])
         face = (
             _box_face_towards(hand, i, grasp.p_base_object)
             if int(hand.model.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_BOX)
             else None
         )
         fin = surface_from_geom(hand.model, g, face)
-        R_geom, p_geom = hand.plate_pose(i)
+        R_geom, p_geom = hand.contact_geom_pose(i)
         local_F = fin.R_geom_surface.T @ (R_geom.T @ (point - p_geom) - fin.p_geom_surface)
         finger_surface, _ = _regular_chart(fin.surface, local_F)
         pairs.append(

@@ -150,7 +150,7 @@ def surface_placements(
     """(R_base_SO, p_base_SO, R_base_SF, p_base_SF): where the two surface frames are now."""
     R_base_SO = R_base_object @ pair.R_object_surface
     p_base_SO = p_base_object + R_base_object @ pair.p_object_surface
-    R_base_plate, p_base_plate = hand.plate_pose(pair.finger)
+    R_base_plate, p_base_plate = hand.contact_geom_pose(pair.finger)
     R_base_SF = R_base_plate @ pair.R_plate_surface
     p_base_SF = p_base_plate + R_base_plate @ pair.p_plate_surface
     return R_base_SO, p_base_SO, R_base_SF, p_base_SF
@@ -543,7 +543,7 @@ def nullspace_motion(
 def rates_kernel(
     kinds: NDArray[np.int64], static: FloatArray, R: FloatArray, x: FloatArray, V: FloatArray,
     geom_xmat: FloatArray, geom_xpos: FloatArray, body_xpos: FloatArray,
-    plate_geoms: NDArray[np.int64], plate_bodies: NDArray[np.int64],
+    finger_geoms: NDArray[np.int64], finger_bodies: NDArray[np.int64],
     jacp_body: FloatArray, jacr_body: FloatArray, dofs: NDArray[np.int64], eta: FloatArray,
     out: FloatArray, J: FloatArray, jacp: FloatArray, want_condition: bool,
     q: FloatArray | None = None,
@@ -591,7 +591,7 @@ def rates_kernel(
     TF = np.empty(2)
     row = 0
     for i in range(n):
-        _surface_frames(static, i, R, x, geom_xmat, geom_xpos, plate_geoms[i], R_plate,
+        _surface_frames(static, i, R, x, geom_xmat, geom_xpos, finger_geoms[i], R_plate,
                         R_SO, p_SO, R_SF, p_SF)  # fmt: skip
         forms_kernel(kinds[i, 0], static[i, 0:10], eta[i, 0:2], cO, frO,
                      forms[i, 0, 0], forms[i, 0, 1], TO)  # fmt: skip
@@ -609,7 +609,7 @@ def rates_kernel(
                 geo[i, 3 + 3 * a + b] = R_Oi[i, a, b]
                 geo[i, 12 + 3 * a + b] = R_Fi[a, b]
         geo[i, 21] = gap
-        bo = body_xpos[plate_bodies[i]]
+        bo = body_xpos[finger_bodies[i]]
         r0, r1, r2 = pO[0] - bo[0], pO[1] - bo[1], pO[2] - bo[2]
         for k in range(nq):
             col = dofs[k]
@@ -675,7 +675,7 @@ def rates_kernel(
 @njit(cache=True)
 def geometry_kernel(
     kinds: NDArray[np.int64], static: FloatArray, R: FloatArray, x: FloatArray,
-    geom_xmat: FloatArray, geom_xpos: FloatArray, plate_geoms: NDArray[np.int64],
+    geom_xmat: FloatArray, geom_xpos: FloatArray, finger_geoms: NDArray[np.int64],
     eta: FloatArray, gaps: FloatArray, iterations: int,
 ) -> None:  # pragma: no cover - compiled  # fmt: skip
     """Move eta (in place) to the geometric contact near it; gaps := normal gaps [m].
@@ -705,7 +705,7 @@ def geometry_kernel(
     nO = np.empty(3)
     local = np.empty(3)
     for i in range(n):
-        _surface_frames(static, i, R, x, geom_xmat, geom_xpos, plate_geoms[i], R_plate,
+        _surface_frames(static, i, R, x, geom_xmat, geom_xpos, finger_geoms[i], R_plate,
                         R_SO, p_SO, R_SF, p_SF)  # fmt: skip
         if kinds[i, 1] != PLANE:
             # Curved finger: alternating projections diverge when the finger is more curved
@@ -816,8 +816,8 @@ class ContactSystem:
         self.contacts = contacts
         self.n_joints = hand.n_joints
         self.fingers_index = np.array([c.finger for c in contacts], dtype=np.int64)
-        self.plate_geoms = np.asarray(hand.plate_geom_ids, dtype=np.int64)[self.fingers_index]
-        self.plate_bodies = np.asarray(hand.plate_body_ids, dtype=np.int64)[self.fingers_index]
+        self.finger_geoms = np.asarray(hand.contact_geom_ids, dtype=np.int64)[self.fingers_index]
+        self.finger_bodies = np.asarray(hand.contact_body_ids, dtype=np.int64)[self.fingers_index]
         self._identity = bool(np.array_equal(self.fingers_index, np.arange(hand.n_fingers)))
         self.kinds = np.array(
             [[c.object_surface.kind, c.finger_surface.kind, int(c.mode is ContactMode.ROLLING)]
@@ -862,14 +862,14 @@ class ContactSystem:
     ) -> KinematicRates:  # fmt: skip
         """theta_dot (eq. (6)) and eta_dot (eq. (4)) at one state (sets the hand's state)."""
         hand.set_state(q, R, x)
-        geom_xmat, geom_xpos, body_xpos, jp, jr = hand.plate_kinematics()
+        geom_xmat, geom_xpos, body_xpos, jp, jr = hand.finger_kinematics()
         n, nq = len(self.contacts), self.n_joints
         out = np.empty(nq + 29 * n)
         J = np.empty((self.n_rows, nq))
         jacp = np.empty((n, 3, nq))
         residual, condition = rates_kernel(
             self.kinds, self.static, R, x, V, geom_xmat, geom_xpos, body_xpos,
-            self.plate_geoms, self.plate_bodies, *self._finger_rows(jp, jr),
+            self.finger_geoms, self.finger_bodies, *self._finger_rows(jp, jr),
             hand.hand_dof_indices, eta, out, J, jacp, want_condition,
             np.asarray(q, dtype=np.float64),
         )  # fmt: skip
@@ -881,7 +881,7 @@ class ContactSystem:
     ) -> tuple[FloatArray, FloatArray]:  # fmt: skip
         """(eta at the geometric contact near ``eta``, normal gaps [m]); sets the hand's state."""
         hand.set_state(q, R, x)
-        geom_xmat, geom_xpos, _, _, _ = hand.plate_kinematics(jacobians=False)
+        geom_xmat, geom_xpos, _, _, _ = hand.finger_kinematics(jacobians=False)
         eta = np.array(eta, dtype=np.float64)
         gaps = np.empty(len(self.contacts))
         geometry_kernel(
@@ -891,7 +891,7 @@ class ContactSystem:
             x,
             geom_xmat,
             geom_xpos,
-            self.plate_geoms,
+            self.finger_geoms,
             eta,
             gaps,
             iterations,

@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 
 from reorient import so3
 from reorient.errors import ReorientError
-from reorient.hand_model import HandModel, contact_jacobian, contact_point_on_plate
+from reorient.hand_model import HandModel, contact_jacobian
 
 FloatArray = NDArray[np.float64]
 
@@ -137,15 +137,15 @@ def object_correction(
     """
     e_x = p_planned - p_measured if gains.position else np.zeros(3)
     e_R = so3.log_map(R_planned @ R_measured.T)
-    points = np.array([contact_point_on_plate(hand, i) for i in range(hand.n_fingers)])
+    points, _ = hand.contact_points()
     J = contact_jacobian(hand, points)
     d = (e_x[None, :] + np.cross(e_R[None, :], points - p_measured[None, :])).ravel()
     lam2 = gains.damping**2
     dq = np.zeros(hand.n_joints)
     for f in range(hand.n_fingers):
-        rows = slice(3 * f, 3 * f + 3)
-        Jf = J[rows, rows]
-        dq[rows] = Jf.T @ np.linalg.solve(Jf @ Jf.T + lam2 * np.eye(3), d[rows])
+        rows, joints = slice(3 * f, 3 * f + 3), hand.finger_joints[f]
+        Jf = J[rows][:, joints]
+        dq[joints] = Jf.T @ np.linalg.solve(Jf @ Jf.T + lam2 * np.eye(3), d[rows])
     return dq
 
 

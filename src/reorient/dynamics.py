@@ -92,7 +92,7 @@ def _sample_dynamics(
     hand_qpos: IntArray, object_qpos: int, object_dof: int, quat: FloatArray,
     geom_xmat: FloatArray, geom_xpos: FloatArray, xpos: FloatArray, dofs: IntArray,
     armature: FloatArray, rne: FloatArray, jp: FloatArray, jr: FloatArray, kinds: IntArray,
-    statics: FloatArray, plate_geoms: IntArray, plate_bodies: IntArray, traj: FloatArray,
+    statics: FloatArray, finger_geoms: IntArray, finger_bodies: IntArray, traj: FloatArray,
     n_rows: int, body: FloatArray, h: float, t_s: FloatArray, Y: FloatArray, out_all: FloatArray,
     jacp_all: FloatArray, qdd: FloatArray, Vdot: FloatArray, wrench: FloatArray,
     tau0: FloatArray,
@@ -126,7 +126,7 @@ def _sample_dynamics(
         out = out_all[k]
         kinematic_kernel.evaluate(
             model, data, qpos, hand_qpos, object_qpos, quat, geom_xmat, geom_xpos, xpos, dofs,
-            jp, jr, kinds, static, plate_geoms, plate_bodies, traj, t, y, out, J, jacp_all[k],
+            jp, jr, kinds, static, finger_geoms, finger_bodies, traj, t, y, out, J, jacp_all[k],
             R, x, V, False,
         )  # fmt: skip
         # theta_ddot: differences of theta_dot along (1, theta_dot, eta_dot), one-sided at
@@ -142,7 +142,7 @@ def _sample_dynamics(
                 yy[a] = y[a] + step * out[a]
             kinematic_kernel.evaluate(
                 model, data, qpos, hand_qpos, object_qpos, quat, geom_xmat, geom_xpos, xpos,
-                dofs, jp, jr, kinds, static, plate_geoms, plate_bodies, traj, t + step, yy,
+                dofs, jp, jr, kinds, static, finger_geoms, finger_bodies, traj, t + step, yy,
                 tmp_out, J, tmp_jacp, R, x, V, False,
             )  # fmt: skip
             if j == 0:
@@ -254,7 +254,7 @@ def dynamic_pass(
         native.object_qpos, native.object_dof, native.quat, native.geom_xmat, native.geom_xpos,
         native.xpos, native.hand_dofs, native.armature, native.rne, system.jacp_body,
         system.jacr_body, system.kinds,
-        statics, system.plate_geoms, system.plate_bodies, trajectory.packed(),
+        statics, system.finger_geoms, system.finger_bodies, trajectory.packed(),
         system.n_rows, body, DIFFERENCE_STEP, np.ascontiguousarray(s.t), Y, out, jacp, qdd,
         Vdot, wrench, tau,
     )  # fmt: skip

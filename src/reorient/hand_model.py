@@ -41,11 +41,6 @@ from reorient.surfaces import surface_from_geom
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
-#: Number of fingers and joints per finger of the paper's hand.
-N_FINGERS = 3
-JOINTS_PER_FINGER = 3
-
-
 #: Bound passed to ``mj_geomDistance`` by :meth:`HandModel.plate_object_distance` [m]: farther
 #: distances are reported as this value.
 PLATE_OBJECT_DISTMAX = 1.0
@@ -58,31 +53,36 @@ def _names(model: mujoco.MjModel, objtype: mujoco.mjtObj, count: int) -> list[st
 
 
 class HandModel:
-    """The three-fingered hand and its object, on one ``MjModel``/``MjData`` pair.
+    """A hand and its object, on one ``MjModel``/``MjData`` pair, as its
+    :class:`~reorient.hand_description.HandDescription` reads the model's names.
 
-    Build it with :meth:`default`, :meth:`from_xml_path` or :meth:`from_xml_string`.
+    Build it with :meth:`default` (the paper's hand), :meth:`from_xml_path` or
+    :meth:`from_xml_string`. Below, n = number of fingers (one contact geom each) and
+    nq = number of hand joints (the paper's hand: 3 and 9; the Allegro hand: 4 and 16).
 
     Attributes:
         xml: the complete MJCF text the model was compiled from (embed it in plan files).
         model: the compiled ``mujoco.MjModel``.
         data: its ``mujoco.MjData``; state set by :meth:`set_state`.
-        n_fingers: 3.
-        n_joints: 9, the length of ``q``.
-        joint_names: shape (9,), the order of ``q``: ``f0_j1, f0_j2, f0_j3, f1_j1, ...``.
-        finger_joints: per finger, shape (3,) indices into ``q`` of its joints 1, 2, 3.
-        plate_geom_names: ``("f0_plate", "f1_plate", "f2_plate")``.
-        plate_geom_ids: shape (3,), MuJoCo geom ids of the plates.
-        plate_body_ids: shape (3,), MuJoCo body ids of the plates' links (``f{i}_link3``).
-        object_body_name, object_geom_name: ``"object"``, ``"object_geom"``.
+        n_fingers: n.
+        n_joints: nq, the length of ``q``.
+        joint_names: shape (nq,), the order of ``q`` (finger by finger, palm to tip).
+        finger_joints: per finger, indices into ``q`` of the joints of its chain.
+        contact_geom_names: shape (n,), the finger geoms that touch the object (the paper's
+            hand: its plates ``f{i}_plate``).
+        contact_geom_ids: shape (n,), their MuJoCo geom ids.
+        contact_body_ids: shape (n,), MuJoCo ids of the links that carry them.
+        object_body_name, object_geom_name: the object's body and geom.
         object_body_id, object_geom_id: their MuJoCo ids.
-        object_radius: sphere radius [m].
+        object_radius: the object geom's bounding radius [m] (a sphere's radius).
         object_mass: [kg].
         object_inertia: shape (3, 3), about the centre of mass, in the object frame [kg m^2].
-        plate_half_size: shape (3,), half extents of the plate box in the plate frame [m].
-        friction: Coulomb friction coefficient of the plate-object contacts (MuJoCo combines a
-            pair's sliding friction by max).
-        joint_range: shape (9, 2), [lower, upper] joint limits [rad] (+-inf if unlimited).
-        torque_limit: shape (9,), symmetric actuator torque limits [N m].
+        plate_half_size: shape (3,), half extents of the box contact geoms (plates) in their
+            frame [m]; zeros without box contacts.
+        friction: Coulomb friction coefficient of the finger-object contacts (MuJoCo's
+            combination of each pair's sliding friction; the smallest pair's).
+        joint_range: shape (nq, 2), [lower, upper] joint limits [rad] (+-inf if unlimited).
+        torque_limit: shape (nq,), symmetric actuator torque limits [N m].
         gravity: shape (3,), gravitational acceleration in the base frame [m/s^2].
     """
 
@@ -133,11 +133,11 @@ class HandModel:
         )
 
         # --- contact geoms ("plates" in the paper's hand) -----------------------------------
-        self.plate_geom_names: tuple[str, ...] = desc.contact_geoms
-        self.plate_geom_ids: IntArray = np.array(
+        self.contact_geom_names: tuple[str, ...] = desc.contact_geoms
+        self.contact_geom_ids: IntArray = np.array(
             [f.contact_geom_id for f in desc.fingers], dtype=np.intp
         )
-        self.plate_body_ids: IntArray = np.array(
+        self.contact_body_ids: IntArray = np.array(
             [f.link_body_id for f in desc.fingers], dtype=np.intp
         )
         try:  # one line naming an unsupported geom type
@@ -236,7 +236,7 @@ class HandModel:
         cm.geom_contype[colliding] = 7
         cm.geom_conaffinity[colliding] = 7
         cm.geom_contype[self.object_geom_id] = cm.geom_conaffinity[self.object_geom_id] = 2
-        for g in self.plate_geom_ids:
+        for g in self.contact_geom_ids:
             cm.geom_contype[g] = cm.geom_conaffinity[g] = 4
 
         # --- preallocated buffers ----------------------------------------------------------
@@ -380,7 +380,7 @@ class HandModel:
         excluded = {int(s) for s in m.exclude_signature}
         contacts = {
             (min(int(g), self.object_geom_id), max(int(g), self.object_geom_id))
-            for g in self.plate_geom_ids
+            for g in self.contact_geom_ids
         }
         pairs = []
         for g1 in range(m.ngeom):
@@ -476,13 +476,13 @@ class HandModel:
         return self.data.qvel[self._hand_dof_adr]
 
     # ------------------------------------------------------------------ kinematics
-    def plate_pose(self, i: int) -> tuple[FloatArray, FloatArray]:
-        """Pose of finger i's plate frame (the plate geom frame).
+    def contact_geom_pose(self, i: int) -> tuple[FloatArray, FloatArray]:
+        """Pose of finger i's contact geom frame (a plate's frame for the paper's hand).
 
         Returns:
-            ``(R_base_plate, p_base_plate)``: shape (3, 3) and (3,) [m], copies.
+            ``(R_base_geom, p_base_geom)``: shape (3, 3) and (3,) [m], copies.
         """
-        g = self.plate_geom_ids[i]
+        g = self.contact_geom_ids[i]
         return self.data.geom_xmat[g].reshape(3, 3).copy(), self.data.geom_xpos[g].copy()
 
     def object_pose(self) -> tuple[FloatArray, FloatArray]:
@@ -503,9 +503,8 @@ class HandModel:
             columns in the order of :attr:`joint_names` (other fingers' columns are zero).
         """
         self._point[:] = point_in_base
-        mujoco.mj_jac(
-            self.model, self.data, self._jacp, self._jacr, self._point, int(self.plate_body_ids[i])
-        )
+        body = int(self.contact_body_ids[i])
+        mujoco.mj_jac(self.model, self.data, self._jacp, self._jacr, self._point, body)
         return self._jacp[:, self._hand_dof_adr], self._jacr[:, self._hand_dof_adr]
 
     @property
@@ -513,14 +512,14 @@ class HandModel:
         """Indices of the 9 hand dofs among MuJoCo's nv velocity coordinates (order of q)."""
         return self._hand_dof_adr  # type: ignore[no-any-return]
 
-    def plate_kinematics(
+    def finger_kinematics(
         self, jacobians: bool = True
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
         """What CONNECT's kernels read of the current state, without copies.
 
         Returns ``(geom_xmat (ngeom, 9), geom_xpos (ngeom, 3), xpos (nbody, 3),
         jacp_body (n_fingers, 3, nv), jacr_body (n_fingers, 3, nv))``: MuJoCo's own arrays
-        (index them with :attr:`plate_geom_ids` / :attr:`plate_body_ids`) and ``mj_jacBody``
+        (index them with :attr:`contact_geom_ids` / :attr:`contact_body_ids`) and ``mj_jacBody``
         of each finger's plate body at its origin, in buffers the next call overwrites
         (not updated when ``jacobians`` is False).
         """
@@ -528,7 +527,7 @@ class HandModel:
             n, nv = self.n_fingers, self.model.nv
             self._pk_jp = np.zeros((n, 3, nv))
             self._pk_jr = np.zeros((n, 3, nv))
-            self._pk_bodies = [int(b) for b in self.plate_body_ids]
+            self._pk_bodies = [int(b) for b in self.contact_body_ids]
         d = self.data
         if jacobians:
             for i, body in enumerate(self._pk_bodies):
@@ -664,8 +663,8 @@ class HandModel:
             for (g1, g2), value in sorted(closest.items())
         ]
 
-    def plate_object_distance(self, i: int) -> float:
-        """Signed distance between plate i and the object from ``mj_geomDistance`` [m].
+    def contact_object_distance(self, i: int) -> float:
+        """Signed distance between finger i's contact geom and the object, ``mj_geomDistance`` [m].
 
         Negative means penetration; distances beyond :data:`PLATE_OBJECT_DISTMAX` are clipped.
         """
@@ -673,7 +672,7 @@ class HandModel:
             mujoco.mj_geomDistance(
                 self.model,
                 self.data,
-                int(self.plate_geom_ids[i]),
+                int(self.contact_geom_ids[i]),
                 self.object_geom_id,
                 PLATE_OBJECT_DISTMAX,
                 None,
@@ -724,7 +723,7 @@ class HandModel:
         forces = np.asarray(forces_on_object, dtype=np.float64)
         for i in range(self.n_fingers):
             mujoco.mj_applyFT(
-                m, d, -forces[i], np.zeros(3), points[i], int(self.plate_body_ids[i]), external
+                m, d, -forces[i], np.zeros(3), points[i], int(self.contact_body_ids[i]), external
             )
         return (d.qfrc_inverse - external)[self._hand_dof_adr].copy()
 
@@ -736,12 +735,12 @@ class HandModel:
         outward normal there (base frame), the direction the finger pushes along.
         Box (plate) contacts are checked against their face by the callers.
         """
-        g = int(self.plate_geom_ids[i])
+        g = int(self.contact_geom_ids[i])
         cache = self.__dict__.setdefault("_finger_surfaces", {})
         if g not in cache:
             cache[g] = surface_from_geom(self.model, g)
         geom = cache[g]
-        R_geom, p_geom = self.plate_pose(i)
+        R_geom, p_geom = self.contact_geom_pose(i)
         p = np.asarray(point_in_base, dtype=np.float64)
         local = geom.R_geom_surface.T @ (R_geom.T @ (p - p_geom) - geom.p_geom_surface)
         u = geom.surface.project(local)
@@ -756,15 +755,36 @@ class HandModel:
         finger into the object there (the finger surface's outward normal at its nearest
         point).
         """
-        g = int(self.plate_geom_ids[i])
+        g = int(self.contact_geom_ids[i])
         fromto = np.zeros(6)
         mujoco.mj_geomDistance(self.model, self.data, g, self.object_geom_id, 1.0, fromto)
         geom = surface_from_geom(self.model, g)
-        R_geom, p_geom = self.plate_pose(i)
+        R_geom, p_geom = self.contact_geom_pose(i)
         local = geom.R_geom_surface.T @ (R_geom.T @ (fromto[0:3] - p_geom) - geom.p_geom_surface)
         u = geom.surface.project(local)
         normal = R_geom @ geom.R_geom_surface @ geom.surface.frame(u)[:, 2]
         return fromto[3:6].copy(), normal
+
+    def contact_points(self) -> tuple[FloatArray, FloatArray]:
+        """Every finger's contact with the object in the current state.
+
+        A plate (box face): the foot of the perpendicular from the object's centre onto the
+        face plane, normal the face's; a curved geom: the object's nearest point from
+        ``mj_geomDistance``, normal the finger surface's outward normal there.
+
+        Returns:
+            ``(points, normals)``, each shape (n_fingers, 3), base frame [m] / unit.
+        """
+        n = self.n_fingers
+        points, normals = np.empty((n, 3)), np.empty((n, 3))
+        box = int(mujoco.mjtGeom.mjGEOM_BOX)
+        for i in range(n):
+            if int(self.model.geom_type[self.contact_geom_ids[i]]) != box:
+                points[i], normals[i] = self._curved_contact(i)
+            else:
+                points[i] = contact_point_on_plate(self, i)
+                normals[i] = self.contact_geom_pose(i)[0][:, 2]
+        return points, normals
 
     def initial_grasp(self) -> InitialGrasp:
         """The initial grasp C_init: keyframe ``init`` if the model has one, else qpos0.
@@ -779,21 +799,11 @@ class HandModel:
         R_base_object = quat_to_matrix(qpos[self._obj_quat])
         p_base_object = qpos[self._obj_pos].astype(np.float64)
         self.set_state(q, R_base_object, p_base_object)
-        n = self.n_fingers
-        points_in_base = np.empty((n, 3))
-        points_in_plate = np.empty((n, 3))
-        normals = np.empty((n, 3))
-        for i in range(n):
-            R_base_plate, p_base_plate = self.plate_pose(i)
-            if int(m.geom_type[self.plate_geom_ids[i]]) != int(mujoco.mjtGeom.mjGEOM_BOX):
-                point, normals[i] = self._curved_contact(i)
-                points_in_base[i] = point
-                points_in_plate[i] = R_base_plate.T @ (point - p_base_plate)
-                continue
-            point = contact_point_on_plate(self, i)
-            points_in_base[i] = point
-            points_in_plate[i] = R_base_plate.T @ (point - p_base_plate)
-            normals[i] = R_base_plate[:, 2]
+        points_in_base, normals = self.contact_points()
+        points_in_plate = np.empty_like(points_in_base)
+        for i in range(self.n_fingers):
+            R_base_geom, p_base_geom = self.contact_geom_pose(i)
+            points_in_plate[i] = R_base_geom.T @ (points_in_base[i] - p_base_geom)
         points_in_object = (points_in_base - p_base_object) @ R_base_object
         return InitialGrasp(
             R_base_object=R_base_object,
@@ -804,6 +814,31 @@ class HandModel:
             contact_points_in_object=points_in_object,
             contact_normals_in_base=normals,
         )
+
+    # The paper's names of the contact geoms ("plates"), kept for code written against
+    # them; new code uses the contact_* names above.
+    @property
+    def plate_geom_names(self) -> tuple[str, ...]:
+        """Alias of :attr:`contact_geom_names`."""
+        return self.contact_geom_names
+
+    @property
+    def plate_geom_ids(self) -> IntArray:
+        """Alias of :attr:`contact_geom_ids`."""
+        return self.contact_geom_ids
+
+    @property
+    def plate_body_ids(self) -> IntArray:
+        """Alias of :attr:`contact_body_ids`."""
+        return self.contact_body_ids
+
+    def plate_pose(self, i: int) -> tuple[FloatArray, FloatArray]:
+        """Alias of :meth:`contact_geom_pose`."""
+        return self.contact_geom_pose(i)
+
+    def plate_object_distance(self, i: int) -> float:
+        """Alias of :meth:`contact_object_distance`."""
+        return self.contact_object_distance(i)
 
 
 @dataclass(frozen=True)
@@ -844,7 +879,7 @@ def contact_point_on_plate(hand: HandModel, i: int) -> FloatArray:
 
     Uses the current state of ``hand``. Shape (3,), base frame [m].
     """
-    R_base_plate, p_base_plate = hand.plate_pose(i)
+    R_base_plate, p_base_plate = hand.contact_geom_pose(i)
     _, centre = hand.object_pose()
     normal = R_base_plate[:, 2]
     face = p_base_plate + hand.plate_half_size[2] * normal
@@ -856,7 +891,7 @@ def plate_face_gap(hand: HandModel, i: int) -> float:
 
     ``(centre - face point) . normal - radius`` for the current state; 0 at tangency.
     """
-    R_base_plate, p_base_plate = hand.plate_pose(i)
+    R_base_plate, p_base_plate = hand.contact_geom_pose(i)
     _, centre = hand.object_pose()
     normal = R_base_plate[:, 2]
     face = p_base_plate + hand.plate_half_size[2] * normal
@@ -864,23 +899,23 @@ def plate_face_gap(hand: HandModel, i: int) -> float:
 
 
 def contact_jacobian(hand: HandModel, points_in_base: ArrayLike) -> FloatArray:
-    """Block-diagonal contact-point Jacobian for the current state, shape (9, 9).
+    """Contact-point Jacobian for the current state, shape (3 n_fingers, n_joints).
 
-    Block i is the (3, 3) translational Jacobian of finger i's plate at its contact point
-    (rows: base-frame velocity [m/s]; columns: finger i's joints). For all-rolling contacts
-    the paper's J_A (eq. 6) is this matrix with each block rotated into its contact frame, so
-    it has the same singular values.
+    Rows 3i..3i+2 are the translational Jacobian of finger i's contact link at its contact
+    point (rows: base-frame velocity [m/s]; columns: the hand's joints, nonzero only for the
+    joints of finger i's chain). For all-rolling contacts the paper's J_A (eq. 6) is this
+    matrix with each block rotated into its contact frame, so it has the same singular
+    values (the paper's hand: 9 x 9, block diagonal).
 
     Args:
         hand: the model, state already set.
-        points_in_base: shape (3, 3), row i the contact point of finger i [m].
+        points_in_base: shape (n_fingers, 3), row i the contact point of finger i [m].
     """
     pts = np.asarray(points_in_base, dtype=np.float64)
-    J = np.zeros((hand.n_joints, hand.n_joints))
+    J = np.zeros((3 * hand.n_fingers, hand.n_joints))
     for i in range(hand.n_fingers):
         jacp, _ = hand.point_jacobian(i, pts[i])
-        rows = slice(JOINTS_PER_FINGER * i, JOINTS_PER_FINGER * (i + 1))
-        J[rows] = jacp
+        J[3 * i : 3 * i + 3] = jacp
     return J
 
 
@@ -907,9 +942,9 @@ def check_grasp(hand: HandModel, grasp: InitialGrasp, margin: float = 1e-3) -> d
     checks: dict[str, float] = {}
     points = np.empty((hand.n_fingers, 3))
     for i in range(hand.n_fingers):
-        checks[f"gap_mujoco_f{i}"] = hand.plate_object_distance(i)
+        checks[f"gap_mujoco_f{i}"] = hand.contact_object_distance(i)
         checks[f"gap_geometric_f{i}"] = plate_face_gap(hand, i)
-        R_base_plate, p_base_plate = hand.plate_pose(i)
+        R_base_plate, p_base_plate = hand.contact_geom_pose(i)
         points[i] = contact_point_on_plate(hand, i)
         in_plate = R_base_plate.T @ (points[i] - p_base_plate)
         checks[f"offset_from_centre_f{i}"] = float(np.hypot(in_plate[0], in_plate[1]))

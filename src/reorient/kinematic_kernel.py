@@ -102,7 +102,7 @@ def evaluate(
     model: np.uint64, data: np.uint64, qpos: FloatArray, hand_qpos: IntArray, object_qpos: int,
     quat: FloatArray, geom_xmat: FloatArray, geom_xpos: FloatArray, xpos: FloatArray,
     dofs: IntArray, jp: FloatArray, jr: FloatArray, kinds: IntArray, static: FloatArray,
-    plate_geoms: IntArray, plate_bodies: IntArray, traj: FloatArray, t: float, y: FloatArray,
+    finger_geoms: IntArray, finger_bodies: IntArray, traj: FloatArray, t: float, y: FloatArray,
     out: FloatArray, J: FloatArray, jacp: FloatArray, R: FloatArray, x: FloatArray,
     V: FloatArray, want_condition: bool,
 ) -> tuple[float, float]:  # pragma: no cover - compiled  # fmt: skip
@@ -111,10 +111,10 @@ def evaluate(
     n = kinds.shape[0]
     object_pose(traj, t, R, x, V)
     set_configuration(model, data, qpos, hand_qpos, object_qpos, quat, y[:nq], R, x)
-    body_jacobians(model, data, plate_bodies, jp, jr)
+    body_jacobians(model, data, finger_bodies, jp, jr)
     eta = y[nq:].reshape(n, 5)
-    return rates_kernel(kinds, static, R, x, V, geom_xmat, geom_xpos, xpos, plate_geoms,
-                        plate_bodies, jp, jr, dofs, eta, out, J, jacp, want_condition,
+    return rates_kernel(kinds, static, R, x, V, geom_xmat, geom_xpos, xpos, finger_geoms,
+                        finger_bodies, jp, jr, dofs, eta, out, J, jacp, want_condition,
                         y[:nq])  # fmt: skip
 
 
@@ -263,7 +263,7 @@ def run_kinematic_pass(
     quat: FloatArray, geom_xmat: FloatArray, geom_xpos: FloatArray, xpos: FloatArray,
     geom_rbound: FloatArray, checked_pairs: NDArray[np.int32], dofs: IntArray, jp: FloatArray,
     jr: FloatArray, lo: FloatArray, hi: FloatArray, kinds: IntArray, static: FloatArray,
-    plate_geoms: IntArray, plate_bodies: IntArray, chart_limit: FloatArray, traj: FloatArray,
+    finger_geoms: IntArray, finger_bodies: IntArray, chart_limit: FloatArray, traj: FloatArray,
     cfg: FloatArray, icfg: IntArray, n_rows: int, y: FloatArray, clock: FloatArray,
     stack: FloatArray, io: IntArray, rec_t: FloatArray, rec_y: FloatArray, rec_out: FloatArray,
     rec_pose: FloatArray, rec_metrics: FloatArray, failure: FloatArray,
@@ -312,7 +312,7 @@ def run_kinematic_pass(
     first = mode == START
     residual, cond = evaluate(
         model, data, qpos, hand_qpos, object_qpos, quat, geom_xmat, geom_xpos, xpos, dofs, jp,
-        jr, kinds, static, plate_geoms, plate_bodies, traj, t_end, y, out, J, jacp, R, x, V, True,
+        jr, kinds, static, finger_geoms, finger_bodies, traj, t_end, y, out, J, jacp, R, x, V, True,
     )  # fmt: skip
     while True:
         if pending:
@@ -327,7 +327,7 @@ def run_kinematic_pass(
                     _gap_step(out, jacp, nq, n, y)
                     set_configuration(model, data, qpos, hand_qpos, object_qpos, quat, y[:nq],
                                       R, x)  # fmt: skip
-                    geometry_kernel(kinds, static, R, x, geom_xmat, geom_xpos, plate_geoms,
+                    geometry_kernel(kinds, static, R, x, geom_xmat, geom_xpos, finger_geoms,
                                     y[nq:].reshape(n, 5), gaps, 1)  # fmt: skip
             # --- checks (the first failure in this order wins) and metrics
             k = io[1]
@@ -409,7 +409,7 @@ def run_kinematic_pass(
             for a in range(ny):
                 ytmp[a] = y[a] + scale * slope[a]
             evaluate(model, data, qpos, hand_qpos, object_qpos, quat, geom_xmat, geom_xpos, xpos,
-                     dofs, jp, jr, kinds, static, plate_geoms, plate_bodies, traj,
+                     dofs, jp, jr, kinds, static, finger_geoms, finger_bodies, traj,
                      t1 if stage == 2 else t + 0.5 * dt, ytmp, scratch, sJ, sjacp, R, x, V,
                      False)  # fmt: skip
             if stage == 0:
@@ -419,8 +419,8 @@ def run_kinematic_pass(
         for a in range(ny):
             y1[a] = y[a] + (dt / 6.0) * (out[a] + 2.0 * (d2[a] + d3[a]) + scratch[a])
         end_res, _ = evaluate(model, data, qpos, hand_qpos, object_qpos, quat, geom_xmat,
-                              geom_xpos, xpos, dofs, jp, jr, kinds, static, plate_geoms,
-                              plate_bodies, traj, t1, y1, end_out, end_J, end_jacp, R, x, V,
+                              geom_xpos, xpos, dofs, jp, jr, kinds, static, finger_geoms,
+                              finger_bodies, traj, t1, y1, end_out, end_J, end_jacp, R, x, V,
                               False)  # fmt: skip
         qd_change = 0.0
         for a in range(nq):

@@ -726,7 +726,7 @@ def _check_model_names(
         "model.hand_joints": (joints, list(hand.joint_names)),
         "model.object_body": (object_body, hand.object_body_name),
         "model.object_geom": (object_geom, hand.object_geom_name),
-        "model.contact_geoms": (contacts, list(hand.plate_geom_names)),
+        "model.contact_geoms": (contacts, list(hand.contact_geom_names)),
     }
     for where, (got, names) in expected.items():
         if got != names:

@@ -88,7 +88,7 @@ def contact_fingers(plan: PlanFile, hand: HandModel) -> tuple[int, ...]:
     Raises:
         ReorientError: a contact geom of the plan is not one of the hand's plates.
     """
-    names = list(hand.plate_geom_names)
+    names = list(hand.contact_geom_names)
     out = []
     for g in plan.model["contact_geoms"]:
         if g not in names:
@@ -215,7 +215,7 @@ def simulation_track(
     quat_out = np.empty((n, 4))
     pos_out = np.empty((n, 3))
     points = np.full((n, nf, 3), np.nan)
-    finger_of_geom = {int(g): i for i, g in enumerate(hand.plate_geom_ids)}
+    finger_of_geom = {int(g): i for i, g in enumerate(hand.contact_geom_ids)}
     obj_geom = hand.object_geom_id
 
     run.reset(plan.q[0], so3.quat_to_matrix(plan.object_quat[0]), plan.object_pos[0])

@@ -56,7 +56,7 @@ from reorient.controllers import (
     control_torques,
 )
 from reorient.errors import ModelError, ReorientError
-from reorient.hand_model import HandModel, contact_jacobian, contact_point_on_plate
+from reorient.hand_model import HandModel, contact_jacobian
 from reorient.plan_file import PlanFile
 
 __all__ = [
@@ -388,7 +388,7 @@ class PhysicsRun:
         m.opt.cone = _CONES[contact.cone]
         m.opt.noslip_iterations = contact.noslip_iterations
         m.opt.impratio = contact.impratio
-        geoms = [*self.hand.plate_geom_ids.tolist(), self.hand.object_geom_id]
+        geoms = [*self.hand.contact_geom_ids.tolist(), self.hand.object_geom_id]
         for g in geoms:
             m.geom_condim[g] = contact.condim
             m.geom_solref[g] = contact.solref
@@ -398,7 +398,7 @@ class PhysicsRun:
                 m.geom_friction[g, 0] = contact.friction
             m.geom_friction[g, 0] *= perturbation.friction_scale
         self._perturb_object(perturbation)
-        self._finger_of_geom = {int(g): i for i, g in enumerate(self.hand.plate_geom_ids)}
+        self._finger_of_geom = {int(g): i for i, g in enumerate(self.hand.contact_geom_ids)}
         # Each joint's actuator (HandDescription), and how its ctrl becomes a joint torque:
         # MuJoCo's affine actuator, tau = gear (gain ctrl + b0 + b1 gear q + b2 gear qd), which
         # covers motors (b = 0) and position servos (b1 = -kp, b2 = -kv).
@@ -448,9 +448,9 @@ class PhysicsRun:
         self, q: FloatArray, R_base_object: FloatArray, p_base_object: FloatArray,
         iterations: int = 8,
     ) -> FloatArray:  # fmt: skip
-        """Joint angles near ``q`` whose plates touch the object at the given pose.
+        """Joint angles near ``q`` whose contact geoms touch the object at the given pose.
 
-        Per finger, Newton steps on its plate-object distance ``d(q)`` (MuJoCo's
+        Per finger, Newton steps on its contact geom - object distance ``d(q)`` (MuJoCo's
         ``mj_geomDistance``): a plate's material point moving by ``J_i dq`` changes ``d`` by
         ``-n^T J_i dq`` (``n`` the face normal), so the least-norm step is
         ``dq = d J_i^T n / |J_i^T n|^2``.
@@ -462,16 +462,15 @@ class PhysicsRun:
         q = np.array(q, dtype=np.float64)
         for _ in range(iterations):
             hand.set_state(q, R_base_object, p_base_object)
-            gaps = np.array([hand.plate_object_distance(i) for i in range(hand.n_fingers)])
+            gaps = np.array([hand.contact_object_distance(i) for i in range(hand.n_fingers)])
             if float(np.abs(gaps).max()) < 1e-9:
                 break
-            points = np.array([contact_point_on_plate(hand, i) for i in range(hand.n_fingers)])
+            points, normals = hand.contact_points()
             J = contact_jacobian(hand, points)
             for f in range(hand.n_fingers):
-                rows = slice(3 * f, 3 * f + 3)
-                normal = hand.plate_pose(f)[0][:, 2]
-                g = J[rows, rows].T @ normal
-                q[rows] += gaps[f] * g / float(g @ g)
+                joints = hand.finger_joints[f]
+                g = J[3 * f : 3 * f + 3][:, joints].T @ normals[f]
+                q[joints] += gaps[f] * g / float(g @ g)
         hand.set_state(q, R_base_object, p_base_object)
         return q
 
@@ -576,7 +575,7 @@ class PhysicsRun:
             point = np.array(con.pos, dtype=np.float64)
             normal = np.array(con.frame[:3], dtype=np.float64)
             v_rel = self._point_velocity(obj_body, point, self._jac_a) - self._point_velocity(
-                int(hand.plate_body_ids[finger]), point, self._jac_b
+                int(hand.contact_body_ids[finger]), point, self._jac_b
             )
             v_tan = v_rel - float(v_rel @ normal) * normal
             in_contact[finger] = True

@@ -336,7 +336,7 @@ class _Traces:
                 self.on_object[c].append(None)
                 self.on_plate[c].append(None)
                 continue
-            Rp, pp = hand.plate_pose(finger)
+            Rp, pp = hand.contact_geom_pose(finger)
             self.on_object[c].append(R.T @ (x - p))
             self.on_plate[c].append(Rp.T @ (x - pp))
 
@@ -554,7 +554,7 @@ def _decorator(
                 solid = _rgba(colour)
                 dark = solid * np.array([0.4, 0.4, 0.4, 1.0], np.float32)  # on the plate
                 aids.polyline(traces.on_object[c], R, p, solid, p, outward=True)
-                Rp, pp = hand.plate_pose(finger)
+                Rp, pp = hand.contact_geom_pose(finger)
                 aids.polyline(traces.on_plate[c], Rp, pp, dark, p, outward=False)
             x = track.contact_points[k, c]
             if not np.all(np.isfinite(x)):
@@ -581,7 +581,7 @@ def _rendering_hand(plan: PlanFile, xml: str) -> HandModel:
     """A rendering copy of the plan's model, its plates translucent (the traces show)."""
     hand = plan.hand("plan model (rendering copy)", xml)
     m = hand.model
-    for g in hand.plate_geom_ids:
+    for g in hand.contact_geom_ids:
         mat = int(m.geom_matid[g])
         if mat >= 0:
             m.mat_rgba[mat, 3] = min(float(m.mat_rgba[mat, 3]), PLATE_ALPHA)
