@@ -17,7 +17,7 @@ from model_paths import ALLEGRO_SCENE as SCENE  # noqa: E402
 from reorient import cli, so3
 from reorient.configuration import initial_configuration
 from reorient.connect import PLAN_FRICTION_MARGIN, ConnectResult, ConnectSettings, connect
-from reorient.hand_model import HandModel
+from reorient.hand_model import DEFAULT_NULLSPACE_GAIN, HandModel
 from reorient.model_io import ModelSource
 from reorient.plan_file import plan_from_dict, plan_to_dict, read_plan, write_plan
 from reorient.subgoal_planner import PlannerParameters, generate_subgoal, paper_task
@@ -35,10 +35,10 @@ def grasp_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
-def _hand(grasp_file: Path, gain: float = 0.0) -> HandModel:
-    return HandModel.from_xml_path(
-        grasp_file, keyframe="grasp", torque_limit=0.7, nullspace_gain=gain
-    )
+def _hand(grasp_file: Path, gain: float | None = None) -> HandModel:
+    """The synthesized grasp's hand; ``gain`` None: the default null-space gain."""
+    options = {} if gain is None else {"nullspace_gain": gain}
+    return HandModel.from_xml_path(grasp_file, keyframe="grasp", torque_limit=0.7, **options)
 
 
 def _turn(hand: HandModel, axis: tuple[float, float, float], deg: float) -> ConnectResult:
@@ -131,6 +131,30 @@ def test_a_30_degree_goal_is_planned_on_the_allegro_hand(
     checks = validate_plan_file(read_plan(alone / "plan.json"))
     assert [c.name for c in checks if not c.passed] == []
     assert len(read_plan(alone / "plan.json").model["assets"]) == 11  # the hand's meshes
+    # Planned with the null-space motion (the default for a redundant hand), recorded.
+    assert hand.nullspace_gain == DEFAULT_NULLSPACE_GAIN > 0.0
+    assert read_plan(alone / "plan.json").task["nullspace_gain"] == DEFAULT_NULLSPACE_GAIN
+
+
+def test_the_default_null_space_motion_changes_a_redundant_hands_plan_not_the_papers(
+    grasp_file: Path,
+) -> None:
+    """The default gain moves the Allegro hand's joints (16 joints, 12 rows) but leaves
+    the paper's hand (9 joints, 9 rows: no null space) bit for bit as with gain 0."""
+    default, pinv = _turn(_hand(grasp_file), (0.0, 1.0, 0.0), 15.0), _turn(
+        _hand(grasp_file, 0.0), (0.0, 1.0, 0.0), 15.0)  # fmt: skip
+    assert default.success and pinv.success
+    assert not np.allclose(default.samples.q, pinv.samples.q)
+    paper = HandModel.default()
+    assert paper.nullspace_gain == DEFAULT_NULLSPACE_GAIN
+    c = initial_configuration(paper)
+    R_B = c.R_base_object @ so3.exp_map(math.radians(20.0) * np.array([0.0, 0.6, 0.8]))
+    with_gain = connect(paper, c, R_B, c.p_base_object)
+    paper.set_nullspace_gain(0.0)
+    without = connect(paper, c, R_B, c.p_base_object)
+    assert with_gain.success and without.success
+    assert np.array_equal(with_gain.samples.q, without.samples.q)
+    assert np.array_equal(with_gain.samples.torques, without.samples.torques)
 
 
 def test_position_servos_apply_the_planned_torques(grasp_file: Path) -> None:

@@ -41,6 +41,11 @@ from reorient.surfaces import surface_from_geom
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
+#: Gain of the joint-limit avoiding null-space motion a redundant hand uses by default
+#: (:meth:`HandModel.set_nullspace_gain`; 0 is the paper's pseudo-inverse solution). A hand
+#: without a null space (the paper's: 9 joints, 9 rolling constraints) is unaffected.
+DEFAULT_NULLSPACE_GAIN = 1.0
+
 #: Bound passed to ``mj_geomDistance`` by :meth:`HandModel.plate_object_distance` [m]: farther
 #: distances are reported as this value.
 PLATE_OBJECT_DISTMAX = 1.0
@@ -210,7 +215,7 @@ class HandModel:
         del joint_ids
         #: Gain of the null-space motion of a redundant hand (0: the paper's pseudo-inverse
         #: solution; see reorient.contact_kinematics.nullspace_motion).
-        self.nullspace_gain = 0.0
+        self.nullspace_gain = DEFAULT_NULLSPACE_GAIN
 
         # --- geom pairs checked by unexpected_contacts -----------------------------------
         pairs = self._candidate_pairs()
@@ -257,8 +262,9 @@ class HandModel:
     def set_nullspace_gain(self, gain: float) -> None:
         """Use the joint-limit avoiding null-space motion with this gain (0: pseudo-inverse).
 
-        Only hands with more joints than contact constraints have a null space; for the
-        paper's hand (9 joints, 9 rolling constraints) the gain changes nothing.
+        The default is :data:`DEFAULT_NULLSPACE_GAIN`. Only hands with more joints than
+        contact constraints have a null space; for the paper's hand (9 joints, 9 rolling
+        constraints) the gain changes nothing.
 
         Raises:
             ReorientError: a negative or non-finite gain.

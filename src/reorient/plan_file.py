@@ -7,7 +7,8 @@ The schema (every field is written; SI units, radians except fields ending in ``
                 optional "assets": {file name: base64}, "keyframe", "torque_limit"},
       "task": {"R_init", "x_init", "q_init", "R_goal", "x_goal", "phi_max_deg", "r_max",
                "segment_time", "sampler", "max_candidates", "seed", "strategy",
-               "friction_margin", "min_normal_force_N"},
+               "friction_margin", "min_normal_force_N", "integration_steps",
+               optional "nullspace_gain" (redundant hands only)},
       "stats": {"candidates", "tree_nodes", "intermediate_subgoals", "connect_calls",
                 "failures", "direct_connection", "wall_time_s", "goal_blockers",
                 "cost_before", "cost_after", "searches", "min_friction_margin"},
@@ -144,6 +145,9 @@ def plan_to_dict(plan: Plan, *, timing: bool = True) -> dict[str, Any]:
             "strategy": params.strategy,
             "friction_margin": params.connect.friction_margin,
             "min_normal_force_N": params.connect.normal_force_bound(weight),
+            # A redundant hand's null-space gain (absent for hands without a null space).
+            **({"nullspace_gain": hand.nullspace_gain}
+               if hand.n_joints > 3 * hand.n_fingers else {}),
         },
         "stats": {
             "candidates": stats.candidates,

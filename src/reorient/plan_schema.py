@@ -573,6 +573,8 @@ def check_plan_dict(data: Any, name: str = "plan", *, check_model: bool = True) 
         r.number(task["min_normal_force_N"], "task.min_normal_force_N", limits.MIN_NORMAL_FORCE_N)
     if "integration_steps" in task:
         r.integer(task["integration_steps"], "task.integration_steps", 1, 10_000)
+    if "nullspace_gain" in task:
+        r.number(task["nullspace_gain"], "task.nullspace_gain", limits.NULLSPACE_GAIN)
     if "strategy" in task:
         from reorient.subgoal_planner import STRATEGY_NAMES
 

@@ -15,7 +15,7 @@ from reorient.atomic_io import check_writable
 from reorient.commands import _args
 from reorient.commands._progress import ProgressLine, with_compile_notice
 from reorient.connect import PLAN_FRICTION_MARGIN, ConnectSettings, warm_up
-from reorient.hand_model import HandModel
+from reorient.hand_model import DEFAULT_NULLSPACE_GAIN, HandModel
 from reorient.plan_file import min_friction_margin, write_plan
 from reorient.plan_schema import check_model_values
 from reorient.sampling import ROTATION_METHODS
@@ -128,6 +128,16 @@ def add_planner_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="NAME",
         help="keyframe holding the initial grasp (default: 'init' if present, else qpos0)",
     )
+    parser.add_argument(
+        "--nullspace-gain",
+        type=_args.bounded(limits.NULLSPACE_GAIN),
+        default=None,
+        metavar="K",
+        help="gain of the joint-limit avoiding null-space motion of a redundant hand "
+        f"(more joints than contact constraints), {limits.NULLSPACE_GAIN.describe()} "
+        f"(default {DEFAULT_NULLSPACE_GAIN:g}; 0: the paper's pseudo-inverse solution; "
+        "a hand without a null space, like the paper's, is unaffected)",
+    )
 
 
 def add_strategy_arguments(parser: argparse.ArgumentParser, default: str) -> None:
@@ -220,7 +230,7 @@ def _contact_list(text: str) -> list[str]:
 
 def load_model(path: Path | None, args: argparse.Namespace | None = None) -> HandModel:
     """The model from ``--model`` (with ``--object``, ``--contacts``, ``--torque-limit``,
-    ``--keyframe``) or the packaged one."""
+    ``--keyframe``, ``--nullspace-gain``) or the packaged one."""
     options = {
         key: value
         for key, value in (
@@ -228,6 +238,7 @@ def load_model(path: Path | None, args: argparse.Namespace | None = None) -> Han
             ("contacts", getattr(args, "contacts", None)),
             ("torque_limit", getattr(args, "torque_limit", None)),
             ("keyframe", getattr(args, "keyframe", None)),
+            ("nullspace_gain", getattr(args, "nullspace_gain", None)),
         )
         if value is not None
     }
