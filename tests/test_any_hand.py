@@ -131,22 +131,21 @@ def test_a_30_degree_goal_is_planned_on_the_allegro_hand(
     checks = validate_plan_file(read_plan(alone / "plan.json"))
     assert [c.name for c in checks if not c.passed] == []
     assert len(read_plan(alone / "plan.json").model["assets"]) == 11  # the hand's meshes
-    # Planned with the null-space motion (the default for a redundant hand), recorded.
-    assert hand.nullspace_gain == DEFAULT_NULLSPACE_GAIN > 0.0
+    # The null-space gain of a redundant hand is recorded (the default: 0).
     assert read_plan(alone / "plan.json").task["nullspace_gain"] == DEFAULT_NULLSPACE_GAIN
 
 
-def test_the_default_null_space_motion_changes_a_redundant_hands_plan_not_the_papers(
+def test_the_null_space_motion_changes_a_redundant_hands_plan_not_the_papers(
     grasp_file: Path,
 ) -> None:
-    """The default gain moves the Allegro hand's joints (16 joints, 12 rows) but leaves
-    the paper's hand (9 joints, 9 rows: no null space) bit for bit as with gain 0."""
-    default, pinv = _turn(_hand(grasp_file), (0.0, 1.0, 0.0), 15.0), _turn(
-        _hand(grasp_file, 0.0), (0.0, 1.0, 0.0), 15.0)  # fmt: skip
-    assert default.success and pinv.success
-    assert not np.allclose(default.samples.q, pinv.samples.q)
+    """A positive gain moves the Allegro hand's joints (16 joints, 12 rows) but leaves the
+    paper's hand (9 joints, 9 rows: no null space) bit for bit as with gain 0."""
+    steered, pinv = _turn(_hand(grasp_file, 1.0), (0.0, 1.0, 0.0), 15.0), _turn(
+        _hand(grasp_file), (0.0, 1.0, 0.0), 15.0)  # fmt: skip
+    assert steered.success and pinv.success
+    assert not np.allclose(steered.samples.q, pinv.samples.q)
     paper = HandModel.default()
-    assert paper.nullspace_gain == DEFAULT_NULLSPACE_GAIN
+    paper.set_nullspace_gain(1.0)
     c = initial_configuration(paper)
     R_B = c.R_base_object @ so3.exp_map(math.radians(20.0) * np.array([0.0, 0.6, 0.8]))
     with_gain = connect(paper, c, R_B, c.p_base_object)
