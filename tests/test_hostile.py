@@ -707,13 +707,17 @@ def test_nan_gravity_gives_one_line_and_no_log_file(
     assert sorted(p.name for p in tmp_path.iterdir()) == ["plan.json"]  # no MUJOCO_LOG.TXT
 
 
+@pytest.mark.parametrize("command", ["plan", "grasp"])
 def test_model_file_with_nan_gravity_is_refused_by_plan(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch,
+    command: str,
 ) -> None:
+    """``grasp`` too (found by benchmarks/hostile_corpus.py: it synthesized a "grasp"
+    against NaN gravity and wrote it)."""
     monkeypatch.chdir(tmp_path)
     model = tmp_path / "hand.xml"
     model.write_text(PACKAGED_XML.replace('gravity="0 0 -9.81"', 'gravity="0 0 nan"'))
-    code, _, err = run_cli(["plan", "--model", str(model), "--out", "p.json"], capsys)
+    code, _, err = run_cli([command, "--model", str(model), "--out", "p.json"], capsys)
     assert code == 2
     _one_line(err, "gravity")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["hand.xml"]

@@ -38,6 +38,7 @@ from reorient.grasp import (
     synthesize_grasp,
 )
 from reorient.hand_description import HandDescription
+from reorient.plan_schema import check_model_values
 
 EXIT_FOUND = 0
 EXIT_NOT_FOUND = 1
@@ -189,6 +190,7 @@ def run(args: argparse.Namespace) -> int:
         replace_object_geom(spec, name, geom - int(model.body_geomadr[body]),
                             args.object_geom, args.object_mass)  # fmt: skip
         model = compile_spec(spec, source)
+    check_model_values(model, f"file {source}")  # no NaN gravity etc. before synthesizing
     desc = describe_for_grasp(model, source, args.object, args.contacts, args.torque_limit)
     progress = ProgressLine()
     try:
