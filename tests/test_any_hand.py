@@ -140,8 +140,12 @@ def test_the_null_space_motion_changes_a_redundant_hands_plan_not_the_papers(
 ) -> None:
     """A positive gain moves the Allegro hand's joints (16 joints, 12 rows) but leaves the
     paper's hand (9 joints, 9 rows: no null space) bit for bit as with gain 0."""
-    steered, pinv = _turn(_hand(grasp_file, 1.0), (0.0, 1.0, 0.0), 15.0), _turn(
-        _hand(grasp_file), (0.0, 1.0, 0.0), 15.0)  # fmt: skip
+    allegro = _hand(grasp_file)
+    start = initial_configuration(allegro)
+    R_goal = start.R_base_object @ so3.exp_map(math.radians(15.0) * np.array([0.0, 1.0, 0.0]))
+    pinv = connect(allegro, start, R_goal, start.p_base_object, SETTINGS)
+    allegro.set_nullspace_gain(1.0)  # the same hand and start: no stale contact system
+    steered = connect(allegro, start, R_goal, start.p_base_object, SETTINGS)
     assert steered.success and pinv.success
     assert not np.allclose(steered.samples.q, pinv.samples.q)
     paper = HandModel.default()

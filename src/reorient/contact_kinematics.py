@@ -899,22 +899,24 @@ class ContactSystem:
         return eta, gaps
 
 
-_SYSTEMS: dict[tuple[int, int], tuple[HandModel, tuple[ContactPair, ...], ContactSystem]] = {}
-_SYSTEMS_MAX = 512
+#: Most contact systems a hand keeps (the cache is emptied when full).
+SYSTEMS_PER_HAND = 512
 
 
 def contact_system(hand: HandModel, contacts: tuple[ContactPair, ...]) -> ContactSystem:
     """The :class:`ContactSystem` of these contact pairs, built once per (hand, tuple).
 
     The planner connects from the same configuration (the same ``contacts`` tuple) many
-    times. Entries hold their hand and tuple, so an id is never reused while cached.
+    times. The cache belongs to the hand (``hand.contact_systems``, emptied when anything
+    the systems depend on changes, e.g. the null-space gain); an entry holds its tuple, so
+    the tuple's id is never reused while cached.
     """
-    key = (id(hand), id(contacts))
-    hit = _SYSTEMS.get(key)
-    if hit is not None and hit[0] is hand and hit[1] is contacts:
-        return hit[2]
-    if len(_SYSTEMS) >= _SYSTEMS_MAX:
-        _SYSTEMS.clear()
+    cache = hand.contact_systems
+    hit = cache.get(id(contacts))
+    if hit is not None and hit[0] is contacts:
+        return hit[1]  # type: ignore[no-any-return]
+    if len(cache) >= SYSTEMS_PER_HAND:
+        cache.clear()
     system = ContactSystem(hand, contacts)
-    _SYSTEMS[key] = (hand, contacts, system)
+    cache[id(contacts)] = (contacts, system)
     return system

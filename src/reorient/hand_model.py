@@ -218,6 +218,9 @@ class HandModel:
         #: Gain of the null-space motion of a redundant hand (0: the paper's pseudo-inverse
         #: solution; see reorient.contact_kinematics.nullspace_motion).
         self.nullspace_gain = DEFAULT_NULLSPACE_GAIN
+        #: CONNECT's contact systems of this hand by id of their contact-pair tuple
+        #: (reorient.contact_kinematics.contact_system owns the entries: (tuple, system)).
+        self.contact_systems: dict[int, tuple[Any, Any]] = {}
 
         # --- geom pairs checked by unexpected_contacts -----------------------------------
         pairs = self._candidate_pairs()
@@ -274,6 +277,7 @@ class HandModel:
         if not (np.isfinite(gain) and gain >= 0.0):
             raise ReorientError(f"null-space gain must be >= 0, got {gain!r}")
         self.nullspace_gain = float(gain)
+        self.contact_systems.clear()  # they carry the gain
 
     # ------------------------------------------------------------------ construction
     @classmethod
