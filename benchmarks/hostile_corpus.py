@@ -263,7 +263,7 @@ def output_target(kind: str, folder: Path, rng: random.Random) -> tuple[str, Cal
     if kind == "long_path":
         return str(folder / "/".join(["d" * 200] * rng.randrange(20, 40)) / "out"), unchanged
     if kind == "proc":
-        return rng.choice(["/proc/self/status", "/proc/self/fd/1", "/proc/version",
+        return rng.choice(["/proc/self/status", "/proc/self/cmdline", "/proc/version",
                            "/sys/kernel/notes", "/proc/self/mem"]), unchanged
     if kind == "odd_chars":
         return str(folder / rng.choice(["a\nb", "-", " ", "a\tb", "\u202e.json"])), unchanged

@@ -37,6 +37,15 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from reorient.layouts import (
+    N_STATIC,
+    S_FINGER,
+    S_FINGER_END,
+    S_FINGER_PLACEMENT,
+    S_OBJECT,
+    S_OBJECT_END,
+    S_OBJECT_PLACEMENT,
+)
 from reorient.surfaces import (
     PLANE,
     Surface,
@@ -390,8 +399,10 @@ def needs_rechart_at(
     """True when contact i's object or finger chart point (in ``eta`` (5,)) nears a
     singular point of its chart; ``chart_limits`` (n, 2) from :class:`ContactSystem`."""
     return needs_rechart_kernel(
-        kinds[i, 0], static[i, 0:10], eta[0:2], chart_limits[i, 0]
-    ) or needs_rechart_kernel(kinds[i, 1], static[i, 22:32], eta[2:4], chart_limits[i, 1])
+        kinds[i, 0], static[i, S_OBJECT:S_OBJECT_END], eta[0:2], chart_limits[i, 0]
+    ) or needs_rechart_kernel(
+        kinds[i, 1], static[i, S_FINGER:S_FINGER_END], eta[2:4], chart_limits[i, 1]
+    )
 
 
 # ---------------------------------------------------------------------------------------
@@ -424,11 +435,11 @@ def _surface_frames(
     R_SF: FloatArray, p_SF: FloatArray,
 ) -> None:  # pragma: no cover - compiled  # fmt: skip
     """The poses of contact i's object surface frame and plate surface frame in {U}."""
-    _placement(static, i, 10, R, x, R_SO, p_SO)
+    _placement(static, i, S_OBJECT_PLACEMENT, R, x, R_SO, p_SO)
     for a in range(3):
         for b in range(3):
             R_plate[a, b] = geom_xmat[g, 3 * a + b]
-    _placement(static, i, 32, R_plate, geom_xpos[g], R_SF, p_SF)
+    _placement(static, i, S_FINGER_PLACEMENT, R_plate, geom_xpos[g], R_SF, p_SF)
 
 
 @njit(cache=True)
@@ -505,7 +516,7 @@ def condition_kernel(J: FloatArray) -> float:  # pragma: no cover - compiled
 #: Columns of a contact's packed surfaces and placements in ``ContactSystem.static``; row 0
 #: continues with the null-space parameters (gain, speed scale, then per joint the range's
 #: middle and 1 / half-range^2).
-N_STATIC = 44
+# N_STATIC: see reorient.layouts
 
 
 @njit(cache=True)
@@ -593,9 +604,9 @@ def rates_kernel(
     for i in range(n):
         _surface_frames(static, i, R, x, geom_xmat, geom_xpos, finger_geoms[i], R_plate,
                         R_SO, p_SO, R_SF, p_SF)  # fmt: skip
-        forms_kernel(kinds[i, 0], static[i, 0:10], eta[i, 0:2], cO, frO,
+        forms_kernel(kinds[i, 0], static[i, S_OBJECT:S_OBJECT_END], eta[i, 0:2], cO, frO,
                      forms[i, 0, 0], forms[i, 0, 1], TO)  # fmt: skip
-        forms_kernel(kinds[i, 1], static[i, 22:32], eta[i, 2:4], cF, frF,
+        forms_kernel(kinds[i, 1], static[i, S_FINGER:S_FINGER_END], eta[i, 2:4], cF, frF,
                      forms[i, 1, 0], forms[i, 1, 1], TF)  # fmt: skip
         forms[i, 0, 2, 0, 0], forms[i, 0, 2, 0, 1] = TO[0], TO[1]
         forms[i, 1, 2, 0, 0], forms[i, 1, 2, 0, 1] = TF[0], TF[1]
@@ -711,29 +722,31 @@ def geometry_kernel(
             # Curved finger: alternating projections diverge when the finger is more curved
             # than the object; Newton on both chart points (docs/surfaces.md).
             gap, its = contact_newton_kernel(
-                kinds[i, 0], static[i, 0:10], R_SO, p_SO, kinds[i, 1], static[i, 22:32],
+                kinds[i, 0], static[i, S_OBJECT:S_OBJECT_END], R_SO, p_SO,
+                kinds[i, 1], static[i, S_FINGER:S_FINGER_END],
                 R_SF, p_SF, eta[i], NEWTON_TOLERANCE,
             )  # fmt: skip
             gaps[i] = gap if its >= 0 else np.inf
             continue
         for _ in range(iterations):
-            forms_kernel(kinds[i, 1], static[i, 22:32], eta[i, 2:4], c, frF, M, K, T)
+            forms_kernel(kinds[i, 1], static[i, S_FINGER:S_FINGER_END], eta[i, 2:4], c, frF,
+                         M, K, T)  # fmt: skip
             _frame_point(R_SF, p_SF, frF, c, FF, pF)
             for a in range(3):  # the object's normal in {S_O}: -(R_SO^T z_F)
                 nO[a] = -(R_SO[0, a] * FF[0, 2] + R_SO[1, a] * FF[1, 2] + R_SO[2, a] * FF[2, 2])
             u[0], u[1] = eta[i, 0], eta[i, 1]
-            align_kernel(kinds[i, 0], static[i, 0:10], nO, u)
+            align_kernel(kinds[i, 0], static[i, S_OBJECT:S_OBJECT_END], nO, u)
             eta[i, 0], eta[i, 1] = u[0], u[1]
-            forms_kernel(kinds[i, 0], static[i, 0:10], u, c, frO, M, K, T)
+            forms_kernel(kinds[i, 0], static[i, S_OBJECT:S_OBJECT_END], u, c, frO, M, K, T)
             _frame_point(R_SO, p_SO, frO, c, FO, pO)
             for a in range(3):  # the object's point in {S_F}
                 local[a] = (R_SF[0, a] * (pO[0] - p_SF[0]) + R_SF[1, a] * (pO[1] - p_SF[1])
                             + R_SF[2, a] * (pO[2] - p_SF[2]))  # fmt: skip
-            project_kernel(kinds[i, 1], static[i, 22:32], local, u)
+            project_kernel(kinds[i, 1], static[i, S_FINGER:S_FINGER_END], local, u)
             eta[i, 2], eta[i, 3] = u[0], u[1]
-        forms_kernel(kinds[i, 0], static[i, 0:10], eta[i, 0:2], c, frO, M, K, T)
+        forms_kernel(kinds[i, 0], static[i, S_OBJECT:S_OBJECT_END], eta[i, 0:2], c, frO, M, K, T)
         _frame_point(R_SO, p_SO, frO, c, FO, pO)
-        forms_kernel(kinds[i, 1], static[i, 22:32], eta[i, 2:4], c, frF, M, K, T)
+        forms_kernel(kinds[i, 1], static[i, S_FINGER:S_FINGER_END], eta[i, 2:4], c, frF, M, K, T)
         _frame_point(R_SF, p_SF, frF, c, FF, pF)
         xy = FF[0, 0] * FO[0, 1] + FF[1, 0] * FO[1, 1] + FF[2, 0] * FO[2, 1]
         xx = FF[0, 0] * FO[0, 0] + FF[1, 0] * FO[1, 0] + FF[2, 0] * FO[2, 0]

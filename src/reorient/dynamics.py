@@ -31,6 +31,7 @@ from reorient import kinematic_kernel, mujoco_native
 from reorient.checks import FailureReason
 from reorient.contact_kinematics import ContactMode, ContactSystem, contact_system
 from reorient.hand_model import HandModel
+from reorient.layouts import TRAJ_ANGLE, TRAJ_AXIS, TRAJ_DURATION, TRAJ_X_END, TRAJ_X_START
 from reorient.segments import ConnectResult, ConnectSettings, Failure
 from reorient.trajectory import ObjectTrajectory
 
@@ -107,7 +108,7 @@ def _sample_dynamics(
     n = kinds.shape[0]
     ny = Y.shape[1]
     nout = out_all.shape[1]
-    duration = traj[37]
+    duration = traj[TRAJ_DURATION]
     J = np.empty((n_rows, nq))
     tmp_out = np.empty(nout)
     tmp_jacp = np.empty((n, 3, nq))
@@ -159,8 +160,8 @@ def _sample_dynamics(
         s = min(max(t / duration, 0.0), 1.0)
         ddd = (6.0 - 12.0 * s) / (duration * duration)
         for a in range(3):
-            Vdot[k, a] = (traj[30 + a] - traj[27 + a]) * ddd
-            Vdot[k, 3 + a] = traj[33 + a] * (traj[36] * ddd)
+            Vdot[k, a] = (traj[TRAJ_X_END + a] - traj[TRAJ_X_START + a]) * ddd
+            Vdot[k, 3 + a] = traj[TRAJ_AXIS + a] * (traj[TRAJ_ANGLE] * ddd)
         for a in range(3):
             for b in range(3):
                 acc = 0.0

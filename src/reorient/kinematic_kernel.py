@@ -45,6 +45,18 @@ from reorient.contact_kinematics import (
     needs_rechart_at,
     rates_kernel,
 )
+from reorient.layouts import (
+    S_FINGER,
+    S_FINGER_END,
+    TRAJ_ANGLE,
+    TRAJ_AXIS,
+    TRAJ_DURATION,
+    TRAJ_R,
+    TRAJ_RK,
+    TRAJ_RK2,
+    TRAJ_X_END,
+    TRAJ_X_START,
+)
 from reorient.mujoco_native import body_jacobians, closest_checked_pair, set_configuration
 from reorient.surfaces import edge_kernel
 
@@ -82,19 +94,21 @@ def object_pose(
     traj: FloatArray, t: float, R: FloatArray, x: FloatArray, V: FloatArray
 ) -> None:  # pragma: no cover - compiled
     """R, x, V_O of the object at t (eq. (13) with the cubic time scaling)."""
-    duration = traj[37]
+    duration = traj[TRAJ_DURATION]
     s = min(max(t / duration, 0.0), 1.0)
     d = s * s * (3.0 - 2.0 * s)
     dd = 6.0 * s * (1.0 - s) / duration
-    a = traj[36] * d
+    a = traj[TRAJ_ANGLE] * d
     sa = math.sin(a)
     ca = 1.0 - math.cos(a)
     for i in range(3):
         for j in range(3):
-            R[i, j] = traj[3 * i + j] + sa * traj[9 + 3 * i + j] + ca * traj[18 + 3 * i + j]
-        x[i] = traj[27 + i] + (traj[30 + i] - traj[27 + i]) * d
-        V[i] = (traj[30 + i] - traj[27 + i]) * dd
-        V[3 + i] = traj[33 + i] * (traj[36] * dd)
+            k = 3 * i + j
+            R[i, j] = traj[TRAJ_R + k] + sa * traj[TRAJ_RK + k] + ca * traj[TRAJ_RK2 + k]
+        x0, x1 = traj[TRAJ_X_START + i], traj[TRAJ_X_END + i]
+        x[i] = x0 + (x1 - x0) * d
+        V[i] = (x1 - x0) * dd
+        V[3 + i] = traj[TRAJ_AXIS + i] * (traj[TRAJ_ANGLE] * dd)
 
 
 @njit(cache=True)
@@ -278,7 +292,7 @@ def run_kinematic_pass(
     n = kinds.shape[0]
     ny = nq + 5 * n
     nout = nq + 29 * n
-    duration = traj[37]
+    duration = traj[TRAJ_DURATION]
     plate_margin, max_condition, residual_tol, gap_tol = cfg[0], cfg[1], cfg[2], cfg[3]
     max_qd_change, ws_radius, collision_margin = cfg[4], cfg[8], cfg[9]
     max_halvings, collision_every, correct_drift = icfg[0], icfg[1], icfg[2] != 0
@@ -345,7 +359,8 @@ def run_kinematic_pass(
                 code, fa, fb = F_JOINT_RANGE, j_arg, y[j_arg]
             edge_min = np.inf
             for i in range(n):
-                e = edge_kernel(kinds[i, 1], static[i, 22:32], y[nq + 5 * i + 2 : nq + 5 * i + 4])
+                e = edge_kernel(kinds[i, 1], static[i, S_FINGER:S_FINGER_END],
+                                y[nq + 5 * i + 2 : nq + 5 * i + 4])  # fmt: skip
                 edge_min = min(edge_min, e)
                 if code == 0 and e < plate_margin:
                     code, fa, fb = F_LEFT_PLATE, i, e
