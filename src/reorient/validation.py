@@ -1,28 +1,60 @@
 """``reorient validate``: re-check a plan file against the model embedded in it.
 
-Independent of how the plan was made: every check recomputes its quantity from the
-file's samples and the embedded MJCF through MuJoCo. The object's twist and
-acceleration at each sample come from eq. (13) between the file's consecutive
-subgoals (the plan's definition), after checking that the file's object poses follow
-it. Checks and thresholds:
+Independent of how the plan was made: every quantity is recomputed from the file's samples
+and the embedded MJCF through MuJoCo and the contact surfaces' own geometry; nothing of the
+planner (its trajectory code, Montana's integration, its force solution) is called.
 
-========================  ===========================================================
-start / goal poses        first / last sample = C_init / (R_goal, x_goal): 1e-9 rad, m
-trajectory (eq. 13)       object poses between subgoals follow GENERATE_TRAJ: 1e-9
-tangency                  MuJoCo's plate-object distance: |d| <= 1e-5 m
-contact on the finger     a plate: within the face rectangle; a curved tip: on its surface
-rolling                   relative velocity of the two material points: <= 1e-6 m/s
-force balance (eq. 11)    sum of contact wrenches = M_O Vdot + h_O: <= 1e-6 (N, N m)
-friction cones (eq. 7)    |f_t| <= (1 - s) mu f_n, f_n >= 0 along the plate normal: 1e-8 N
-                          (s = the plan's friction margin, task.friction_margin; 0 = eq. 7)
-normal force margin       f_n >= the plan's task.min_normal_force_N: 1e-8 N
-torques (eq. 12)          file torques = MuJoCo's mj_inverse with the contact forces: 1e-6
-sample grid               every multiple of the regular step dT/N present in each segment
-q = integral of qd        cubic Hermite rule between samples: 1e-3 rad
-torque limits             |tau| <= the actuators' force range
-joint ranges              q within the joints' ranges
-collisions                no contact other than the plate-object ones (MuJoCo)
-========================  ===========================================================
+Frames: ``base`` (MuJoCo's world, the palm frame), ``object`` (the object body frame at its
+centre of mass), ``geom`` (a finger's contact geom frame, ``geom_xmat`` / ``geom_xpos``).
+
+The object's twist and acceleration are not taken from eq. (13) but differentiated from the
+file's own poses (:func:`object_motion`): within each segment, in the chart
+``theta_j = log(R_k^T R_j)`` centred at each sample k and for the positions, a least-squares
+cubic in the local time is fitted to every sample of the segment and differentiated at t_k
+(at ``theta = 0`` the body angular velocity is ``theta_dot`` and its derivative
+``theta_ddot``, since the right Jacobian of SO(3) is ``I - skew(theta) / 2 + O(theta^2)``).
+Eq. (13) moves the object with the cubic time law ``d(t) = 3 s^2 - 2 s^3`` about a fixed
+axis, so in every such chart the samples lie on a cubic: the fit is exact up to rounding, its
+residual is a check (any edited pose breaks it), and the derivatives' error is the residual
+propagated through the fit (far below every force tolerance, see :data:`FIT_TOLERANCE`).
+
+Every check, its tolerance and why (one table, :data:`CHECKS`; the report shows the same
+results, :mod:`reorient.report`):
+
+* start / goal poses, segment ends at the subgoals: the planner copies these poses, so they
+  agree to the rounding of a quaternion written with 17 digits: 1e-12 rad, m.
+* the cubic fit's residual: rounding only (measured <= 4e-15 on the paper's and Allegro
+  plans): 1e-12 rad, m; at rest at every subgoal (eq. (13): d'(0) = d'(dT) = 0): the fit's
+  velocity at the segment ends, rounding propagated through the fit: 1e-10 m/s, rad/s.
+* contact on the object and on the finger: each contact point's distance to the object
+  geom's surface and to the finger geom's surface (closest point of the surface, its
+  implicit equation); plates: the face plane and the face rectangle. The planner re-projects
+  every contact geometrically to 1e-12 m (``NEWTON_TOLERANCE``), so 1e-9 m.
+* tangency: MuJoCo's own distance between the two geoms (``mj_geomDistance``): |d| <= 1e-9 m
+  for a plate on a sphere (exact there); MuJoCo's convex solver for curved pairs stops at its
+  own tolerance (``opt.ccd_tolerance``, 1e-6 m), so 1e-6 m there. And the two surfaces'
+  normals at the point are opposite: the angle between them <= 1e-6 rad (a contact point
+  1e-9 m off a 12 mm tip tilts its normal by 1e-7 rad).
+* rolling, velocity form: the material points of object and finger at the contact move
+  together, ``|v_O + omega_O x (p - x_O) - J_p qd| <= 1e-8 m/s`` (the planner enforces
+  eq. (6) to ``residual_tolerance`` = 1e-8 m/s; the fitted twist adds < 1e-12 m/s; measured
+  <= 5e-15 m/s).
+* rolling, arc lengths: over each sample interval the contact path's length on the object
+  (object frame) and on the finger (geom frame) agree. Rolling makes the two paths' speeds
+  equal at every instant (``R_O d/dt c_O = R_F d/dt c_F``), so their arc lengths are equal.
+  Each is the chord corrected by the circle through the neighbouring samples (the chord's
+  own deficit ``L^3 kappa^2 / 24`` differs between a curved and a flat surface: 1e-5 m on
+  the paper's plans uncorrected). What remains is CONNECT's geometric re-projection of a
+  contact that drifted by up to its ``gap_tolerance``: 1e-5 m (measured <= 3e-6 m on the
+  paper's plans, 3e-8 m on Allegro's). A sliding contact leaves the slip distance.
+* spin about the contact normal: reported (rad/s), not bounded: eq. (5)'s rolling contact
+  constrains the relative velocity only, and CONNECT plans no torsional torque.
+* force balance (eq. 11) with the fitted twist and acceleration, friction cones, normal force
+  margin: 1e-8 N, N m times ``max(1, largest |f|)``, the planner's acceptance of a force
+  solution (the fit's contribution is below 1e-10); torques vs MuJoCo's ``mj_inverse``:
+  1e-9 N m (two paths through one model: rounding);
+  sample grid; q = integral of qd (cubic Hermite rule, 1e-3 rad, see
+  :data:`HERMITE_TOLERANCE`); torque limits; joint ranges; collisions other than the contacts.
 """
 
 from __future__ import annotations
@@ -35,30 +67,131 @@ import numpy as np
 from numpy.typing import NDArray
 
 from reorient import so3
-from reorient.dynamics import object_bias
 from reorient.errors import PlanFileError, ReorientError
 from reorient.hand_model import HandModel
 from reorient.plan_file import PlanFile
-from reorient.trajectory import ObjectTrajectory
 
 FloatArray = NDArray[np.float64]
 
-POSE_TOLERANCE = 1e-9
-TANGENCY_TOLERANCE = 1e-5
-ROLLING_TOLERANCE = 1e-6
-BALANCE_TOLERANCE = 1e-6
+
+@dataclass(frozen=True)
+class CheckSpec:
+    """One validity condition of ``reorient validate``: how it is named and bounded.
+
+    Attributes:
+        key: stable identifier (JSON, the report, tests).
+        name: the name printed by ``validate`` and shown by ``report``.
+        unit: unit of the measured worst value.
+        limit: the largest allowed worst value.
+        description: what is measured, and why the bound.
+    """
+
+    key: str
+    name: str
+    unit: str
+    limit: float
+    description: str
+
+
+#: Poses the planner copies (start, goal, segment ends) [rad, m].
+POSE_TOLERANCE = 1e-12
+#: Residual of the cubic fit of the object's poses in each segment [rad, m].
+FIT_TOLERANCE = 1e-12
+#: The fitted object velocity at the subgoals [m/s, rad/s].
+REST_TOLERANCE = 1e-10
+#: Contact point off the object's or the finger's surface [m].
+SURFACE_TOLERANCE = 1e-9
+#: MuJoCo's geom distance of a touching pair with an exact distance (plate on a sphere) [m].
+TANGENCY_TOLERANCE = 1e-9
+#: ... and for pairs MuJoCo solves iteratively: its convex solver's default tolerance
+#: (``opt.ccd_tolerance``) [m]; measured <= 4e-11 m on Allegro's capsules and ellipsoid.
+CCD_TANGENCY_TOLERANCE = 1e-6
+#: Angle between the object's normal and the finger's reversed normal at the contact [rad].
+NORMAL_TOLERANCE = 1e-6
+#: Relative velocity of the two material points at a contact [m/s].
+ROLLING_TOLERANCE = 1e-8
+#: Arc length on the object minus on the finger over one sample interval [m]: CONNECT
+#: re-projects a contact that drifts by up to its ``gap_tolerance`` (1e-5 m) geometrically,
+#: which moves the point on the two surfaces by different amounts.
+ARC_TOLERANCE = 1e-5
+#: Force balance and friction cones: the planner accepts a force solution whose wrench
+#: residual and cone violation are within 1e-8 (N, N m), relative above 1 N
+#: (``contact_forces.VERIFY_ATOL``); the limit is scaled by ``max(1, largest |f|)``. The fitted
+#: twist adds < 1e-10 N. Measured <= 9e-15 N on the paper's and Allegro's plans.
+BALANCE_TOLERANCE = 1e-8
 CONE_TOLERANCE = 1e-8
-TORQUE_TOLERANCE = 1e-6
+#: The file's torques against MuJoCo's ``mj_inverse``: two paths through the same model, so
+#: rounding only (measured <= 5e-16 N m) [N m].
+TORQUE_TOLERANCE = 1e-9
 #: q = integral of qd between samples: the cubic Hermite rule errs by h^5 |q^(5)| / 720 plus
 #: the planner's drift corrections (about 1e-8 rad per step); at the planner's 0.1 s samples
 #: we measured up to 3e-4 rad on found plans. 1e-3 rad still exposes an edited joint angle or
 #: velocity of a few milliradians.
 HERMITE_TOLERANCE = 1e-3
 
+#: Every check of ``reorient validate``, in the order printed.
+CHECKS: tuple[CheckSpec, ...] = (
+    CheckSpec("start_pose", "start pose = C_init", "rad|m", POSE_TOLERANCE,
+              "first sample against the task's R_init, x_init, q_init"),
+    CheckSpec("goal_pose", "goal pose reached", "rad|m", POSE_TOLERANCE,
+              "last sample against the task's R_goal, x_goal"),
+    CheckSpec("subgoals", "segments start and end at the subgoals", "rad|m", POSE_TOLERANCE,
+              "each segment's first and last sample against the file's chain of subgoals"),
+    CheckSpec("trajectory_fit", "object follows eq. (13): cubic fit residual", "rad|m",
+              FIT_TOLERANCE, "largest residual of the cubic fits of the object's poses"),
+    CheckSpec("rest", "object at rest at the subgoals", "m/s|rad/s", REST_TOLERANCE,
+              "fitted object twist at every segment's ends"),
+    CheckSpec("grid", "sample times on the segment grid", "s", 1e-9,
+              "local times start at 0, end at dT and hold every regular step"),
+    CheckSpec("hermite", "q = integral of qd (Hermite)", "rad", HERMITE_TOLERANCE,
+              "cubic Hermite rule between consecutive samples"),
+    CheckSpec("on_object", "contact on the object surface |distance|", "m", SURFACE_TOLERANCE,
+              "contact point to the object geom's surface"),
+    CheckSpec("on_finger", "contact on the finger surface |distance|", "m", SURFACE_TOLERANCE,
+              "contact point to the finger geom's surface (a plate: its face plane)"),
+    CheckSpec("plate", "contact inside plate (excess)", "m", SURFACE_TOLERANCE,
+              "contact point beyond a plate face's rectangle"),
+    CheckSpec("tangency", "plate tangency |distance| (mj_geomDistance)", "m",
+              CCD_TANGENCY_TOLERANCE,
+              "MuJoCo's distance of each contact pair; 1e-9 m where it is exact"),
+    CheckSpec("normals", "surface normals opposite at the contact", "rad", NORMAL_TOLERANCE,
+              "angle between the object's normal and the finger's reversed normal"),
+    CheckSpec("rolling", "rolling: material points move together", "m/s", ROLLING_TOLERANCE,
+              "|v_O + omega_O x (p - x_O) - J_p qd| with the fitted twist"),
+    CheckSpec("arc_length", "rolling: equal arc lengths on object and finger", "m",
+              ARC_TOLERANCE, "per sample interval, path on the object against on the finger"),
+    CheckSpec("spin", "spin about the contact normal (free in eq. (5))", "rad/s", math.inf,
+              "relative angular velocity about the normal; not constrained by the model"),
+    CheckSpec("balance", "object force balance eq. (11)", "N|N m", BALANCE_TOLERANCE,
+              "sum of contact wrenches - (M_O Vdot + h_O) with the fitted twist"),
+    CheckSpec("cone", "friction cone |f_t| - (1 - s) mu f_n", "N", CONE_TOLERANCE,
+              "s = the plan's friction margin (0 = eq. (7))"),
+    CheckSpec("normal", "pushing contact -f_n", "N", 0.0, "normal force along the finger normal"),
+    CheckSpec("f_min", "normal force margin f_min - f_n", "N", CONE_TOLERANCE,
+              "the plan's least normal force"),
+    CheckSpec("torque_err", "torques = MuJoCo inverse dynamics", "N m", TORQUE_TOLERANCE,
+              "file torques against mj_inverse with the contact forces"),
+    CheckSpec("torque_ratio", "torque / limit", "", 1.0, "largest |tau| / actuator limit"),
+    CheckSpec("joint", "joint range excess", "rad", 0.0, "q beyond the joints' ranges"),
+    CheckSpec("collision", "other collisions", "", 0.0, "contacts other than the planned ones"),
+)
+_SPEC = {s.key: s for s in CHECKS}
+
 
 @dataclass(frozen=True)
 class CheckResult:
-    """One validity check: its worst value over the samples and whether it passed."""
+    """One validity check: its worst value over the samples and whether it passed.
+
+    Attributes:
+        name: the check's name (:attr:`CheckSpec.name`).
+        worst: the worst value found, in ``unit`` (NaN when not computable).
+        limit: the largest allowed value.
+        unit: unit of ``worst``.
+        passed: whether ``worst <= limit``.
+        detail: where the worst value is (sample time, contact).
+        key: the check's key (:attr:`CheckSpec.key`).
+        description: what is measured.
+    """
 
     name: str
     worst: float
@@ -66,29 +199,91 @@ class CheckResult:
     unit: str
     passed: bool
     detail: str = ""
+    key: str = ""
+    description: str = ""
 
 
-def _check(name: str, worst: float, limit: float, unit: str, detail: str = "") -> CheckResult:
-    passed = bool(np.isfinite(worst) and worst <= limit)
-    return CheckResult(name, float(worst), float(limit), unit, passed, detail)
+def _result(key: str, worst: float, detail: str = "", limit: float | None = None) -> CheckResult:
+    spec = _SPEC[key]
+    bound = spec.limit if limit is None else limit
+    passed = bool(np.isfinite(worst) and worst <= bound)
+    return CheckResult(spec.name, float(worst), float(bound), spec.unit, passed, detail,
+                       spec.key, spec.description)
 
 
-def _segment_trajectories(plan: PlanFile) -> list[ObjectTrajectory]:
-    subgoals = plan.data["subgoals"]
+# ============================================================================ object motion
+@dataclass(frozen=True)
+class ObjectMotion:
+    """The object's motion differentiated from the file's poses (:func:`object_motion`).
+
+    Attributes:
+        twist: shape (N, 6), ``(v [m/s], omega [rad/s])`` in the base frame.
+        acceleration: shape (N, 6), ``(a [m/s^2], alpha [rad/s^2])`` in the base frame.
+        residual: shape (N,), the largest residual of the fits centred at each sample
+            [rad, m].
+    """
+
+    twist: FloatArray
+    acceleration: FloatArray
+    residual: FloatArray
+
+
+def segment_rows(segment: NDArray[np.int64]) -> list[NDArray[np.intp]]:
+    """Sample indices of each segment, in order of the segments."""
+    return [np.flatnonzero(segment == s) for s in np.unique(segment)]
+
+
+def object_motion(
+    t_local: FloatArray, R_base_object: FloatArray, p_base_object: FloatArray,
+    segment: NDArray[np.int64], duration: float,
+) -> ObjectMotion:
+    """Twist and acceleration of the object from its sampled poses (see the module docstring).
+
+    Args:
+        t_local: shape (N,), time since the segment's start [s].
+        R_base_object: shape (N, 3, 3); p_base_object: shape (N, 3) [m].
+        segment: shape (N,), each sample's segment index.
+        duration: dT, the segment time [s] (scales the fit's time variable).
+
+    Returns:
+        The base-frame twist and acceleration at every sample and the fits' residuals.
+    """
+    n = t_local.size
+    twist = np.zeros((n, 6))
+    accel = np.zeros((n, 6))
+    residual = np.zeros(n)
+    for rows in segment_rows(segment):
+        tau = t_local[rows] / duration
+        degree = min(3, rows.size - 1)
+        A = np.vander(tau, degree + 1, increasing=True)
+        P = np.linalg.pinv(A)  # (degree + 1, n_s): coefficients from samples
+        x = p_base_object[rows]
+        cx = P @ x
+        residual_x = float(np.max(np.abs(A @ cx - x)))
+        for j, k in enumerate(rows):
+            powers = np.arange(degree + 1)
+            d1 = np.where(powers >= 1, powers * tau[j] ** np.maximum(powers - 1, 0), 0.0)
+            d2 = np.where(powers >= 2, powers * (powers - 1) * tau[j] ** np.maximum(powers - 2, 0),
+                          0.0)  # fmt: skip
+            R_k = R_base_object[k]
+            theta = np.array([so3.log_map(R_k.T @ R_base_object[i]) for i in rows])
+            c = P @ theta
+            residual[k] = max(residual_x, float(np.max(np.abs(A @ c - theta))))
+            twist[k, 0:3] = d1 @ cx / duration
+            accel[k, 0:3] = d2 @ cx / duration**2
+            twist[k, 3:6] = R_k @ (d1 @ c) / duration
+            accel[k, 3:6] = R_k @ (d2 @ c) / duration**2
+    return ObjectMotion(twist, accel, residual)
+
+
+# ============================================================================ entry point
+def _local_time(plan: PlanFile) -> FloatArray:
     dT = float(plan.task["segment_time"])
-    return [
-        ObjectTrajectory.between(a["R"], a["x"], b["R"], b["x"], dT)
-        for a, b in zip(subgoals[:-1], subgoals[1:], strict=True)
-    ]
-
-
-def _local_time(plan: PlanFile, k: int) -> float:
-    dT = float(plan.task["segment_time"])
-    return float(plan.t[k] - plan.segment[k] * dT)
+    return np.asarray(plan.t - plan.segment * dT, dtype=np.float64)
 
 
 def validate_plan_file(plan: PlanFile) -> list[CheckResult]:
-    """Run every check on a successful plan file.
+    """Run every check of :data:`CHECKS` on a successful plan file, in that order.
 
     Raises:
         PlanFileError: the plan has no trajectory (an unsuccessful search) or its model
@@ -102,41 +297,53 @@ def validate_plan_file(plan: PlanFile) -> list[CheckResult]:
         raise PlanFileError(f"the plan's embedded model cannot be loaded: {exc}") from None
     if list(hand.joint_names) != list(plan.model["hand_joints"]):
         raise PlanFileError("the plan's hand_joints do not match its embedded model")
-    segments = _segment_trajectories(plan)
-    if int(plan.segment.max()) + 1 != len(segments):
+    n_segments = len(plan.data["subgoals"]) - 1
+    if int(plan.segment.max()) + 1 != n_segments:
         raise PlanFileError(
             f"the trajectory has {int(plan.segment.max()) + 1} segments "
-            f"but the chain of subgoals has {len(segments)}"
+            f"but the chain of subgoals has {n_segments}"
         )
-    results = [*_pose_checks(plan, segments), *_time_checks(plan)]
-    results.extend(_sample_checks(plan, hand, segments))
-    return results
+    R = np.array([so3.quat_to_matrix(q) for q in plan.object_quat]).reshape(-1, 3, 3)
+    motion = object_motion(_local_time(plan), R, plan.object_pos, plan.segment,
+                           float(plan.task["segment_time"]))  # fmt: skip
+    results = {r.key: r for r in _pose_checks(plan, R, motion)}
+    results.update((r.key, r) for r in _time_checks(plan))
+    results.update((r.key, r) for r in _sample_checks(plan, hand, R, motion))
+    return [results[spec.key] for spec in CHECKS]
 
 
-def _pose_checks(plan: PlanFile, segments: list[ObjectTrajectory]) -> list[CheckResult]:
+def _pose_error(R_a: FloatArray, x_a: FloatArray, R_b: FloatArray, x_b: FloatArray) -> float:
+    return max(so3.geodesic_angle(R_a, R_b), float(np.max(np.abs(x_a - x_b))))
+
+
+def _pose_checks(plan: PlanFile, R: FloatArray, motion: ObjectMotion) -> list[CheckResult]:
     task = plan.task
-    R0 = so3.quat_to_matrix(plan.object_quat[0])
-    Rn = so3.quat_to_matrix(plan.object_quat[-1])
     start = max(
-        so3.geodesic_angle(R0, np.asarray(task["R_init"])),
-        float(np.max(np.abs(plan.object_pos[0] - np.asarray(task["x_init"])))),
+        _pose_error(R[0], plan.object_pos[0], np.asarray(task["R_init"]),
+                    np.asarray(task["x_init"])),
         float(np.max(np.abs(plan.q[0] - np.asarray(task["q_init"])))),
-    )
-    goal = max(
-        so3.geodesic_angle(Rn, np.asarray(task["R_goal"])),
-        float(np.max(np.abs(plan.object_pos[-1] - np.asarray(task["x_goal"])))),
-    )
-    traj_err = 0.0
-    for k in range(plan.n_samples):
-        R, x = segments[int(plan.segment[k])].pose(_local_time(plan, k))
-        R_file = so3.quat_to_matrix(plan.object_quat[k])
-        traj_err = max(
-            traj_err, so3.geodesic_angle(R, R_file), float(np.max(np.abs(x - plan.object_pos[k])))
-        )
+    )  # fmt: skip
+    goal = _pose_error(R[-1], plan.object_pos[-1], np.asarray(task["R_goal"]),
+                       np.asarray(task["x_goal"]))  # fmt: skip
+    chain = plan.data["subgoals"]
+    ends, where_ends = 0.0, ""
+    rest, where_rest = 0.0, ""
+    for s, rows in enumerate(segment_rows(plan.segment)):
+        for k, node in ((rows[0], chain[s]), (rows[-1], chain[s + 1])):
+            error = _pose_error(R[k], plan.object_pos[k], np.asarray(node["R"]),
+                                np.asarray(node["x"]))  # fmt: skip
+            if error > ends:
+                ends, where_ends = error, f"segment {s}, t = {plan.t[k]:.3f} s"
+            speed = float(np.max(np.abs(motion.twist[k])))
+            if speed > rest:
+                rest, where_rest = speed, f"segment {s}, t = {plan.t[k]:.3f} s"
+    k_fit = int(np.argmax(motion.residual))
     return [
-        _check("start pose = C_init", start, POSE_TOLERANCE, "rad|m"),
-        _check("goal pose reached", goal, POSE_TOLERANCE, "rad|m"),
-        _check("object follows eq. (13)", traj_err, POSE_TOLERANCE, "rad|m"),
+        _result("start_pose", start),
+        _result("goal_pose", goal),
+        _result("subgoals", ends, where_ends),
+        _result("trajectory_fit", float(motion.residual[k_fit]), f"t = {plan.t[k_fit]:.3f} s"),
+        _result("rest", rest, where_rest),
     ]
 
 
@@ -144,8 +351,9 @@ def _time_checks(plan: PlanFile) -> list[CheckResult]:
     """The samples' times and the joint trajectory between them.
 
     * Regular grid: within each segment the local times must increase strictly, start at 0,
-      end at dT and contain every multiple of the regular step dT / N (N from the median
-      spacing; refined steps add samples between them). A dropped sample leaves a hole.
+      end at dT and contain every multiple of the regular step dT / N (N from the file's
+      ``integration_steps``, else the median spacing; refined steps add samples between
+      them). A dropped sample leaves a hole.
     * q is the integral of qd: over every interval, the cubic Hermite rule
       ``q1 - q0 = h (qd0 + qd1) / 2 + h^2 (qdd0 - qdd1) / 12`` holds to ``HERMITE_TOLERANCE``
       (its own error is h^5 q^(5) / 720, up to ~3e-4 rad at the planner's 0.1 s samples).
@@ -155,8 +363,6 @@ def _time_checks(plan: PlanFile) -> list[CheckResult]:
     where = ""
     spacing = np.diff(plan.t)[plan.segment[1:] == plan.segment[:-1]]
     base = float(np.median(spacing)) if spacing.size else dT
-    # The planner's regular steps per segment (recorded since the file format gained it;
-    # older files: guessed from the median spacing, which refined half steps can halve).
     steps = plan.task.get("integration_steps")
     n_regular = int(steps) if isinstance(steps, int) and steps >= 1 else max(1, round(dT / base))
     for seg in np.unique(plan.segment):
@@ -183,24 +389,130 @@ def _time_checks(plan: PlanFile) -> list[CheckResult]:
         value = float(np.max(np.abs(r)))
         if value > hermite:
             hermite, where_h = value, f"t = {plan.t[k]:.3f} s"
-    return [
-        _check("sample times on the segment grid", grid_error, 1e-9, "s", where),
-        _check("q = integral of qd (Hermite)", hermite, HERMITE_TOLERANCE, "rad", where_h),
-    ]
+    return [_result("grid", grid_error, where), _result("hermite", hermite, where_h)]
+
+
+# ============================================================================ per sample
+@dataclass(frozen=True)
+class _Contact:
+    """One contact of one sample, from the file's point and the model's geometry."""
+
+    in_object: FloatArray  # the point in the object frame [m]
+    in_geom: FloatArray  # the point in the finger geom's frame [m]
+    off_object: float  # distance to the object's surface [m]
+    off_finger: float  # distance to the finger surface (plate: its face plane) [m]
+    outside_plate: float  # beyond the plate rectangle [m] (-inf for a curved finger)
+    normal_object: FloatArray  # the object's outward normal, base frame
+    normal_finger: FloatArray  # the finger's outward normal (the push direction), base frame
+    R_base_geom: FloatArray  # the finger geom's orientation
+
+
+class _Geometry:
+    """The contact geoms of the plan's hand, in the current state of ``hand``.
+
+    Distances and normals come from each geom's own implicit equation in its frame
+    (:func:`surface_distance`), not from the planner's charts.
+    """
+
+    def __init__(self, hand: HandModel) -> None:
+        m = hand.model
+        self.hand = hand
+        G = mujoco.mjtGeom
+        self.object_type = int(m.geom_type[hand.object_geom_id])
+        self.object_size = m.geom_size[hand.object_geom_id].astype(np.float64)
+        self.types = [int(m.geom_type[g]) for g in hand.plate_geom_ids]
+        self.sizes = [m.geom_size[g].astype(np.float64) for g in hand.plate_geom_ids]
+        self.plates = [t == int(G.mjGEOM_BOX) for t in self.types]
+        # MuJoCo's distance is closed-form for a box face on a sphere; else its convex solver.
+        exact = self.object_type == int(G.mjGEOM_SPHERE) and all(self.plates)
+        self.tangency_limit = TANGENCY_TOLERANCE if exact else CCD_TANGENCY_TOLERANCE
+
+    def contact(self, i: int, p: FloatArray) -> _Contact:
+        d = self.hand.data
+        go = self.hand.object_geom_id
+        R_o, x_o = d.geom_xmat[go].reshape(3, 3), d.geom_xpos[go]
+        off_object, n_o = surface_distance(self.object_type, self.object_size, R_o.T @ (p - x_o))
+        R_b, x_b = self.hand.object_pose()
+        g = int(self.hand.plate_geom_ids[i])
+        R_g, x_g = d.geom_xmat[g].reshape(3, 3).copy(), d.geom_xpos[g]
+        in_geom = R_g.T @ (p - x_g)
+        off_finger, n_f = surface_distance(self.types[i], self.sizes[i], in_geom)
+        outside = -math.inf
+        if self.plates[i]:
+            half = self.sizes[i]
+            outside = float(max(abs(in_geom[0]) - half[0], abs(in_geom[1]) - half[1]))
+        return _Contact(R_b.T @ (p - x_b), in_geom, abs(off_object), abs(off_finger), outside,
+                        R_o @ n_o, R_g @ n_f, R_g)
+
+
+def surface_distance(geom_type: int, size: FloatArray, p: FloatArray) -> tuple[float, FloatArray]:
+    """Signed distance of a point to a geom's surface and the outward normal there.
+
+    From the geom's implicit equation in its own frame (MuJoCo's sizes): sphere ``|p| = r``;
+    ellipsoid ``sum (p_k / a_k)^2 = 1`` (first-order distance ``F / |grad F|``, exact to
+    O(d^2 kappa)); capsule: distance ``r`` from its axis segment ``|z| <= h``; cylinder:
+    its side and caps; box: the contact face ``z = size[2]`` (the plate convention of
+    :func:`reorient.surfaces.surface_from_geom` with face ``+z``).
+
+    Args:
+        geom_type: MuJoCo's geom type.
+        size: the geom's size, shape (3,) [m].
+        p: shape (3,), the point in the geom frame [m].
+
+    Returns:
+        ``(distance [m], unit outward normal (3,))``, distance negative inside.
+
+    Raises:
+        ReorientError: a geom type without a contact surface.
+    """
+    G = mujoco.mjtGeom
+    p = np.asarray(p, dtype=np.float64)
+    if geom_type == int(G.mjGEOM_SPHERE):
+        r = float(np.linalg.norm(p))
+        return r - float(size[0]), p / max(r, 1e-300)
+    if geom_type == int(G.mjGEOM_ELLIPSOID):
+        a = size[:3]
+        F = float(np.sum((p / a) ** 2)) - 1.0
+        grad = 2.0 * p / a**2
+        g = float(np.linalg.norm(grad))
+        return F / g, grad / max(g, 1e-300)
+    if geom_type == int(G.mjGEOM_CAPSULE):
+        foot = np.array([0.0, 0.0, float(np.clip(p[2], -size[1], size[1]))])
+        r = float(np.linalg.norm(p - foot))
+        return r - float(size[0]), (p - foot) / max(r, 1e-300)
+    if geom_type == int(G.mjGEOM_CYLINDER):
+        rho = float(math.hypot(p[0], p[1]))
+        radial = np.array([p[0], p[1], 0.0]) / max(rho, 1e-300)
+        side, cap = rho - float(size[0]), abs(float(p[2])) - float(size[1])
+        axial = np.array([0.0, 0.0, math.copysign(1.0, float(p[2]))])
+        if side > 0.0 and cap > 0.0:
+            v = side * radial + cap * axial
+            return float(np.linalg.norm(v)), v / float(np.linalg.norm(v))
+        return (side, radial) if side >= cap else (cap, axial)
+    if geom_type == int(G.mjGEOM_BOX):
+        return float(p[2] - size[2]), np.array([0.0, 0.0, 1.0])
+    raise ReorientError(f"geom type {G(geom_type).name} has no contact surface")
+
+
+def _circle_curvature(a: FloatArray, b: FloatArray, c: FloatArray) -> float:
+    """Curvature [1/m] of the circle through three points (0 when they are collinear)."""
+    ab, bc, ca = np.linalg.norm(b - a), np.linalg.norm(c - b), np.linalg.norm(a - c)
+    if min(ab, bc, ca) == 0.0:
+        return 0.0
+    return float(2.0 * np.linalg.norm(np.cross(b - a, c - a)) / (ab * bc * ca))
 
 
 def _sample_checks(
-    plan: PlanFile, hand: HandModel, segments: list[ObjectTrajectory]
+    plan: PlanFile, hand: HandModel, R_all: FloatArray, motion: ObjectMotion
 ) -> list[CheckResult]:
     mu = (1.0 - plan.friction_margin) * hand.friction
     f_min = plan.min_normal_force
-    half = hand.plate_half_size
-    plates = [int(hand.model.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_BOX)
-              for g in hand.plate_geom_ids]  # fmt: skip
+    geometry = _Geometry(hand)
+    force_scale = max(1.0, float(np.max(np.abs(plan.contact_forces))))
     n_c = plan.contact_points.shape[1]
-    worst = {k: -math.inf for k in (
-        "tangency", "plate", "surface", "rolling", "balance", "cone", "normal", "f_min",
-        "torque_err", "torque_ratio", "joint", "collision")}  # fmt: skip
+    keys = ("on_object", "on_finger", "plate", "tangency", "normals", "rolling", "balance",
+            "cone", "normal", "f_min", "torque_err", "torque_ratio", "joint", "collision")
+    worst = {k: -math.inf for k in keys}
     where: dict[str, str] = {}
 
     def note(key: str, value: float, k: int, extra: str = "") -> None:
@@ -209,13 +521,14 @@ def _sample_checks(
             where[key] = f"t = {plan.t[k]:.3f} s{extra}"
 
     lo, hi = hand.joint_range[:, 0], hand.joint_range[:, 1]
+    in_object = np.zeros((plan.n_samples, n_c, 3))
+    in_geom = np.zeros((plan.n_samples, n_c, 3))
+    R_geom = np.zeros((plan.n_samples, n_c, 3, 3))
+    normals = np.zeros((plan.n_samples, n_c, 3))
+    inertia_body = hand.object_inertia
     for k in range(plan.n_samples):
-        seg = segments[int(plan.segment[k])]
-        t = _local_time(plan, k)
-        R = so3.quat_to_matrix(plan.object_quat[k])
-        x = plan.object_pos[k]
-        V = seg.twist(t)
-        Vdot = seg.acceleration(t)
+        R, x = R_all[k], plan.object_pos[k]
+        V, Vdot = motion.twist[k], motion.acceleration[k]
         q, qd = plan.q[k], plan.qd[k]
         hand.set_state(q, R, x, qd=qd)
         note("joint", float(np.max(np.maximum(lo - q, q - hi))), k)
@@ -225,60 +538,127 @@ def _sample_checks(
         for i in range(n_c):
             p = plan.contact_points[k, i]
             f = plan.contact_forces[k, i]
-            note("tangency", abs(hand.plate_object_distance(i)), k, f", contact {i}")
-            R_bp, p_bp = hand.plate_pose(i)
-            if plates[i]:
-                local = R_bp.T @ (p - p_bp)
-                outside = max(abs(local[0]) - half[0], abs(local[1]) - half[1],
-                              abs(local[2] - half[2]))  # fmt: skip
-                normal = R_bp[:, 2]  # the plate face's outward normal: the push direction
-                note("plate", outside, k, f", contact {i}")
-            else:  # a curved fingertip: on its surface, pushing along its normal there
-                off, normal = hand.finger_surface_at(i, p)
-                note("surface", off, k, f", contact {i}")
+            c = geometry.contact(i, p)
+            in_object[k, i], in_geom[k, i], R_geom[k, i] = c.in_object, c.in_geom, c.R_base_geom
+            normals[k, i] = c.normal_object
+            at = f", contact {i}"
+            note("on_object", c.off_object, k, at)
+            note("on_finger", c.off_finger, k, at)
+            if c.outside_plate > -math.inf:
+                note("plate", c.outside_plate, k, at)
+            note("tangency", abs(hand.plate_object_distance(i)), k, at)
+            cos = float(np.clip(-c.normal_object @ c.normal_finger, -1.0, 1.0))
+            note("normals", math.acos(cos) if cos < 1.0 - 1e-15 else
+                 float(np.linalg.norm(np.cross(c.normal_object, c.normal_finger))), k, at)
             jacp, _ = hand.point_jacobian(i, p)
             v_obj = V[0:3] + np.cross(V[3:6], p - x)
-            note("rolling", float(np.linalg.norm(v_obj - jacp @ qd)), k, f", contact {i}")
+            note("rolling", float(np.linalg.norm(v_obj - jacp @ qd)), k, at)
+            normal = c.normal_finger  # the finger pushes along its outward normal
             f_n = float(f @ normal)
             f_t = float(np.linalg.norm(f - f_n * normal))
-            note("cone", f_t - mu * f_n, k, f", contact {i}")
-            note("normal", -f_n, k, f", contact {i}")
-            note("f_min", f_min - f_n, k, f", contact {i}")
+            note("cone", f_t - mu * f_n, k, at)
+            note("normal", -f_n, k, at)
+            note("f_min", f_min - f_n, k, at)
             wrench[0:3] += f
             wrench[3:6] += np.cross(p - x, f)
-        inertia = R @ hand.object_inertia @ R.T
-        required = np.concatenate((hand.object_mass * Vdot[0:3], inertia @ Vdot[3:6]))
-        required += object_bias(hand, R, V[3:6])
+        # Eq. (11) restated: M_O Vdot + h_O, h_O = (-m g, omega x (I omega)), base frame.
+        inertia = R @ inertia_body @ R.T
+        omega = V[3:6]
+        required = np.concatenate((
+            hand.object_mass * (Vdot[0:3] - hand.gravity),
+            inertia @ Vdot[3:6] + np.cross(omega, inertia @ omega),
+        ))  # fmt: skip
         note("balance", float(np.max(np.abs(wrench - required))), k)
         tau = hand.inverse_dynamics(
             q, qd, plan.qdd[k], plan.contact_points[k], plan.contact_forces[k]
         )
         note("torque_err", float(np.max(np.abs(tau - plan.torques[k]))), k)
         ratio = np.abs(plan.torques[k]) / hand.torque_limit
-        note(
-            "torque_ratio",
-            float(np.max(ratio)),
-            k,
-            f", joint {hand.joint_names[int(np.argmax(ratio))]}",
-        )
-    for key in ("plate", "surface"):  # a hand without plates, or without curved tips
-        if worst[key] == -math.inf:
-            worst[key], where[key] = 0.0, "no such contact"
-    table = (
-        ("plate tangency |distance|", "tangency", TANGENCY_TOLERANCE, "m"),
-        ("contact inside plate (excess)", "plate", 1e-9, "m"),
-        ("contact on the curved fingertip |distance|", "surface", TANGENCY_TOLERANCE, "m"),
-        ("rolling: material points move together", "rolling", ROLLING_TOLERANCE, "m/s"),
-        ("object force balance eq. (11)", "balance", BALANCE_TOLERANCE, "N|N m"),
-        (f"friction cone |f_t| - {mu / hand.friction:.3g} mu f_n", "cone", CONE_TOLERANCE, "N"),
-        ("pushing contact -f_n", "normal", 0.0, "N"),
-        (f"normal force margin {f_min:.3g} N - f_n", "f_min", CONE_TOLERANCE, "N"),
-        ("torques = MuJoCo inverse dynamics", "torque_err", TORQUE_TOLERANCE, "N m"),
-        ("torque / limit", "torque_ratio", 1.0, ""),
-        ("joint range excess", "joint", 0.0, "rad"),
-        ("other collisions", "collision", 0.0, ""),
+        note("torque_ratio", float(np.max(ratio)), k,
+             f", joint {hand.joint_names[int(np.argmax(ratio))]}")  # fmt: skip
+    if worst["plate"] == -math.inf:  # a hand without plates
+        worst["plate"], where["plate"] = 0.0, "no plate contact"
+    arc, where_arc, spin, where_spin = _interval_checks(
+        plan, R_all, in_object, in_geom, R_geom, normals
     )
-    return [_check(name, worst[key], limit, unit, where[key]) for name, key, limit, unit in table]
+    out = [
+        _result(key, worst[key], where.get(key, ""))
+        for key in ("on_object", "on_finger", "plate")
+    ]
+    out.append(_result("tangency", worst["tangency"], where.get("tangency", ""),
+                       limit=geometry.tangency_limit))
+    out += [_result(key, worst[key], where.get(key, "")) for key in ("normals", "rolling")]
+    out += [_result("arc_length", arc, where_arc), _result("spin", spin, where_spin)]
+    out += [
+        _result(key, worst[key], where.get(key, ""),
+                limit=_SPEC[key].limit * force_scale if key in ("balance", "cone", "f_min")
+                else None)
+        for key in ("balance", "cone", "normal", "f_min", "torque_err", "torque_ratio", "joint",
+                    "collision")
+    ]
+    return out
+
+
+def _interval_arcs(path: FloatArray, rows: NDArray[np.intp]) -> FloatArray:
+    """Arc length [m] of a sampled path over each interval of one segment, shape (n - 1,).
+
+    The chord L corrected to the arc of the circle through the interval and its neighbour
+    samples (curvature kappa, the mean of the two three-point circles):
+    ``2 asin(L kappa / 2) / kappa``; this removes the chord's leading deficit
+    ``L^3 kappa^2 / 24``, which differs between a curved and a flat surface.
+    """
+    out = np.empty(rows.size - 1)
+    for j, (a, b) in enumerate(zip(rows[:-1], rows[1:], strict=True)):
+        chord = float(np.linalg.norm(path[b] - path[a]))
+        kappas = []
+        if j > 0:
+            kappas.append(_circle_curvature(path[rows[j - 1]], path[a], path[b]))
+        if j + 2 < rows.size:
+            kappas.append(_circle_curvature(path[a], path[b], path[rows[j + 2]]))
+        kappa = float(np.mean(kappas)) if kappas else 0.0
+        half = min(0.5 * chord * kappa, 1.0)
+        out[j] = chord if half < 1e-12 else 2.0 * math.asin(half) / kappa
+    return out
+
+
+def _interval_checks(
+    plan: PlanFile, R_all: FloatArray, in_object: FloatArray, in_geom: FloatArray,
+    R_geom: FloatArray, normals: FloatArray,
+) -> tuple[float, str, float, str]:
+    """Arc lengths on both surfaces and the spin, over every sample interval of a segment.
+
+    Returns ``(worst |arc on the object - arc on the finger| [m], where, worst spin [rad/s],
+    where)``.
+    """
+    arc, where_arc = 0.0, ""
+    spin, where_spin = 0.0, ""
+    n_c = in_object.shape[1]
+    for rows in segment_rows(plan.segment):
+        if rows.size < 2:
+            continue
+        for i in range(n_c):
+            arcs_o = _interval_arcs(in_object[:, i], rows)
+            arcs_f = _interval_arcs(in_geom[:, i], rows)
+            gap = np.abs(arcs_o - arcs_f)
+            j = int(np.argmax(gap))
+            if gap[j] > arc:
+                arc = float(gap[j])
+                where_arc = (f"t = {plan.t[rows[j]]:.3f} s, contact {i}: arcs "
+                             f"{arcs_o[j]:.4e} / {arcs_f[j]:.4e} m")
+        for a, b in zip(rows[:-1], rows[1:], strict=True):
+            h = float(plan.t[b] - plan.t[a])
+            for i in range(n_c):
+                # The relative rotation of object and finger over the interval, about the
+                # object's normal (object frame), per unit time.
+                rel_a = R_geom[a, i].T @ R_all[a]
+                rel_b = R_geom[b, i].T @ R_all[b]
+                turn = so3.log_map(rel_a.T @ rel_b)
+                n_obj = R_all[a].T @ (0.5 * (normals[a, i] + normals[b, i]))
+                n_obj /= max(float(np.linalg.norm(n_obj)), 1e-300)
+                rate = abs(float(turn @ n_obj)) / h if h > 0 else 0.0
+                if rate > spin:
+                    spin, where_spin = rate, f"t = {plan.t[a]:.3f} s, contact {i}"
+    return arc, where_arc, spin, where_spin
 
 
 def format_checks(results: list[CheckResult]) -> str:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 
 from reorient.plan_file import read_plan
@@ -16,7 +17,11 @@ def run(args: argparse.Namespace) -> int:
     results = validate_plan_file(plan)
     ok = all(r.passed for r in results)
     if args.json:
-        print(json.dumps({"valid": ok, "checks": [r.__dict__ for r in results]}))
+        checks = [
+            {**r.__dict__, "limit": r.limit if math.isfinite(r.limit) else None}
+            for r in results
+        ]  # an unbounded check (the spin) has limit null: JSON has no infinity
+        print(json.dumps({"valid": ok, "checks": checks}))
     else:
         print(format_checks(results))
         print(
