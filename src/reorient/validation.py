@@ -81,16 +81,16 @@ class CheckSpec:
     Attributes:
         key: stable identifier (JSON, the report, tests).
         name: the name printed by ``validate`` and shown by ``report``.
+        tolerance: the largest allowed worst value.
         unit: unit of the measured worst value.
-        limit: the largest allowed worst value.
-        description: what is measured, and why the bound.
+        how: what is measured.
     """
 
     key: str
     name: str
+    tolerance: float
     unit: str
-    limit: float
-    description: str
+    how: str
 
 
 #: Poses the planner copies (start, goal, segment ends) [rad, m].
@@ -131,49 +131,49 @@ HERMITE_TOLERANCE = 1e-3
 
 #: Every check of ``reorient validate``, in the order printed.
 CHECKS: tuple[CheckSpec, ...] = (
-    CheckSpec("start_pose", "start pose = C_init", "rad|m", POSE_TOLERANCE,
+    CheckSpec("start_pose", "start pose = C_init", POSE_TOLERANCE, "rad|m",
               "first sample against the task's R_init, x_init, q_init"),
-    CheckSpec("goal_pose", "goal pose reached", "rad|m", POSE_TOLERANCE,
+    CheckSpec("goal_pose", "goal pose reached", POSE_TOLERANCE, "rad|m",
               "last sample against the task's R_goal, x_goal"),
-    CheckSpec("subgoals", "segments start and end at the subgoals", "rad|m", POSE_TOLERANCE,
+    CheckSpec("subgoals", "segments start and end at the subgoals", POSE_TOLERANCE, "rad|m",
               "each segment's first and last sample against the file's chain of subgoals"),
-    CheckSpec("trajectory_fit", "object follows eq. (13): cubic fit residual", "rad|m",
-              FIT_TOLERANCE, "largest residual of the cubic fits of the object's poses"),
-    CheckSpec("rest", "object at rest at the subgoals", "m/s|rad/s", REST_TOLERANCE,
+    CheckSpec("trajectory_fit", "object follows eq. (13): cubic fit residual",
+              FIT_TOLERANCE, "rad|m", "largest residual of the cubic fits of the object's poses"),
+    CheckSpec("rest", "object at rest at the subgoals", REST_TOLERANCE, "m/s|rad/s",
               "fitted object twist at every segment's ends"),
-    CheckSpec("grid", "sample times on the segment grid", "s", 1e-9,
+    CheckSpec("grid", "sample times on the segment grid", 1e-9, "s",
               "local times start at 0, end at dT and hold every regular step"),
-    CheckSpec("hermite", "q = integral of qd (Hermite)", "rad", HERMITE_TOLERANCE,
+    CheckSpec("hermite", "q = integral of qd (Hermite)", HERMITE_TOLERANCE, "rad",
               "cubic Hermite rule between consecutive samples"),
-    CheckSpec("on_object", "contact on the object surface |distance|", "m", SURFACE_TOLERANCE,
+    CheckSpec("on_object", "contact on the object surface |distance|", SURFACE_TOLERANCE, "m",
               "contact point to the object geom's surface"),
-    CheckSpec("on_finger", "contact on the finger surface |distance|", "m", SURFACE_TOLERANCE,
+    CheckSpec("on_finger", "contact on the finger surface |distance|", SURFACE_TOLERANCE, "m",
               "contact point to the finger geom's surface (a plate: its face plane)"),
-    CheckSpec("plate", "contact inside plate (excess)", "m", SURFACE_TOLERANCE,
+    CheckSpec("plate", "contact inside plate (excess)", SURFACE_TOLERANCE, "m",
               "contact point beyond a plate face's rectangle"),
-    CheckSpec("tangency", "plate tangency |distance| (mj_geomDistance)", "m",
-              CCD_TANGENCY_TOLERANCE,
+    CheckSpec("tangency", "plate tangency |distance| (mj_geomDistance)",
+              CCD_TANGENCY_TOLERANCE, "m",
               "MuJoCo's distance of each contact pair; 1e-9 m where it is exact"),
-    CheckSpec("normals", "surface normals opposite at the contact", "rad", NORMAL_TOLERANCE,
+    CheckSpec("normals", "surface normals opposite at the contact", NORMAL_TOLERANCE, "rad",
               "angle between the object's normal and the finger's reversed normal"),
-    CheckSpec("rolling", "rolling: material points move together", "m/s", ROLLING_TOLERANCE,
+    CheckSpec("rolling", "rolling: material points move together", ROLLING_TOLERANCE, "m/s",
               "|v_O + omega_O x (p - x_O) - J_p qd| with the fitted twist"),
-    CheckSpec("arc_length", "rolling: equal arc lengths on object and finger", "m",
-              ARC_TOLERANCE, "per sample interval, path on the object against on the finger"),
-    CheckSpec("spin", "spin about the contact normal (free in eq. (5))", "rad/s", math.inf,
+    CheckSpec("arc_length", "rolling: equal arc lengths on object and finger",
+              ARC_TOLERANCE, "m", "per sample interval, path on the object against on the finger"),
+    CheckSpec("spin", "spin about the contact normal (free in eq. (5))", math.inf, "rad/s",
               "relative angular velocity about the normal; not constrained by the model"),
-    CheckSpec("balance", "object force balance eq. (11)", "N|N m", BALANCE_TOLERANCE,
+    CheckSpec("balance", "object force balance eq. (11)", BALANCE_TOLERANCE, "N|N m",
               "sum of contact wrenches - (M_O Vdot + h_O) with the fitted twist"),
-    CheckSpec("cone", "friction cone |f_t| - (1 - s) mu f_n", "N", CONE_TOLERANCE,
+    CheckSpec("cone", "friction cone |f_t| - (1 - s) mu f_n", CONE_TOLERANCE, "N",
               "s = the plan's friction margin (0 = eq. (7))"),
-    CheckSpec("normal", "pushing contact -f_n", "N", 0.0, "normal force along the finger normal"),
-    CheckSpec("f_min", "normal force margin f_min - f_n", "N", CONE_TOLERANCE,
+    CheckSpec("normal", "pushing contact -f_n", 0.0, "N", "normal force along the finger normal"),
+    CheckSpec("f_min", "normal force margin f_min - f_n", CONE_TOLERANCE, "N",
               "the plan's least normal force"),
-    CheckSpec("torque_err", "torques = MuJoCo inverse dynamics", "N m", TORQUE_TOLERANCE,
+    CheckSpec("torque_err", "torques = MuJoCo inverse dynamics", TORQUE_TOLERANCE, "N m",
               "file torques against mj_inverse with the contact forces"),
-    CheckSpec("torque_ratio", "torque / limit", "", 1.0, "largest |tau| / actuator limit"),
-    CheckSpec("joint", "joint range excess", "rad", 0.0, "q beyond the joints' ranges"),
-    CheckSpec("collision", "other collisions", "", 0.0, "contacts other than the planned ones"),
+    CheckSpec("torque_ratio", "torque / limit", 1.0, "", "largest |tau| / actuator limit"),
+    CheckSpec("joint", "joint range excess", 0.0, "rad", "q beyond the joints' ranges"),
+    CheckSpec("collision", "other collisions", 0.0, "", "contacts other than the planned ones"),
 )
 _SPEC = {s.key: s for s in CHECKS}
 
@@ -205,10 +205,10 @@ class CheckResult:
 
 def _result(key: str, worst: float, detail: str = "", limit: float | None = None) -> CheckResult:
     spec = _SPEC[key]
-    bound = spec.limit if limit is None else limit
+    bound = spec.tolerance if limit is None else limit
     passed = bool(np.isfinite(worst) and worst <= bound)
     return CheckResult(spec.name, float(worst), float(bound), spec.unit, passed, detail,
-                       spec.key, spec.description)
+                       spec.key, spec.how)
 
 
 # ============================================================================ object motion
@@ -591,7 +591,7 @@ def _sample_checks(
     out += [_result("arc_length", arc, where_arc), _result("spin", spin, where_spin)]
     out += [
         _result(key, worst[key], where.get(key, ""),
-                limit=_SPEC[key].limit * force_scale if key in ("balance", "cone", "f_min")
+                limit=_SPEC[key].tolerance * force_scale if key in ("balance", "cone", "f_min")
                 else None)
         for key in ("balance", "cone", "normal", "f_min", "torque_err", "torque_ratio", "joint",
                     "collision")
