@@ -14,9 +14,17 @@ figures as PNG files beside it:
   with their limits;
 * ``failures.png``: CONNECT failures by reason.
 
-Frames: ``base`` is the palm frame (MuJoCo's world frame); ``object`` the object frame at the
-sphere's centre; ``plate`` the frame of plate geom ``f{i}_plate``: local x along the link,
-y across it, z the plate normal, the contact face at ``z = plate_half_size[2]``.
+Any hand the planner takes is drawn (any number of fingers, joints per finger, contact geoms
+and object geom), from the plan's hand description: finger links along each chain's bodies,
+contact paths on each finger surface in that surface's own chart (a plate's face plane, a
+capsule's or cylinder's unrolled side, a sphere's or ellipsoid's longitude and latitude),
+one colour per finger (the paper's three colours for up to three fingers, then a colormap).
+The checks shown are ``reorient validate``'s (:mod:`reorient.validation`): one suite.
+
+Frames: ``base`` is the palm frame (MuJoCo's world frame); ``object`` the object frame at its
+centre of mass; ``geom`` the frame of a finger's contact geom (for the paper's plate
+``f{i}_plate``: local x along the link, y across it, z the plate normal, the contact face at
+``z = size[2]``).
 
 MuJoCo reads ``MUJOCO_GL`` when it is first imported; this module sets it to ``egl`` when it
 is unset (``osmesa`` or ``glfw`` are honoured) and creates its offscreen OpenGL context from
@@ -31,7 +39,6 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import base64  # noqa: E402
 import html  # noqa: E402
-import importlib  # noqa: E402
 import io  # noqa: E402
 import math  # noqa: E402
 import xml.etree.ElementTree as ET  # noqa: E402
@@ -53,6 +60,7 @@ from reorient.atomic_io import atomic_folder, atomic_write, check_writable  # no
 from reorient.errors import ReorientError  # noqa: E402
 from reorient.hand_model import HandModel  # noqa: E402
 from reorient.plan_file import PlanFile, read_plan  # noqa: E402
+from reorient.validation import CheckResult, surface_distance, validate_plan_file  # noqa: E402
 
 FloatArray = NDArray[np.float64]
 
@@ -60,8 +68,10 @@ FloatArray = NDArray[np.float64]
 DPI = 100
 #: Size of one MuJoCo snapshot [px] (width, height).
 SNAPSHOT_SIZE = (480, 400)
-#: Colours of fingers 0, 1, 2 (as in the model) and of the object axes x, y, z.
+#: Colours of fingers 0, 1, 2 (as in the model) and of the object axes x, y, z; hands of more
+#: fingers take theirs from :data:`FINGER_COLORMAP` (:func:`finger_colours`).
 FINGER_COLOURS = ("#c0392b", "#2e8b3e", "#2f4fb5")
+FINGER_COLORMAP = "tab10"
 AXIS_COLOURS = ("#d62728", "#2ca02c", "#1f77b4")
 #: At most this many frames in the interactive replay (samples are strided beyond it).
 MAX_REPLAY_FRAMES = 200
@@ -99,36 +109,15 @@ class FigureFile:
 
 
 @dataclass(frozen=True)
-class CheckResult:
-    """A validity check of the plan with its worst value over the trajectory.
-
-    Attributes:
-        name: short name of the check.
-        worst: worst value found (in ``unit``); NaN if not computable.
-        limit: the bound it is compared to, as text (e.g. ``"<= 1"``).
-        unit: unit of ``worst``.
-        passed: whether the worst value satisfies the bound.
-        description: what is measured.
-    """
-
-    name: str
-    worst: float
-    limit: str
-    unit: str
-    passed: bool
-    description: str
-
-
-@dataclass(frozen=True)
 class ReportResult:
     """What :func:`build_report` wrote.
 
     Attributes:
         index: path of ``index.html``.
         figures: every PNG written, in page order.
-        checks: the checks of ``reorient validate`` (:mod:`reorient.validation`) when that
-            module is present, then the report's own worst values (:func:`trajectory_checks`).
-        validated: whether ``checks`` include those of :mod:`reorient.validation`.
+        checks: the checks of ``reorient validate`` (:func:`reorient.validation.validate_plan_file`,
+            the one suite), empty for an unsuccessful plan.
+        validated: whether ``checks`` were computed (a plan with a trajectory).
         notes: remarks shown on the page (e.g. why snapshots are missing).
     """
 
@@ -188,185 +177,217 @@ def roll_pitch_yaw_deg(plan: PlanFile) -> FloatArray:
     return np.degrees(np.unwrap(rpy, axis=0))
 
 
+def finger_colours(n: int) -> list[str]:
+    """One colour per finger: the paper's three for up to three fingers, else a colormap."""
+    if n <= len(FINGER_COLOURS):
+        return list(FINGER_COLOURS[:n])
+    from matplotlib import colormaps
+    from matplotlib.colors import to_hex
+
+    cmap = colormaps[FINGER_COLORMAP]
+    return [to_hex(cmap(k % cmap.N)) for k in range(n)]
+
+
 def plate_indices(plan: PlanFile, hand: HandModel) -> list[int]:
-    """Index of the plate (finger) of each contact, from ``model.contact_geoms``."""
+    """Index of the finger of each contact, from ``model.contact_geoms``."""
     names = list(hand.plate_geom_names)
     return [names.index(g) if g in names else j for j, g in enumerate(plan.model["contact_geoms"])]
 
 
-def contact_points_in_plates(plan: PlanFile, hand: HandModel) -> FloatArray:
-    """Contact points in their plates' frames [m], shape (N, n_contacts, 3).
+def contact_points_in_fingers(plan: PlanFile, hand: HandModel) -> FloatArray:
+    """Contact points in their finger geoms' frames [m], shape (N, n_contacts, 3).
 
     For each sample the hand is set to the sample's joint angles and object pose, then the
-    base-frame contact point is mapped by the inverse of the plate's pose.
+    base-frame contact point is mapped by the inverse of the contact geom's pose (for the
+    paper's hand: the plate frame).
     """
-    plates = plate_indices(plan, hand)
+    fingers = plate_indices(plan, hand)
     R_all = object_rotations(plan)
     out = np.zeros_like(plan.contact_points)
     for n in range(plan.n_samples):
         hand.set_state(plan.q[n], R_all[n], plan.object_pos[n])
-        for j, i in enumerate(plates):
-            R_base_plate, p_base_plate = hand.plate_pose(i)
-            out[n, j] = R_base_plate.T @ (plan.contact_points[n, j] - p_base_plate)
+        for j, i in enumerate(fingers):
+            R_base_geom, p_base_geom = hand.plate_pose(i)
+            out[n, j] = R_base_geom.T @ (plan.contact_points[n, j] - p_base_geom)
     return out
 
 
-def contact_force_components(plan: PlanFile) -> tuple[FloatArray, FloatArray]:
+#: The paper's name of :func:`contact_points_in_fingers` (its fingers carry plates).
+contact_points_in_plates = contact_points_in_fingers
+
+
+@dataclass(frozen=True)
+class SurfaceChart:
+    """How a finger surface's contact path is drawn flat (:func:`finger_chart`).
+
+    Attributes:
+        kind: the geom type name (``"box"``, ``"capsule"``, ...).
+        x_label, y_label: axis labels of the chart's two coordinates.
+        outline: closed or open polylines of the surface's features in chart coordinates
+            (a plate's rectangle; a capsule's seams between side and ends), each (k, 2).
+        scale: factor from the geom-frame point to the chart's unit (1e3: mm; 1: deg).
+    """
+
+    kind: str
+    x_label: str
+    y_label: str
+    outline: tuple[FloatArray, ...]
+    scale: float
+
+
+def finger_chart(hand: HandModel, i: int) -> SurfaceChart:
+    """The chart in which finger ``i``'s contact path is drawn, from its geom's type and size.
+
+    * box (a plate): the contact face's plane, x along the link, y across it [mm];
+    * capsule, cylinder: the side unrolled: along the axis z, around it ``r atan2(y, x)`` [mm]
+      (a capsule's ends continue beyond the seams ``z = +-h``);
+    * sphere, ellipsoid: longitude and latitude about the geom's z axis [deg].
+    """
+    g = int(hand.plate_geom_ids[i])
+    kind = hand.description.fingers[i].contact_geom_type
+    size = hand.model.geom_size[g].astype(np.float64)
+    if kind == "box":
+        hx, hy = 1e3 * size[0], 1e3 * size[1]
+        rect = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy], [-hx, -hy]])
+        return SurfaceChart(kind, "x along the link [mm]", "y across the link [mm]", (rect,),
+                            1e3)
+    if kind in ("capsule", "cylinder"):
+        r, h = 1e3 * size[0], 1e3 * size[1]
+        seams = tuple(np.array([[z, -math.pi * r], [z, math.pi * r]]) for z in (-h, h))
+        return SurfaceChart(kind, "z along the axis [mm]", "around the axis r phi [mm]", seams,
+                            1e3)
+    return SurfaceChart(kind, "longitude [deg]", "latitude [deg]", (), 1.0)
+
+
+def chart_coordinates(chart: SurfaceChart, hand: HandModel, i: int,
+                      points_in_geom: FloatArray) -> FloatArray:
+    """Chart coordinates of points given in finger ``i``'s geom frame, shape (..., 2)."""
+    p = np.asarray(points_in_geom, dtype=np.float64)
+    if chart.kind == "box":
+        return chart.scale * p[..., 0:2]
+    if chart.kind in ("capsule", "cylinder"):
+        r = float(hand.model.geom_size[int(hand.plate_geom_ids[i]), 0])
+        phi = np.arctan2(p[..., 1], p[..., 0])
+        return np.stack((chart.scale * p[..., 2], chart.scale * r * phi), axis=-1)
+    lon = np.degrees(np.arctan2(p[..., 1], p[..., 0]))
+    lat = np.degrees(np.arctan2(p[..., 2], np.hypot(p[..., 0], p[..., 1])))
+    return np.stack((lon, lat), axis=-1)
+
+
+def object_normals(plan: PlanFile, hand: HandModel) -> FloatArray:
+    """The object's outward unit normal at each contact point, base frame, shape (N, n_c, 3).
+
+    From the object geom's implicit equation (:func:`reorient.validation.surface_distance`).
+    """
+    m = hand.model
+    g = hand.object_geom_id
+    gtype, size = int(m.geom_type[g]), m.geom_size[g].astype(np.float64)
+    R_body_geom = np.eye(3)
+    mujoco.mju_quat2Mat(R_body_geom.reshape(9), m.geom_quat[g])
+    p_body_geom = m.geom_pos[g].astype(np.float64)
+    R_all = object_rotations(plan)
+    out = np.zeros_like(plan.contact_points)
+    for n in range(plan.n_samples):
+        R_base_geom = R_all[n] @ R_body_geom
+        p_base_geom = plan.object_pos[n] + R_all[n] @ p_body_geom
+        for j in range(plan.contact_points.shape[1]):
+            local = R_base_geom.T @ (plan.contact_points[n, j] - p_base_geom)
+            out[n, j] = R_base_geom @ surface_distance(gtype, size, local)[1]
+    return out
+
+
+def contact_force_components(
+    plan: PlanFile, hand: HandModel | None = None
+) -> tuple[FloatArray, FloatArray]:
     """Normal and tangential parts of the contact forces [N], each shape (N, n_contacts).
 
-    The normal is recomputed from the geometry: for the sphere it is the unit vector from
-    the contact point to the object's centre (pointing into the object), so ``f_n > 0`` is a
-    push on the object and ``|f_t| <= mu f_n`` the friction cone.
+    The normal is recomputed from the geometry: the object's inward normal at the contact
+    point (for a sphere, the unit vector from the point to its centre), so ``f_n > 0`` is a
+    push on the object and ``|f_t| <= mu f_n`` the friction cone. Without ``hand`` the
+    object is taken to be a sphere about ``object_pos``.
     """
-    inward = plan.object_pos[:, None, :] - plan.contact_points
-    inward /= np.linalg.norm(inward, axis=2, keepdims=True)
+    if hand is None:
+        inward = plan.object_pos[:, None, :] - plan.contact_points
+        inward /= np.linalg.norm(inward, axis=2, keepdims=True)
+    else:
+        inward = -object_normals(plan, hand)
     f_n = np.einsum("nij,nij->ni", plan.contact_forces, inward)
     f_t = np.linalg.norm(plan.contact_forces - f_n[..., None] * inward, axis=2)
     return f_n, f_t
 
 
-def body_chains(plan: PlanFile, hand: HandModel) -> FloatArray:
-    """Polyline of each finger per sample [m], base frame, shape (N, n_fingers, 4, 3).
-
-    Points: the origins of links 1, 2, 3 (the joints) and the far end of the plate.
-    """
-    R_all = object_rotations(plan)
+def finger_chain_bodies(hand: HandModel) -> list[list[int]]:
+    """Per finger, the bodies its polyline passes: each joint's body root first, then the
+    contact geom's body (ids; repeated bodies dropped)."""
     m = hand.model
-    ids = [
-        [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"f{i}_link{k}") for k in (1, 2, 3)]
-        for i in range(hand.n_fingers)
-    ]
-    out = np.zeros((plan.n_samples, hand.n_fingers, 4, 3))
-    for n in range(plan.n_samples):
-        hand.set_state(plan.q[n], R_all[n], plan.object_pos[n])
-        for i in range(hand.n_fingers):
-            for k, bid in enumerate(ids[i]):
-                out[n, i, k] = hand.data.xpos[bid]
-            R_base_plate, p_base_plate = hand.plate_pose(i)
-            out[n, i, 3] = p_base_plate + R_base_plate[:, 0] * hand.plate_half_size[0]
+    desc = hand.description
+    out = []
+    for f in desc.fingers:
+        bodies: list[int] = []
+        for j in f.joints:
+            b = int(m.jnt_bodyid[desc.joints[j].joint_id])
+            if b not in bodies:
+                bodies.append(b)
+        if f.link_body_id not in bodies:
+            bodies.append(int(f.link_body_id))
+        out.append(bodies)
     return out
 
 
-def plate_faces(plan: PlanFile, hand: HandModel) -> FloatArray:
-    """Corners of each plate's contact face per sample [m], shape (N, n_fingers, 4, 3)."""
+def _finger_tip(hand: HandModel, i: int) -> FloatArray:
+    """The polyline's last point: a plate's far end, else the contact geom's centre."""
+    R_base_geom, p_base_geom = hand.plate_pose(i)
+    if hand.description.fingers[i].contact_geom_type == "box":
+        size = hand.model.geom_size[int(hand.plate_geom_ids[i])]
+        return p_base_geom + R_base_geom[:, 0] * float(size[0])  # type: ignore[no-any-return]
+    return p_base_geom
+
+
+def body_chains(plan: PlanFile, hand: HandModel) -> list[FloatArray]:
+    """Polyline of each finger per sample [m], base frame: one array (N, k_i, 3) per finger.
+
+    Points: the origins of the chain's bodies (its joints' bodies, root first, and the contact
+    geom's body) and the tip (a plate's far end, else the contact geom's centre). For the
+    paper's hand: links 1, 2, 3 and the plate's end.
+    """
     R_all = object_rotations(plan)
-    hx, hy, hz = hand.plate_half_size
-    local = np.array([[-hx, -hy, hz], [hx, -hy, hz], [hx, hy, hz], [-hx, hy, hz]])
-    out = np.zeros((plan.n_samples, hand.n_fingers, 4, 3))
+    chains = finger_chain_bodies(hand)
+    out = [np.zeros((plan.n_samples, len(b) + 1, 3)) for b in chains]
     for n in range(plan.n_samples):
         hand.set_state(plan.q[n], R_all[n], plan.object_pos[n])
-        for i in range(hand.n_fingers):
+        for i, bodies in enumerate(chains):
+            out[i][n, :-1] = hand.data.xpos[bodies]
+            out[i][n, -1] = _finger_tip(hand, i)
+    return out
+
+
+def plate_faces(plan: PlanFile, hand: HandModel) -> dict[int, FloatArray]:
+    """Corners of each plate's contact face per sample [m]: finger -> shape (N, 4, 3).
+
+    Only the fingers whose contact geom is a box (plate) have a face.
+    """
+    R_all = object_rotations(plan)
+    boxes = [f.index for f in hand.description.fingers if f.contact_geom_type == "box"]
+    local = {}
+    for i in boxes:
+        hx, hy, hz = hand.model.geom_size[int(hand.plate_geom_ids[i])]
+        local[i] = np.array([[-hx, -hy, hz], [hx, -hy, hz], [hx, hy, hz], [-hx, hy, hz]])
+    out = {i: np.zeros((plan.n_samples, 4, 3)) for i in boxes}
+    for n in range(plan.n_samples):
+        hand.set_state(plan.q[n], R_all[n], plan.object_pos[n])
+        for i in boxes:
             R_base_plate, p_base_plate = hand.plate_pose(i)
-            out[n, i] = p_base_plate + local @ R_base_plate.T
+            out[i][n] = p_base_plate + local[i] @ R_base_plate.T
     return out
 
 
 # ============================================================================ checks
-def _check(name: str, worst: float, limit: str, unit: str, ok: bool, text: str) -> CheckResult:
-    return CheckResult(name, float(worst), limit, unit, bool(ok), text)
-
-
-def trajectory_checks(plan: PlanFile, hand: HandModel) -> list[CheckResult]:
-    """Simple validity checks computed from the plan file and its model.
-
-    Args:
-        plan: a plan with a non-empty trajectory.
-        hand: the plan's model.
-
-    Returns:
-        Checks of torque limits, normal forces, friction cones, joint ranges, contacts inside
-        the plates, tangency of plate and sphere, and the start and goal poses.
-    """
-    mu = hand.friction
-    f_n, f_t = contact_force_components(plan)
-    ratio = np.abs(plan.torques) / hand.torque_limit
-    lo, hi = hand.joint_range[:, 0], hand.joint_range[:, 1]
-    margin = np.minimum(plan.q - lo, hi - plan.q)
-    local = contact_points_in_plates(plan, hand)
-    hx, hy, hz = hand.plate_half_size
-    inside = np.minimum(hx - np.abs(local[..., 0]), hy - np.abs(local[..., 1]))
-    gap = np.abs(local[..., 2] - hz)
-    radius_err = np.abs(
-        np.linalg.norm(plan.contact_points - plan.object_pos[:, None], axis=2) - hand.object_radius
-    )
-    cone = f_t / np.maximum(mu * f_n, 1e-12)
-    R = object_rotations(plan)
-    task = plan.task
-    start_err = so3.geodesic_angle(R[0], np.asarray(task["R_init"]))
-    goal_err = so3.geodesic_angle(R[-1], np.asarray(task["R_goal"]))
-    pos_err = max(
-        float(np.linalg.norm(plan.object_pos[0] - np.asarray(task["x_init"]))),
-        float(np.linalg.norm(plan.object_pos[-1] - np.asarray(task["x_goal"]))),
-    )
-    tol = 1e-6
-    return [
-        _check("torque limits", ratio.max(), "<= 1", "|tau| / limit", ratio.max() <= 1 + tol,
-               "largest joint torque as a fraction of its actuator limit"),
-        _check("normal forces", f_n.min(), "> 0", "N", f_n.min() > 0,
-               "smallest normal contact force (component along the inward sphere normal)"),
-        _check("friction cones", cone.max(), "<= 1", "|f_t| / (mu f_n)", cone.max() <= 1 + tol,
-               f"largest tangential / normal force ratio over mu = {mu:g}"),
-        _check("joint ranges", math.degrees(margin.min()), ">= 0", "deg",
-               margin.min() >= -tol, "smallest distance of a joint angle to its nearest limit"),
-        _check("contacts inside plates", 1e3 * inside.min(), ">= 0", "mm",
-               inside.min() >= -tol, "smallest distance of a contact point to its plate's edge"),
-        _check("plate tangency", 1e3 * max(gap.max(), radius_err.max()), "<= 0.1", "mm",
-               max(gap.max(), radius_err.max()) <= 1e-4,
-               "largest distance of a contact point from the plate face or the sphere surface"),
-        _check("start and goal orientation", math.degrees(max(start_err, goal_err)), "<= 0.01",
-               "deg", max(start_err, goal_err) <= math.radians(0.01),
-               "largest angle between the trajectory's ends and R_init / R_goal"),
-        _check("start and goal position", 1e3 * pos_err, "<= 0.01", "mm", pos_err <= 1e-5,
-               "largest distance between the trajectory's ends and x_init / x_goal"),
-    ]
-
-
-def _as_check(item: Any, fallback_name: str) -> CheckResult | None:
-    """A :class:`CheckResult` from a check object (or dict) of :mod:`reorient.validation`."""
-
-    def get(key: str, default: Any = None) -> Any:
-        if isinstance(item, dict):
-            return item.get(key, default)
-        return getattr(item, key, default)
-
-    passed = get("passed")
-    if passed is None:
-        return None
-    try:
-        worst = float(get("worst", math.nan))
-    except (TypeError, ValueError):
-        worst = math.nan
-    limit = get("limit", "")
-    limit_text = f"<= {limit:g}" if isinstance(limit, (int, float)) else str(limit)
-    return CheckResult(name=str(get("name", fallback_name)), worst=worst, limit=limit_text,
-                       unit=str(get("unit", "")), passed=bool(passed),
-                       description=str(get("description", get("detail", ""))))
-
-
-def validation_checks(plan: PlanFile, plan_path: Path) -> list[CheckResult] | None:
-    """The checks of ``reorient validate`` (module :mod:`reorient.validation`), if present.
-
-    Uses ``validate_plan_file(plan)`` or else ``validate_plan(path)``; returns None when the
-    module or both functions are missing, or when they reject the plan.
-    """
-    try:
-        validation = importlib.import_module("reorient.validation")
-    except ImportError:
-        return None
-    by_plan = getattr(validation, "validate_plan_file", None)
-    by_path = getattr(validation, "validate_plan", None)
-    try:
-        if by_plan is not None:
-            results = by_plan(plan)
-        elif by_path is not None:
-            results = by_path(plan_path)
-        else:
-            return None
-    except ReorientError:
-        return None
-    items = list(getattr(results, "checks", results))
-    checks = [_as_check(item, f"check {k}") for k, item in enumerate(items)]
-    return [c for c in checks if c is not None] or None
+def validation_checks(plan: PlanFile) -> list[CheckResult]:
+    """The checks of ``reorient validate`` on the plan (the one suite); empty without a
+    trajectory."""
+    if not plan.success or plan.n_samples == 0:
+        return []
+    return validate_plan_file(plan)
 
 
 # ============================================================================ PNG output
@@ -430,31 +451,50 @@ def figure_orientation(plan: PlanFile) -> MplFigure:
 
 # ============================================================================ Fig. 12 / 14
 def figure_contact_paths(plan: PlanFile, hand: HandModel) -> MplFigure:
-    """Figs. 12/14: each contact point's path on its plate, in the plate frame [mm]."""
-    local = 1e3 * contact_points_in_plates(plan, hand)
-    plates = plate_indices(plan, hand)
-    hx, hy = 1e3 * hand.plate_half_size[:2]
+    """Figs. 12/14: each contact point's path on its finger surface, in that surface's chart.
+
+    A plate: its face plane in the plate frame [mm], the face's rectangle drawn; a capsule or
+    cylinder: its unrolled side [mm], the seams to a capsule's ends drawn; a sphere or
+    ellipsoid: longitude and latitude [deg] (:func:`finger_chart`).
+    """
+    local = contact_points_in_fingers(plan, hand)
+    fingers = plate_indices(plan, hand)
+    colours = finger_colours(hand.n_fingers)
     ends = [s.stop - 1 for s in segment_slices(plan)]
-    fig = _new_figure(11.0, 3.3)
-    axes = fig.subplots(1, len(plates), sharey=True)
-    for j, (ax, i) in enumerate(zip(np.atleast_1d(axes), plates, strict=True)):
-        ax.add_patch(_rectangle(hx, hy))
-        path = local[:, j]
-        ax.plot(path[:, 0], path[:, 1], color=FINGER_COLOURS[i % 3], lw=1.5, label="path")
+    charts = [finger_chart(hand, i) for i in fingers]
+    flat = all(c.kind == "box" for c in charts)
+    fig = _new_figure(max(11.0, 3.4 * len(fingers)), 3.3)
+    axes = np.atleast_1d(fig.subplots(1, len(fingers), sharey=flat))
+    for j, (ax, i) in enumerate(zip(axes, fingers, strict=True)):
+        chart = charts[j]
+        if chart.kind == "box":
+            hx, hy = chart.scale * hand.model.geom_size[int(hand.plate_geom_ids[i]), :2]
+            ax.add_patch(_rectangle(hx, hy))
+        else:
+            for line in chart.outline:
+                ax.plot(line[:, 0], line[:, 1], color="0.5", lw=1.0, ls="--")
+        path = chart_coordinates(chart, hand, i, local[:, j])
+        ax.plot(path[:, 0], path[:, 1], color=colours[i], lw=1.5, label="path")
         ax.plot(*path[0, :2], "o", ms=8, mfc="white", mec="k", label="start (C_init)")
         sub = path[ends[:-1]]
         ax.plot(sub[:, 0], sub[:, 1], "s", ms=6, mfc="0.6", mec="k", label="subgoal")
         for k, p in enumerate(sub):
             ax.annotate(str(k + 1), p[:2], xytext=(4, 4), textcoords="offset points", fontsize=8)
         ax.plot(*path[-1, :2], "*", ms=13, mfc="gold", mec="k", label="goal")
-        ax.set_xlim(-1.1 * hx, 1.1 * hx)
-        ax.set_ylim(-1.6 * hy, 1.6 * hy)
-        ax.set_aspect("equal")
-        ax.set_title(f"plate of finger {i} ({plan.model['contact_geoms'][j]})", fontsize=10)
-        ax.set_xlabel("x along the link [mm]")
+        if chart.kind == "box":
+            ax.set_xlim(-1.1 * hx, 1.1 * hx)
+            ax.set_ylim(-1.6 * hy, 1.6 * hy)
+            ax.set_title(f"plate of finger {i} ({plan.model['contact_geoms'][j]})", fontsize=10)
+        else:
+            ax.set_title(f"{chart.kind} of finger {i} ({plan.model['contact_geoms'][j]})",
+                         fontsize=10)
+            ax.set_ylabel(chart.y_label)
+        ax.set_aspect("equal") if chart.kind == "box" else ax.set_aspect("equal", "datalim")
+        ax.set_xlabel(chart.x_label)
         ax.grid(True, alpha=0.3)
-    np.atleast_1d(axes)[0].set_ylabel("y across the link [mm]")
-    np.atleast_1d(axes)[0].legend(loc="lower left", fontsize=8, ncol=2)
+    if flat:
+        axes[0].set_ylabel(charts[0].y_label)
+    axes[0].legend(loc="lower left", fontsize=8, ncol=2)
     return fig
 
 
@@ -562,14 +602,15 @@ def _great_arc(a: FloatArray, b: FloatArray, n: int = 24) -> FloatArray:
 # ============================================================================ forces, torques
 def figure_forces(plan: PlanFile, hand: HandModel) -> MplFigure:
     """Contact forces: normal f_n, tangential |f_t| and the friction limit mu f_n [N]."""
-    f_n, f_t = contact_force_components(plan)
+    f_n, f_t = contact_force_components(plan, hand)
     plates = plate_indices(plan, hand)
+    colours = finger_colours(hand.n_fingers)
     mu = hand.friction
     fig = _new_figure(8.0, 2.3 * len(plates) + 0.6)
     axes = np.atleast_1d(fig.subplots(len(plates), 1, sharex=True))
     times = subgoal_times(plan)
     for j, (ax, i) in enumerate(zip(axes, plates, strict=True)):
-        ax.plot(plan.t, f_n[:, j], color=FINGER_COLOURS[i % 3], lw=1.6, label="normal $f_n$")
+        ax.plot(plan.t, f_n[:, j], color=colours[i], lw=1.6, label="normal $f_n$")
         ax.plot(plan.t, f_t[:, j], color="k", lw=1.2, ls="--", label=r"tangential $|f_t|$")
         ax.plot(plan.t, mu * f_n[:, j], color="0.5", lw=1.0, ls=":",
                 label=rf"friction limit $\mu f_n$ ($\mu$ = {mu:g})")
@@ -589,13 +630,19 @@ def figure_torques(plan: PlanFile, hand: HandModel) -> MplFigure:
     n_f = hand.n_fingers
     fig = _new_figure(8.0, 2.3 * n_f + 0.6)
     axes = np.atleast_1d(fig.subplots(n_f, 1, sharex=True))
-    styles = ("-", "--", "-.")
-    colours = ("#1b9e77", "#d95f02", "#7570b3")
+    n_k = max(len(j) for j in hand.finger_joints)
+    styles = ("-", "--", "-.", ":")
+    colours = ["#1b9e77", "#d95f02", "#7570b3"]
+    if n_k > len(colours):
+        from matplotlib import colormaps
+        from matplotlib.colors import to_hex
+
+        colours = [to_hex(colormaps["Dark2"](k % 8)) for k in range(n_k)]
     times = subgoal_times(plan)
     for i, ax in enumerate(axes):
         for k, j in enumerate(hand.finger_joints[i]):
-            ax.plot(plan.t, plan.torques[:, j], ls=styles[k], color=colours[k], lw=1.4,
-                    label=f"joint {k + 1}")
+            ax.plot(plan.t, plan.torques[:, j], ls=styles[k % len(styles)], color=colours[k],
+                    lw=1.4, label=f"joint {k + 1}")
             limit = hand.torque_limit[j]
             if np.isfinite(limit):
                 ax.axhline(limit, color=colours[k], lw=0.8, ls=":")
@@ -604,7 +651,8 @@ def figure_torques(plan: PlanFile, hand: HandModel) -> MplFigure:
         ax.grid(True, alpha=0.3)
         _mark_subgoals(ax, times)
         ax.set_xlim(plan.t[0], plan.t[-1])
-    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside upper center", ncol=3,
+    fig.legend(*axes[int(np.argmax([len(j) for j in hand.finger_joints]))]
+               .get_legend_handles_labels(), loc="outside upper center", ncol=min(n_k, 4),
                fontsize=9, title="joint driving torques (dotted: $\\pm$ actuator limit)",
                title_fontsize=10, frameon=False)
     axes[-1].set_xlabel("time [s]")
@@ -633,23 +681,6 @@ def figure_failures(plan: PlanFile) -> MplFigure:
 
 
 # ============================================================================ snapshots
-def require_drawable(hand: HandModel) -> None:
-    """The report's figures draw plates on fingers of three joints (the paper's hand).
-
-    Raises:
-        ReorientError: naming what this plan's hand has instead (other hands: use
-            ``reorient video``, ``simulate`` and ``validate``, which draw and check any hand).
-    """
-    types = sorted({f.contact_geom_type for f in hand.description.fingers})
-    sizes = sorted({len(f.joints) for f in hand.description.fingers})
-    if types != ["box"] or sizes != [3] or hand.n_fingers > len(FINGER_COLOURS):
-        raise ReorientError(
-            f"reorient report draws plate fingers of 3 joints (up to {len(FINGER_COLOURS)}) "
-            f"today; this plan's hand has {hand.n_fingers} fingers of {sizes} joints with "
-            f"{', '.join(types)} contacts (reorient video, simulate and validate take any hand)"
-        )
-
-
 def render_xml(xml: str, object_body: str, object_geom: str, size: tuple[int, int]) -> str:
     """The plan's MJCF with drawing aids for rendering (the plan itself is not changed).
 
@@ -807,6 +838,14 @@ def render_snapshots(plan: PlanFile) -> list[tuple[str, NDArray[np.uint8]]]:
         centre = np.asarray(plan.task["x_init"], dtype=np.float64)
         renderer.camera.lookat[:] = centre - np.array([0.0, 0.0, 0.09])
         renderer.camera.distance = 0.8
+        if any(f.contact_geom_type != "box" for f in hand.description.fingers):
+            # Another hand than the paper's: frame the object and the finger chains.
+            q0, R0, p0 = snapshot_states(plan)[0][1:]
+            hand.set_state(q0, R0, p0)
+            bodies = [b for chain in finger_chain_bodies(hand) for b in chain]
+            reach = float(np.max(np.linalg.norm(hand.data.xpos[bodies] - centre, axis=1)))
+            renderer.camera.lookat[:] = centre
+            renderer.camera.distance = 3.0 * max(reach, 1e-3)
         renderer.camera.elevation = -18.0
         renderer.camera.azimuth = 240.0
         for title, q, R, p in snapshot_states(plan):
@@ -878,31 +917,32 @@ def _lines(
 class _ReplayData:
     """Per-sample geometry of the replay, base frame [m]."""
 
-    chains: FloatArray  # (N, n_fingers, 4, 3) finger polylines
-    faces: FloatArray  # (N, n_fingers, 4, 3) plate face corners
+    chains: list[FloatArray]  # per finger (N, k_i, 3) finger polylines
+    faces: dict[int, FloatArray]  # per plate finger (N, 4, 3) face corners
     R: FloatArray  # (N, 3, 3) object orientations
     centre: FloatArray  # (N, 3) object centres
     contacts: FloatArray  # (N, n_contacts, 3) contact points
-    radius: float
+    semi_axes: FloatArray  # (3,) the object geom's semi-axes (a sphere: r, r, r) [m]
+    colours: tuple[str, ...]  # one per finger
 
 
 def _replay_traces(d: _ReplayData, n: int, pattern: FloatArray, grid: FloatArray) -> list[Any]:
     """The moving traces of the replay at sample ``n`` (same order in every frame)."""
     out: list[dict[str, Any]] = []
-    for i, colour in enumerate(FINGER_COLOURS[: d.chains.shape[1]]):
-        out.append({**_lines(d.chains[n, i], colour, 9, f"finger {i}"), "mode": "lines+markers",
+    for i, chain in enumerate(d.chains):
+        out.append({**_lines(chain[n], d.colours[i], 9, f"finger {i}"), "mode": "lines+markers",
                     "marker": {"size": 3, "color": "#333"}})
-    for i, colour in enumerate(FINGER_COLOURS[: d.faces.shape[1]]):
-        out.append({"type": "mesh3d", **_xyz(d.faces[n, i]), "i": [0, 0], "j": [1, 2],
-                    "k": [2, 3], "color": colour, "opacity": 0.55, "flatshading": True,
+    for i, face in d.faces.items():
+        out.append({"type": "mesh3d", **_xyz(face[n]), "i": [0, 0], "j": [1, 2],
+                    "k": [2, 3], "color": d.colours[i], "opacity": 0.55, "flatshading": True,
                     "name": f"plate {i}", "hoverinfo": "skip"})
-    surface = d.centre[n] + d.radius * grid @ d.R[n].T
+    surface = d.centre[n] + (grid * d.semi_axes) @ d.R[n].T
     out.append({"type": "surface", **_xyz(surface), "surfacecolor": _typed(pattern),
                 "cmin": -1, "cmax": 1, "showscale": False, "opacity": 0.85,
                 "colorscale": [[0, "#f0cf5a"], [1, "#a8702a"]], "name": "object",
                 "hoverinfo": "skip"})
     for k, name in enumerate(("x", "y", "z")):
-        rod = np.array([d.centre[n], d.centre[n] + 1.6 * d.radius * d.R[n][:, k]])
+        rod = np.array([d.centre[n], d.centre[n] + 1.6 * d.semi_axes[k] * d.R[n][:, k]])
         out.append(_lines(rod, AXIS_COLOURS[k], 7, f"object {name} axis"))
     for j in range(d.contacts.shape[1]):
         out.append(_lines(d.contacts[: n + 1, j], "black", 4, "contact trace so far",
@@ -919,14 +959,19 @@ def replay_figure(plan: PlanFile, hand: HandModel) -> dict[str, Any]:
     sample; a slider scrubs the frames and Play/Pause buttons animate them. The sphere carries
     an octant pattern fixed to the object, so that its rotation is visible.
     """
+    g = hand.object_geom_id
+    size = hand.model.geom_size[g].astype(np.float64)
+    kind = hand.description.object_geom_type
+    semi_axes = size[:3].copy() if kind == "ellipsoid" else np.full(3, hand.object_radius)
     d = _ReplayData(body_chains(plan, hand), plate_faces(plan, hand), object_rotations(plan),
-                    plan.object_pos, plan.contact_points, hand.object_radius)
+                    plan.object_pos, plan.contact_points, semi_axes,
+                    tuple(finger_colours(hand.n_fingers)))
     grid = _sphere_grid()
     pattern = np.sign(grid[..., 0]) * np.sign(grid[..., 1]) * np.sign(grid[..., 2])
     idx = _replay_frame_indices(plan.n_samples)
     plates = plate_indices(plan, hand)
     static = [
-        _lines(d.contacts[:, j], FINGER_COLOURS[plates[j] % 3], 2, "whole contact path",
+        _lines(d.contacts[:, j], d.colours[plates[j]], 2, "whole contact path",
                opacity=0.6, showlegend=j == 0, legendgroup="path")
         for j in range(d.contacts.shape[1])
     ]
@@ -938,8 +983,12 @@ def replay_figure(plan: PlanFile, hand: HandModel) -> dict[str, Any]:
             "frames": frames}
 
 
-def _replay_layout(plan: PlanFile, chains: FloatArray, idx: list[int]) -> dict[str, Any]:
-    pts = np.concatenate([chains.reshape(-1, 3), plan.object_pos + 0.16, plan.object_pos - 0.16])
+def _replay_layout(plan: PlanFile, chains: list[FloatArray], idx: list[int]) -> dict[str, Any]:
+    reach = float(np.max([np.max(np.linalg.norm(c - plan.object_pos[:, None], axis=2))
+                          for c in chains]))  # fmt: skip
+    margin = min(0.16, 1.2 * reach)  # the paper's hand: 0.16 m
+    pts = np.concatenate([*(c.reshape(-1, 3) for c in chains), plan.object_pos + margin,
+                          plan.object_pos - margin])
     centre = 0.5 * (pts.max(axis=0) + pts.min(axis=0))
     half = 0.5 * float((pts.max(axis=0) - pts.min(axis=0)).max()) * 1.05
     axis = {"showbackground": True, "backgroundcolor": "#f4f6f8"}
@@ -1027,9 +1076,11 @@ def _figure_html(f: FigureFile) -> str:
 def _checks_html(checks: Sequence[CheckResult], source: str) -> str:
     rows = "".join(
         f"<tr><td>{html.escape(c.name)}</td><td class='num'>{c.worst:.4g}</td>"
-        f"<td>{html.escape(c.unit)}</td><td>{html.escape(c.limit)}</td>"
+        f"<td>{html.escape(c.unit)}</td>"
+        f"<td>{'&lt;= ' + f'{c.limit:.3g}' if math.isfinite(c.limit) else 'not bounded'}</td>"
         f"<td class='{'pass' if c.passed else 'fail'}'>{'pass' if c.passed else 'FAIL'}</td>"
-        f"<td>{html.escape(c.description)}</td></tr>"
+        f"<td>{html.escape(c.description)}{'; ' if c.detail else ''}"
+        f"{html.escape(c.detail)}</td></tr>"
         for c in checks
     )
     return (f"<p>Checks computed by {html.escape(source)}.</p><table><tr><th>check</th>"
@@ -1117,9 +1168,7 @@ def _figure_specs(plan: PlanFile, hand: HandModel) -> list[tuple[str, str, str, 
          "(R = Rz(yaw) Ry(pitch) Rx(roll)). Dotted lines: arrival at subgoal S1, S2, ... and at "
          "the goal.", lambda: figure_orientation(plan)),
         ("fig12_contact_paths.png", "Figs. 12/14: contact paths on the plates",
-         "Each contact point's path on the contact face of its finger's third link, in the "
-         "plate frame (x along the link, y across it); the rectangle is the plate face "
-         f"({2e3 * hand.plate_half_size[0]:.0f} x {2e3 * hand.plate_half_size[1]:.0f} mm).",
+         _contact_paths_caption(hand),
          lambda: figure_contact_paths(plan, hand)),
         ("fig15_gauss_sphere.png", "Fig. 15: Gauss spherical representation of the subgoals",
          "Where each unit axis of the object frame meets the unit sphere at each node of the "
@@ -1127,7 +1176,8 @@ def _figure_specs(plan: PlanFile, hand: HandModel) -> list[tuple[str, str, str, 
          "paths; small dots are the other nodes of the search tree.",
          lambda: figure_gauss_sphere(plan)),
         ("forces.png", "Contact forces",
-         "Normal force (along the inward sphere normal, recomputed from the geometry), "
+         f"Normal force (along the inward {hand.description.object_geom_type} normal, "
+         "recomputed from the geometry), "
          "tangential force magnitude and the friction limit mu f_n for each finger.",
          lambda: figure_forces(plan, hand)),
         ("torques.png", "Joint torques",
@@ -1136,6 +1186,19 @@ def _figure_specs(plan: PlanFile, hand: HandModel) -> list[tuple[str, str, str, 
         ("failures.png", "Failed CONNECT calls", "Why CONNECT calls failed, by reason.",
          lambda: figure_failures(plan)),
     ]
+
+
+def _contact_paths_caption(hand: HandModel) -> str:
+    kinds = {f.contact_geom_type for f in hand.description.fingers}
+    if kinds == {"box"}:
+        hx, hy = 2e3 * hand.plate_half_size[0], 2e3 * hand.plate_half_size[1]
+        return ("Each contact point's path on the contact face of its finger's third link, in "
+                "the plate frame (x along the link, y across it); the rectangle is the plate "
+                f"face ({hx:.0f} x {hy:.0f} mm).")
+    return ("Each contact point's path on its finger's contact surface, in that surface's "
+            "own chart: a plate's face plane (its rectangle drawn), a capsule's or cylinder's "
+            "side unrolled (z along the axis, r phi around it; dashed: the seams to a "
+            "capsule's hemispherical ends), a sphere's or ellipsoid's longitude and latitude.")
 
 
 def _write_snapshots(plan: PlanFile, folder: Path) -> tuple[list[FigureFile], list[str]]:
@@ -1175,7 +1238,6 @@ def build_report(
     path = Path(plan_path)
     plan = read_plan(path)
     hand = plan.hand(f"embedded in {path}")
-    require_drawable(hand)
     final = Path(out_dir)
     with atomic_folder(final) as folder:  # a temporary folder, moved into place at the end
         figures, notes = _write_snapshots(plan, folder)
@@ -1185,15 +1247,11 @@ def build_report(
             figures.append(FigureFile(name, target, width, height, title, caption))
         if simulate and plan.success and plan.n_samples:
             figures.append(_simulation_figure(plan, folder))
-        validated: list[CheckResult] = []
-        own: list[CheckResult] = []
-        if plan.success and plan.n_samples:
-            validated = validation_checks(plan, path) or []
-            own = trajectory_checks(plan, hand)
+        validated = validation_checks(plan)
         _write_text(folder / "index.html",
-                    _plan_page(plan, path, figures, (validated, own), notes, hand))
+                    _plan_page(plan, path, figures, validated, notes, hand))
     moved = [replace(f, path=final / f.name) for f in figures]
-    return ReportResult(final / "index.html", tuple(moved), tuple(validated + own),
+    return ReportResult(final / "index.html", tuple(moved), tuple(validated),
                         bool(validated), tuple(notes))
 
 
@@ -1225,7 +1283,7 @@ def write_report(plan_path: str | os.PathLike[str], out_dir: str | os.PathLike[s
 
 
 def _plan_page(plan: PlanFile, path: Path, figures: Sequence[FigureFile],
-               checks: tuple[Sequence[CheckResult], Sequence[CheckResult]],
+               checks: Sequence[CheckResult],
                notes: Sequence[str], hand: HandModel) -> str:
     status = ("plan found" if plan.success else "no plan found within the candidate limit")
     parts = [f"<h1>reorient plan report: {html.escape(path.name)} ({status})</h1>"]
@@ -1234,15 +1292,14 @@ def _plan_page(plan: PlanFile, path: Path, figures: Sequence[FigureFile],
         parts.append("<p class='note'>The search failed: the file holds C_init, the search "
                      "tree and the statistics, but no trajectory. The pictures show the tree.</p>")
     parts.append("<h2>Summary</h2>" + _summary_html(plan))
-    validated, own = checks
-    if validated:
+    if checks:
+        valid = all(c.passed for c in checks)
         parts.append("<h3>validity checks (reorient validate)</h3>"
-                     + _checks_html(validated, "reorient.validation, from the plan file and "
-                                    "the model embedded in it"))
-    if own:
-        parts.append("<h3>worst values over the trajectory</h3>"
-                     + _checks_html(own, "the report from the plan file's samples and its "
-                                    "model (contact normal recomputed from the geometry)"))
+                     + f"<p class='{'pass' if valid else 'fail'}'>"
+                     + f"{'VALID' if valid else 'INVALID'} "
+                     + f"({sum(c.passed for c in checks)}/{len(checks)} checks passed)</p>"
+                     + _checks_html(checks, "reorient validate (reorient.validation), from the "
+                                    "plan file and the model embedded in it"))
     parts.append("<h2>Figures</h2>" + "".join(_figure_html(f) for f in figures))
     if plan.success and plan.n_samples:
         parts.append("<h2>Interactive replay</h2><p>Play/Pause animate the plan; the slider "
