@@ -176,7 +176,7 @@ def test_a_plan_executes_in_mujoco_on_the_allegro_hand(grasp_file: Path) -> None
     assert result.final_orientation_error_deg < 2.0
 
 
-def test_video_draws_any_hand_and_report_says_what_it_cannot(
+def test_video_and_report_draw_any_hand(
     grasp_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     from PIL import Image
@@ -194,7 +194,6 @@ def test_video_draws_any_hand_and_report_says_what_it_cannot(
     with Image.open(gif) as image:
         assert image.size == (160, 120) and image.n_frames >= 4
     capsys.readouterr()
-    assert cli.main(["report", str(path), "--out", str(tmp_path / "report")]) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "capsule" in err and "Traceback" not in err
-    assert not (tmp_path / "report").exists()
+    # The report draws any hand too (tests/test_report.py checks its figures' data).
+    assert cli.main(["report", str(path), "--out", str(tmp_path / "report"), "--no-simulate"]) == 0
+    assert (tmp_path / "report" / "fig12_contact_paths.png").is_file()

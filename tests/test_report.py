@@ -126,34 +126,30 @@ def test_contact_points_lie_on_the_plate_faces(paper_plan_path: Path, built: Any
     assert np.max(f_t / (hand.friction * f_n)) <= 1 + 1e-6
 
 
-def test_the_real_plan_passes_the_reports_own_checks(
+def test_the_report_shows_validates_checks_one_suite(
     paper_plan_path: Path, built: report.ReportResult
 ) -> None:
-    from reorient.hand_model import HandModel
+    """The page's checks are ``reorient validate``'s, the same results (one suite)."""
+    from reorient.validation import validate_plan_file
 
-    plan = read_plan(paper_plan_path)
-    own = report.trajectory_checks(plan, HandModel.from_xml_string(plan.model["xml"]))
-    assert len(own) >= 8
-    failed = [c for c in own if not c.passed]
-    assert failed == []
+    checks = validate_plan_file(read_plan(paper_plan_path))
+    assert built.validated and list(built.checks) == checks
+    assert all(c.passed for c in checks)
     page = built.index.read_text()
-    for c in built.checks:  # reorient validate's checks (when present) and the report's own
+    assert f"VALID ({len(checks)}/{len(checks)} checks passed)" in page
+    for c in built.checks:
         assert html.escape(c.name) in page
-        assert ("pass" if c.passed else "FAIL") in page
+    assert not hasattr(report, "trajectory_checks")  # no second list of checks
 
 
-def test_the_reports_checks_catch_a_tampered_plan(paper_plan_path: Path) -> None:
-    from reorient.hand_model import HandModel
-
+def test_the_report_shows_a_tampered_plan_invalid(paper_plan_path: Path) -> None:
     plan = read_plan(paper_plan_path)
-    hand = HandModel.from_xml_string(plan.model["xml"])
     forces = plan.contact_forces.copy()
     forces[10, 0] *= -1.0  # one finger pulls on the object
-    torques = plan.torques * 10.0
-    tampered = dataclasses.replace(plan, contact_forces=forces, torques=torques)
-    result = {c.name: c.passed for c in report.trajectory_checks(tampered, hand)}
-    assert not result["torque limits"] and not result["normal forces"]
-    assert result["joint ranges"] and result["contacts inside plates"]
+    tampered = dataclasses.replace(plan, contact_forces=forces, torques=plan.torques * 10.0)
+    result = {c.key: c.passed for c in report.validation_checks(tampered)}
+    assert not result["normal"] and not result["balance"] and not result["torque_err"]
+    assert result["joint"] and result["plate"] and result["on_finger"]
 
 
 def test_the_page_is_self_contained(built: report.ReportResult) -> None:
@@ -330,3 +326,95 @@ def test_page_in_chromium_loads_shows_3d_and_the_slider_changes_the_frame(
     errors = [e for e in browser.get_log("browser") if e["level"] == "SEVERE"]
     assert errors == [], errors
     assert math.isfinite(pixel_std(after))
+
+
+# ----------------------------------------------------------------------------- any hand
+@pytest.fixture(scope="module")
+def allegro_plan_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A real plan on the Allegro hand (4 capsule tips, the scene's ellipsoid), as
+    tests/test_any_hand.py makes one: synthesized grasp (seed 0), a 20 deg goal."""
+    from model_paths import ALLEGRO_SCENE
+
+    if not ALLEGRO_SCENE.is_file():
+        pytest.skip(f"{ALLEGRO_SCENE} not present")
+    from reorient.hand_model import HandModel
+    from reorient.plan_file import write_plan
+    from reorient.subgoal_planner import PlannerParameters, generate_subgoal, paper_task
+
+    folder = tmp_path_factory.mktemp("allegro_report")
+    grasp = folder / "grasp.xml"
+    argv = ["grasp", "--model", str(ALLEGRO_SCENE), "--torque-limit", "0.7", "--seed", "0"]
+    assert main([*argv, "--out", str(grasp)]) == 0
+    hand = HandModel.from_xml_path(grasp, keyframe="grasp", torque_limit=0.7)
+    task = paper_task(
+        hand, goal_axis=(0.0, 1.0, 0.0), goal_angle=math.radians(20.0),
+        parameters=PlannerParameters(r_max=0.01, max_candidates=500, workspace_radius=0.03),
+    )  # fmt: skip
+    plan = generate_subgoal(task, np.random.default_rng(0), seed=0)
+    assert plan.success
+    return write_plan(folder / "plan.json", plan)
+
+
+def test_report_on_the_allegro_hand_writes_every_figure(
+    allegro_plan_path: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "report"
+    assert main(["report", str(allegro_plan_path), "--out", str(out), "--no-simulate"]) == 0
+    capsys.readouterr()
+    names = {p.name for p in out.iterdir()}
+    assert PLAN_FIGURES - {"simulation_orientation_error.png"} | {"index.html"} == names
+    for name in names - {"index.html"}:
+        width, height = png_size(out / name)
+        assert width > 100 and height > 100 and pixel_std(out / name) > 0.01, name
+    page = (out / "index.html").read_text()
+    assert re.search(r">VALID \((\d+)/\1 checks passed\)<", page), "validate's verdict"
+
+
+def test_allegro_figure_data_against_the_geometry(allegro_plan_path: Path) -> None:
+    """What the figures draw, checked against the model's geometry."""
+    import mujoco
+
+    from reorient.validation import surface_distance
+
+    plan = read_plan(allegro_plan_path)
+    hand = plan.hand()
+    m = hand.model
+    # Contact points in the fingertip frames lie on the capsules (distance r from the axis
+    # segment), within the validate tolerance.
+    local = report.contact_points_in_fingers(plan, hand)
+    for i, g in enumerate(hand.plate_geom_ids):
+        assert int(m.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_CAPSULE)
+        r, h = m.geom_size[g, 0], m.geom_size[g, 1]
+        foot = np.zeros_like(local[:, i])
+        foot[:, 2] = np.clip(local[:, i, 2], -h, h)
+        np.testing.assert_allclose(np.linalg.norm(local[:, i] - foot, axis=1), r, atol=1e-9)
+        # The chart is the capsule's side unrolled: z and r phi, with phi = atan2(y, x).
+        chart = report.finger_chart(hand, i)
+        flat = report.chart_coordinates(chart, hand, i, local[:, i])
+        np.testing.assert_allclose(flat[:, 0], 1e3 * local[:, i, 2])
+        np.testing.assert_allclose(flat[:, 1] / (1e3 * r),
+                                   np.arctan2(local[:, i, 1], local[:, i, 0]))  # fmt: skip
+    # The normals of the force figure are the ellipsoid's: gradient of its implicit equation.
+    normals = report.object_normals(plan, hand)
+    a = m.geom_size[hand.object_geom_id]
+    R = report.object_rotations(plan)
+    for n in (0, plan.n_samples // 2, plan.n_samples - 1):
+        for j in range(len(hand.plate_geom_ids)):
+            p = R[n].T @ (plan.contact_points[n, j] - plan.object_pos[n])
+            assert abs(float(np.sum((p / a) ** 2)) - 1.0) < 1e-9  # on the ellipsoid
+            grad = R[n] @ (p / a**2)
+            np.testing.assert_allclose(normals[n, j], grad / np.linalg.norm(grad), atol=1e-12)
+            assert abs(surface_distance(int(mujoco.mjtGeom.mjGEOM_ELLIPSOID), a, p)[0]) < 1e-9
+    f_n, f_t = report.contact_force_components(plan, hand)
+    assert f_n.min() > 0 and np.max(f_t / (hand.friction * f_n)) <= 1.0 + 1e-9  # cone edge
+    # The finger polylines run along the chains' bodies: 4 fingers, each its 4 joints' bodies
+    # (one body per joint here) and the tip geom's body, then the tip.
+    chains = report.body_chains(plan, hand)
+    bodies = report.finger_chain_bodies(hand)
+    assert len(chains) == 4 and [len(b) for b in bodies] == [5, 5, 5, 5]
+    hand.set_state(plan.q[-1], R[-1], plan.object_pos[-1])
+    for i, chain in enumerate(chains):
+        np.testing.assert_allclose(chain[-1, :-1], hand.data.xpos[bodies[i]], atol=1e-12)
+        np.testing.assert_allclose(chain[-1, -1], hand.data.geom_xpos[hand.plate_geom_ids[i]])
+    assert len(set(report.finger_colours(4))) == 4
+    assert report.finger_colours(3) == list(report.FINGER_COLOURS)
