@@ -24,6 +24,7 @@ kernels can read it at import time.
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass
 
 
@@ -217,31 +218,73 @@ class ValidationCheck:
     how: str
 
 
-#: The checks of ``reorient validate`` with their tolerances (reorient.validation).
+#: The checks of ``reorient validate`` with their tolerances, in the order printed
+#: (reorient.validation, which derives each tolerance in its module docstring; the report
+#: shows the same results).
 VALIDATION: tuple[ValidationCheck, ...] = (
-    ValidationCheck("start_pose", "start pose = C_init", 1e-9, "rad|m",
-                    "first sample against the embedded C_init"),
-    ValidationCheck("goal_pose", "goal pose reached", 1e-9, "rad|m",
-                    "last sample against (R_goal, x_goal)"),
-    ValidationCheck("trajectory", "object follows eq. (13)", 1e-9, "rad|m",
-                    "object poses between subgoals against GENERATE_TRAJ"),
-    ValidationCheck("tangency", "finger-object tangency |distance|", 1e-5, "m",
-                    "MuJoCo's distance of the finger geom and the object geom"),
-    ValidationCheck("surface", "contact on the curved fingertip |distance|", 1e-5, "m",
-                    "the contact point's distance from the fingertip's surface"),
-    ValidationCheck("rolling", "rolling: material points move together", 1e-6, "m/s",
-                    "relative velocity of the two material points at the contact"),
-    ValidationCheck("balance", "object force balance eq. (11)", 1e-6, "N|N m",
-                    "sum of contact wrenches = M_O Vdot + h_O"),
-    ValidationCheck("cone", "friction cone |f_t| - (1 - s) mu f_n", 1e-8, "N",
-                    "eq. (7) with the plan's friction margin s"),
-    ValidationCheck("f_min", "normal force margin f_min - f_n", 1e-8, "N",
-                    "the plan's task.min_normal_force_N"),
-    ValidationCheck("torque_err", "torques = MuJoCo inverse dynamics", 1e-6, "N m",
-                    "file torques against mj_inverse with the contact forces"),
+    ValidationCheck("start_pose", "start pose = C_init", 1e-12, "rad|m",
+                    "first sample against the task's R_init, x_init, q_init (copied poses: "
+                    "rounding of 17 written digits)"),
+    ValidationCheck("goal_pose", "goal pose reached", 1e-12, "rad|m",
+                    "last sample against the task's R_goal, x_goal"),
+    ValidationCheck("subgoals", "segments start and end at the subgoals", 1e-12, "rad|m",
+                    "each segment's first and last sample against the file's chain of "
+                    "subgoals"),
+    ValidationCheck("trajectory_fit", "object follows eq. (13): cubic fit residual", 1e-12,
+                    "rad|m", "residual of least-squares cubics in time fitted to the object's "
+                    "poses of each segment (log(R_k^T R) charts): eq. (13)'s time law is "
+                    "cubic, so rounding only"),
+    ValidationCheck("rest", "object at rest at the subgoals", 1e-10, "m/s|rad/s",
+                    "the fitted object twist at every segment's ends (eq. (13): d'(0) = "
+                    "d'(dT) = 0)"),
+    ValidationCheck("grid", "sample times on the segment grid", 1e-9, "s",
+                    "local times start at 0, end at dT and hold every regular step"),
     ValidationCheck("hermite", "q = integral of qd (Hermite)", 1e-3, "rad",
-                    "cubic Hermite rule between samples"),
+                    "cubic Hermite rule between consecutive samples (its own error "
+                    "h^5 q^(5) / 720, measured 3e-4 rad)"),
+    ValidationCheck("on_object", "contact on the object surface |distance|", 1e-9, "m",
+                    "contact point to the object geom's surface (its implicit equation); "
+                    "CONNECT re-projects contacts to 1e-12 m"),
+    ValidationCheck("on_finger", "contact on the finger surface |distance|", 1e-9, "m",
+                    "contact point to the finger geom's surface (a plate: its face plane)"),
+    ValidationCheck("plate", "contact inside plate (excess)", 1e-9, "m",
+                    "contact point beyond a plate face's rectangle"),
+    ValidationCheck("tangency", "plate tangency |distance| (mj_geomDistance)", 1e-6, "m",
+                    "MuJoCo's distance of each contact pair: its convex solver's "
+                    "ccd_tolerance; VALIDATION_EXACT_TANGENCY where MuJoCo's distance is "
+                    "closed-form (plates on a sphere)"),
+    ValidationCheck("normals", "surface normals opposite at the contact", 1e-6, "rad",
+                    "angle between the object's normal and the finger's reversed normal"),
+    ValidationCheck("rolling", "rolling: material points move together", 1e-8, "m/s",
+                    "|v_O + omega_O x (p - x_O) - J_p qd| with the twist differentiated from "
+                    "the poses (CONNECT's residual_tolerance)"),
+    ValidationCheck("arc_length", "rolling: equal arc lengths on object and finger", 1e-5, "m",
+                    "per sample interval, the contact path's length on the object against on "
+                    "the finger (CONNECT's gap_tolerance: its re-projection of a drifted "
+                    "contact)"),
+    ValidationCheck("spin", "spin about the contact normal (free in eq. (5))", math.inf,
+                    "rad/s", "relative angular velocity about the normal: reported, not "
+                    "bounded (eq. (5)'s rolling contact constrains the velocity only)"),
+    ValidationCheck("balance", "object force balance eq. (11)", 1e-8, "N|N m",
+                    "sum of contact wrenches - (M_O Vdot + h_O) with the differentiated "
+                    "twist; times max(1, largest |f|), the force solver's acceptance"),
+    ValidationCheck("cone", "friction cone |f_t| - (1 - s) mu f_n", 1e-8, "N",
+                    "eq. (7) with the plan's friction margin s; times max(1, largest |f|)"),
+    ValidationCheck("normal", "pushing contact -f_n", 0.0, "N",
+                    "normal force along the finger's outward normal"),
+    ValidationCheck("f_min", "normal force margin f_min - f_n", 1e-8, "N",
+                    "the plan's task.min_normal_force_N; times max(1, largest |f|)"),
+    ValidationCheck("torque_err", "torques = MuJoCo inverse dynamics", 1e-9, "N m",
+                    "file torques against mj_inverse with the contact forces (two paths "
+                    "through one model: rounding)"),
+    ValidationCheck("torque_ratio", "torque / limit", 1.0, "",
+                    "largest |tau| / actuator limit"),
+    ValidationCheck("joint", "joint range excess", 0.0, "rad", "q beyond the joints' ranges"),
+    ValidationCheck("collision", "other collisions", 0.0, "",
+                    "contacts other than the planned ones (MuJoCo's mj_collision)"),
 )
+#: validate's tangency tolerance where MuJoCo's distance is closed-form (box on sphere) [m].
+VALIDATION_EXACT_TANGENCY = 1e-9
 
 _BY_KEY = {c.key: c for c in CONDITIONS}
 _BY_REASON: dict[FailureReason, Condition] = {}

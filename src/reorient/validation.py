@@ -18,8 +18,8 @@ axis, so in every such chart the samples lie on a cubic: the fit is exact up to 
 residual is a check (any edited pose breaks it), and the derivatives' error is the residual
 propagated through the fit (far below every force tolerance, see :data:`FIT_TOLERANCE`).
 
-Every check, its tolerance and why (one table, :data:`CHECKS`; the report shows the same
-results, :mod:`reorient.report`):
+Every check, its tolerance and why (one table, :data:`reorient.checks.VALIDATION`; the
+report shows the same results, :mod:`reorient.report`):
 
 * start / goal poses, segment ends at the subgoals: the planner copies these poses, so they
   agree to the rounding of a quaternion written with 17 digits: 1e-12 rad, m.
@@ -67,6 +67,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from reorient import so3
+from reorient.checks import VALIDATION, VALIDATION_EXACT_TANGENCY, ValidationCheck, validation_check
 from reorient.errors import PlanFileError, ReorientError
 from reorient.hand_model import HandModel
 from reorient.plan_file import PlanFile
@@ -74,108 +75,40 @@ from reorient.plan_file import PlanFile
 FloatArray = NDArray[np.float64]
 
 
-@dataclass(frozen=True)
-class CheckSpec:
-    """One validity condition of ``reorient validate``: how it is named and bounded.
+#: The rows of :data:`reorient.checks.VALIDATION`: every check of ``reorient validate``, in
+#: the order printed (names and tolerances live there; their derivation is above).
+CHECKS: tuple[ValidationCheck, ...] = VALIDATION
+_SPEC = {s.key: s for s in CHECKS}
 
-    Attributes:
-        key: stable identifier (JSON, the report, tests).
-        name: the name printed by ``validate`` and shown by ``report``.
-        tolerance: the largest allowed worst value.
-        unit: unit of the measured worst value.
-        how: what is measured.
-    """
-
-    key: str
-    name: str
-    tolerance: float
-    unit: str
-    how: str
-
-
-#: Poses the planner copies (start, goal, segment ends) [rad, m].
-POSE_TOLERANCE = 1e-12
-#: Residual of the cubic fit of the object's poses in each segment [rad, m].
-FIT_TOLERANCE = 1e-12
-#: The fitted object velocity at the subgoals [m/s, rad/s].
-REST_TOLERANCE = 1e-10
-#: Contact point off the object's or the finger's surface [m].
-SURFACE_TOLERANCE = 1e-9
+POSE_TOLERANCE = validation_check("start_pose").tolerance
+FIT_TOLERANCE = validation_check("trajectory_fit").tolerance
+REST_TOLERANCE = validation_check("rest").tolerance
+SURFACE_TOLERANCE = validation_check("on_object").tolerance
 #: MuJoCo's geom distance of a touching pair with an exact distance (plate on a sphere) [m].
-TANGENCY_TOLERANCE = 1e-9
+TANGENCY_TOLERANCE = VALIDATION_EXACT_TANGENCY
 #: ... and for pairs MuJoCo solves iteratively: its convex solver's default tolerance
 #: (``opt.ccd_tolerance``) [m]; measured <= 4e-11 m on Allegro's capsules and ellipsoid.
-CCD_TANGENCY_TOLERANCE = 1e-6
-#: Angle between the object's normal and the finger's reversed normal at the contact [rad].
-NORMAL_TOLERANCE = 1e-6
-#: Relative velocity of the two material points at a contact [m/s].
-ROLLING_TOLERANCE = 1e-8
+CCD_TANGENCY_TOLERANCE = validation_check("tangency").tolerance
+NORMAL_TOLERANCE = validation_check("normals").tolerance
+ROLLING_TOLERANCE = validation_check("rolling").tolerance
 #: Arc length on the object minus on the finger over one sample interval [m]: CONNECT
 #: re-projects a contact that drifts by up to its ``gap_tolerance`` (1e-5 m) geometrically,
 #: which moves the point on the two surfaces by different amounts.
-ARC_TOLERANCE = 1e-5
+ARC_TOLERANCE = validation_check("arc_length").tolerance
 #: Force balance and friction cones: the planner accepts a force solution whose wrench
 #: residual and cone violation are within 1e-8 (N, N m), relative above 1 N
 #: (``contact_forces.VERIFY_ATOL``); the limit is scaled by ``max(1, largest |f|)``. The fitted
 #: twist adds < 1e-10 N. Measured <= 9e-15 N on the paper's and Allegro's plans.
-BALANCE_TOLERANCE = 1e-8
-CONE_TOLERANCE = 1e-8
+BALANCE_TOLERANCE = validation_check("balance").tolerance
+CONE_TOLERANCE = validation_check("cone").tolerance
 #: The file's torques against MuJoCo's ``mj_inverse``: two paths through the same model, so
 #: rounding only (measured <= 5e-16 N m) [N m].
-TORQUE_TOLERANCE = 1e-9
+TORQUE_TOLERANCE = validation_check("torque_err").tolerance
 #: q = integral of qd between samples: the cubic Hermite rule errs by h^5 |q^(5)| / 720 plus
 #: the planner's drift corrections (about 1e-8 rad per step); at the planner's 0.1 s samples
 #: we measured up to 3e-4 rad on found plans. 1e-3 rad still exposes an edited joint angle or
 #: velocity of a few milliradians.
-HERMITE_TOLERANCE = 1e-3
-
-#: Every check of ``reorient validate``, in the order printed.
-CHECKS: tuple[CheckSpec, ...] = (
-    CheckSpec("start_pose", "start pose = C_init", POSE_TOLERANCE, "rad|m",
-              "first sample against the task's R_init, x_init, q_init"),
-    CheckSpec("goal_pose", "goal pose reached", POSE_TOLERANCE, "rad|m",
-              "last sample against the task's R_goal, x_goal"),
-    CheckSpec("subgoals", "segments start and end at the subgoals", POSE_TOLERANCE, "rad|m",
-              "each segment's first and last sample against the file's chain of subgoals"),
-    CheckSpec("trajectory_fit", "object follows eq. (13): cubic fit residual",
-              FIT_TOLERANCE, "rad|m", "largest residual of the cubic fits of the object's poses"),
-    CheckSpec("rest", "object at rest at the subgoals", REST_TOLERANCE, "m/s|rad/s",
-              "fitted object twist at every segment's ends"),
-    CheckSpec("grid", "sample times on the segment grid", 1e-9, "s",
-              "local times start at 0, end at dT and hold every regular step"),
-    CheckSpec("hermite", "q = integral of qd (Hermite)", HERMITE_TOLERANCE, "rad",
-              "cubic Hermite rule between consecutive samples"),
-    CheckSpec("on_object", "contact on the object surface |distance|", SURFACE_TOLERANCE, "m",
-              "contact point to the object geom's surface"),
-    CheckSpec("on_finger", "contact on the finger surface |distance|", SURFACE_TOLERANCE, "m",
-              "contact point to the finger geom's surface (a plate: its face plane)"),
-    CheckSpec("plate", "contact inside plate (excess)", SURFACE_TOLERANCE, "m",
-              "contact point beyond a plate face's rectangle"),
-    CheckSpec("tangency", "plate tangency |distance| (mj_geomDistance)",
-              CCD_TANGENCY_TOLERANCE, "m",
-              "MuJoCo's distance of each contact pair; 1e-9 m where it is exact"),
-    CheckSpec("normals", "surface normals opposite at the contact", NORMAL_TOLERANCE, "rad",
-              "angle between the object's normal and the finger's reversed normal"),
-    CheckSpec("rolling", "rolling: material points move together", ROLLING_TOLERANCE, "m/s",
-              "|v_O + omega_O x (p - x_O) - J_p qd| with the fitted twist"),
-    CheckSpec("arc_length", "rolling: equal arc lengths on object and finger",
-              ARC_TOLERANCE, "m", "per sample interval, path on the object against on the finger"),
-    CheckSpec("spin", "spin about the contact normal (free in eq. (5))", math.inf, "rad/s",
-              "relative angular velocity about the normal; not constrained by the model"),
-    CheckSpec("balance", "object force balance eq. (11)", BALANCE_TOLERANCE, "N|N m",
-              "sum of contact wrenches - (M_O Vdot + h_O) with the fitted twist"),
-    CheckSpec("cone", "friction cone |f_t| - (1 - s) mu f_n", CONE_TOLERANCE, "N",
-              "s = the plan's friction margin (0 = eq. (7))"),
-    CheckSpec("normal", "pushing contact -f_n", 0.0, "N", "normal force along the finger normal"),
-    CheckSpec("f_min", "normal force margin f_min - f_n", CONE_TOLERANCE, "N",
-              "the plan's least normal force"),
-    CheckSpec("torque_err", "torques = MuJoCo inverse dynamics", TORQUE_TOLERANCE, "N m",
-              "file torques against mj_inverse with the contact forces"),
-    CheckSpec("torque_ratio", "torque / limit", 1.0, "", "largest |tau| / actuator limit"),
-    CheckSpec("joint", "joint range excess", 0.0, "rad", "q beyond the joints' ranges"),
-    CheckSpec("collision", "other collisions", 0.0, "", "contacts other than the planned ones"),
-)
-_SPEC = {s.key: s for s in CHECKS}
+HERMITE_TOLERANCE = validation_check("hermite").tolerance
 
 
 @dataclass(frozen=True)
@@ -183,13 +116,13 @@ class CheckResult:
     """One validity check: its worst value over the samples and whether it passed.
 
     Attributes:
-        name: the check's name (:attr:`CheckSpec.name`).
+        name: the check's name (:attr:`reorient.checks.ValidationCheck.name`).
         worst: the worst value found, in ``unit`` (NaN when not computable).
         limit: the largest allowed value.
         unit: unit of ``worst``.
         passed: whether ``worst <= limit``.
         detail: where the worst value is (sample time, contact).
-        key: the check's key (:attr:`CheckSpec.key`).
+        key: the check's key (:attr:`reorient.checks.ValidationCheck.key`).
         description: what is measured.
     """
 
