@@ -220,7 +220,8 @@ class ValidationCheck:
 
 #: The checks of ``reorient validate`` with their tolerances, in the order printed
 #: (reorient.validation, which derives each tolerance in its module docstring; the report
-#: shows the same results).
+#: shows the same results). ``{reserve}`` (1 - the plan's friction margin) and ``{f_min}``
+#: (its least normal force [N]) in a name are filled in from the plan.
 VALIDATION: tuple[ValidationCheck, ...] = (
     ValidationCheck("start_pose", "start pose = C_init", 1e-12, "rad|m",
                     "first sample against the task's R_init, x_init, q_init (copied poses: "
@@ -258,21 +259,21 @@ VALIDATION: tuple[ValidationCheck, ...] = (
     ValidationCheck("rolling", "rolling: material points move together", 1e-8, "m/s",
                     "|v_O + omega_O x (p - x_O) - J_p qd| with the twist differentiated from "
                     "the poses (CONNECT's residual_tolerance)"),
-    ValidationCheck("arc_length", "rolling: equal arc lengths on object and finger", 1e-5, "m",
+    ValidationCheck("arc_length", "rolling: equal arc lengths on object and finger", 1e-3, "m",
                     "per sample interval, the contact path's length on the object against on "
-                    "the finger (CONNECT's gap_tolerance: its re-projection of a drifted "
-                    "contact)"),
+                    "the finger; bound |J_p| times this [rad] (the Hermite check's accuracy "
+                    "of the joint path between samples) + 1e-9 m"),
     ValidationCheck("spin", "spin about the contact normal (free in eq. (5))", math.inf,
                     "rad/s", "relative angular velocity about the normal: reported, not "
                     "bounded (eq. (5)'s rolling contact constrains the velocity only)"),
     ValidationCheck("balance", "object force balance eq. (11)", 1e-8, "N|N m",
                     "sum of contact wrenches - (M_O Vdot + h_O) with the differentiated "
                     "twist; times max(1, largest |f|), the force solver's acceptance"),
-    ValidationCheck("cone", "friction cone |f_t| - (1 - s) mu f_n", 1e-8, "N",
+    ValidationCheck("cone", "friction cone |f_t| - {reserve} mu f_n", 1e-8, "N",
                     "eq. (7) with the plan's friction margin s; times max(1, largest |f|)"),
     ValidationCheck("normal", "pushing contact -f_n", 0.0, "N",
                     "normal force along the finger's outward normal"),
-    ValidationCheck("f_min", "normal force margin f_min - f_n", 1e-8, "N",
+    ValidationCheck("f_min", "normal force margin {f_min} N - f_n", 1e-8, "N",
                     "the plan's task.min_normal_force_N; times max(1, largest |f|)"),
     ValidationCheck("torque_err", "torques = MuJoCo inverse dynamics", 1e-9, "N m",
                     "file torques against mj_inverse with the contact forces (two paths "

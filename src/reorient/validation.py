@@ -42,11 +42,14 @@ report shows the same results, :mod:`reorient.report`):
 * rolling, arc lengths: over each sample interval the contact path's length on the object
   (object frame) and on the finger (geom frame) agree. Rolling makes the two paths' speeds
   equal at every instant (``R_O d/dt c_O = R_F d/dt c_F``), so their arc lengths are equal.
-  Each is the chord corrected by the circle through the neighbouring samples (the chord's
-  own deficit ``L^3 kappa^2 / 24`` differs between a curved and a flat surface: 1e-5 m on
-  the paper's plans uncorrected). What remains is CONNECT's geometric re-projection of a
-  contact that drifted by up to its ``gap_tolerance``: 1e-5 m (measured <= 3e-6 m on the
-  paper's plans, 3e-8 m on Allegro's). A sliding contact leaves the slip distance.
+  Each length is integrated along the cubic in time through the interval's samples and its
+  neighbours (the chord alone errs by ``L^3 kappa^2 / 24``, which differs between a curved
+  and a flat surface: 1e-5 m on the paper's plans). What remains is that the file's joint
+  path between two samples is the planner's RK4 step, known here only as well as the
+  Hermite check bounds it (1e-3 rad); its image at the contact bounds the difference:
+  ``|J_p| * 1e-3 rad + 1e-9 m`` per interval (|J_p| the spectral norm of the contact's
+  point Jacobian; about 1e-4 m on the paper's hand; measured differences <= 1.5e-5 m there,
+  2.5e-7 m on Allegro's). A sliding contact leaves the slip distance.
 * spin about the contact normal: reported (rad/s), not bounded: eq. (5)'s rolling contact
   constrains the relative velocity only, and CONNECT plans no torsional torque.
 * force balance (eq. 11) with the fitted twist and acceleration, friction cones, normal force
@@ -91,9 +94,9 @@ TANGENCY_TOLERANCE = VALIDATION_EXACT_TANGENCY
 CCD_TANGENCY_TOLERANCE = validation_check("tangency").tolerance
 NORMAL_TOLERANCE = validation_check("normals").tolerance
 ROLLING_TOLERANCE = validation_check("rolling").tolerance
-#: Arc length on the object minus on the finger over one sample interval [m]: CONNECT
-#: re-projects a contact that drifts by up to its ``gap_tolerance`` (1e-5 m) geometrically,
-#: which moves the point on the two surfaces by different amounts.
+#: Arc length on the object minus on the finger over one sample interval: the joint path
+#: between samples is known to the Hermite check's accuracy [rad]; its image at the contact
+#: (times ``|J_p|`` [m/rad]) bounds the difference.
 ARC_TOLERANCE = validation_check("arc_length").tolerance
 #: Force balance and friction cones: the planner accepts a force solution whose wrench
 #: residual and cone violation are within 1e-8 (N, N m), relative above 1 N
@@ -136,11 +139,13 @@ class CheckResult:
     description: str = ""
 
 
-def _result(key: str, worst: float, detail: str = "", limit: float | None = None) -> CheckResult:
+def _result(key: str, worst: float, detail: str = "", limit: float | None = None,
+            **fields: str) -> CheckResult:
     spec = _SPEC[key]
     bound = spec.tolerance if limit is None else limit
     passed = bool(np.isfinite(worst) and worst <= bound)
-    return CheckResult(spec.name, float(worst), float(bound), spec.unit, passed, detail,
+    name = spec.name.format(**fields) if fields else spec.name
+    return CheckResult(name, float(worst), float(bound), spec.unit, passed, detail,
                        spec.key, spec.how)
 
 
@@ -458,6 +463,7 @@ def _sample_checks(
     in_geom = np.zeros((plan.n_samples, n_c, 3))
     R_geom = np.zeros((plan.n_samples, n_c, 3, 3))
     normals = np.zeros((plan.n_samples, n_c, 3))
+    reach = np.zeros((plan.n_samples, n_c))
     inertia_body = hand.object_inertia
     for k in range(plan.n_samples):
         R, x = R_all[k], plan.object_pos[k]
@@ -484,6 +490,7 @@ def _sample_checks(
             note("normals", math.acos(cos) if cos < 1.0 - 1e-15 else
                  float(np.linalg.norm(np.cross(c.normal_object, c.normal_finger))), k, at)
             jacp, _ = hand.point_jacobian(i, p)
+            reach[k, i] = float(np.linalg.norm(jacp, 2))
             v_obj = V[0:3] + np.cross(V[3:6], p - x)
             note("rolling", float(np.linalg.norm(v_obj - jacp @ qd)), k, at)
             normal = c.normal_finger  # the finger pushes along its outward normal
@@ -511,8 +518,8 @@ def _sample_checks(
              f", joint {hand.joint_names[int(np.argmax(ratio))]}")  # fmt: skip
     if worst["plate"] == -math.inf:  # a hand without plates
         worst["plate"], where["plate"] = 0.0, "no plate contact"
-    arc, where_arc, spin, where_spin = _interval_checks(
-        plan, R_all, in_object, in_geom, R_geom, normals
+    arc, arc_limit, where_arc, spin, where_spin = _interval_checks(
+        plan, R_all, in_object, in_geom, R_geom, normals, reach
     )
     out = [
         _result(key, worst[key], where.get(key, ""))
@@ -521,61 +528,79 @@ def _sample_checks(
     out.append(_result("tangency", worst["tangency"], where.get("tangency", ""),
                        limit=geometry.tangency_limit))
     out += [_result(key, worst[key], where.get(key, "")) for key in ("normals", "rolling")]
-    out += [_result("arc_length", arc, where_arc), _result("spin", spin, where_spin)]
+    out += [_result("arc_length", arc, where_arc, limit=arc_limit),
+            _result("spin", spin, where_spin)]
+    names = {"reserve": f"{1.0 - plan.friction_margin:.3g}", "f_min": f"{f_min:.3g}"}
     out += [
         _result(key, worst[key], where.get(key, ""),
                 limit=_SPEC[key].tolerance * force_scale if key in ("balance", "cone", "f_min")
-                else None)
+                else None, **(names if key in ("cone", "f_min") else {}))
         for key in ("balance", "cone", "normal", "f_min", "torque_err", "torque_ratio", "joint",
                     "collision")
     ]
     return out
 
 
-def _interval_arcs(path: FloatArray, rows: NDArray[np.intp]) -> FloatArray:
+#: Gauss-Legendre nodes and weights on [-1, 1] for the arc length integrals (exact for
+#: polynomial speeds of degree 11).
+_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(6)
+
+
+def _interval_arcs(path: FloatArray, t: FloatArray, rows: NDArray[np.intp]) -> FloatArray:
     """Arc length [m] of a sampled path over each interval of one segment, shape (n - 1,).
 
-    The chord L corrected to the arc of the circle through the interval and its neighbour
-    samples (curvature kappa, the mean of the two three-point circles):
-    ``2 asin(L kappa / 2) / kappa``; this removes the chord's leading deficit
-    ``L^3 kappa^2 / 24``, which differs between a curved and a flat surface.
+    Over ``[t_a, t_b]`` the path is the polynomial in time through the interval's samples
+    and one neighbour on each side (a cubic; a quadratic at the segment's ends), and its
+    length ``int |gamma'(t)| dt`` is integrated by 6-point Gauss-Legendre: O(h^4) where the
+    chord errs by ``L^3 kappa^2 / 24`` (which differs between a curved and a flat surface).
     """
-    out = np.empty(rows.size - 1)
-    for j, (a, b) in enumerate(zip(rows[:-1], rows[1:], strict=True)):
-        chord = float(np.linalg.norm(path[b] - path[a]))
-        kappas = []
-        if j > 0:
-            kappas.append(_circle_curvature(path[rows[j - 1]], path[a], path[b]))
-        if j + 2 < rows.size:
-            kappas.append(_circle_curvature(path[a], path[b], path[rows[j + 2]]))
-        kappa = float(np.mean(kappas)) if kappas else 0.0
-        half = min(0.5 * chord * kappa, 1.0)
-        out[j] = chord if half < 1e-12 else 2.0 * math.asin(half) / kappa
+    n = rows.size
+    out = np.empty(n - 1)
+    for j in range(n - 1):
+        idx = rows[max(0, j - 1): min(n, j + 3)]
+        a, b = float(t[rows[j]]), float(t[rows[j + 1]])
+        centre, half = 0.5 * (a + b), 0.5 * (b - a)
+        if half <= 0.0:
+            out[j] = float(np.linalg.norm(path[rows[j + 1]] - path[rows[j]]))
+            continue
+        degree = idx.size - 1
+        V = np.vander((t[idx] - centre) / half, degree + 1, increasing=True)
+        coef = np.linalg.lstsq(V, path[idx], rcond=None)[0]  # (degree + 1, 3)
+        k = np.arange(1, degree + 1)
+        D = k * _GL_NODES[:, None] ** (k - 1)  # d/ds of s^k at the nodes, s in [-1, 1]
+        out[j] = float(_GL_WEIGHTS @ np.linalg.norm(D @ coef[1:], axis=1))
     return out
 
 
 def _interval_checks(
     plan: PlanFile, R_all: FloatArray, in_object: FloatArray, in_geom: FloatArray,
-    R_geom: FloatArray, normals: FloatArray,
-) -> tuple[float, str, float, str]:
+    R_geom: FloatArray, normals: FloatArray, reach: FloatArray,
+) -> tuple[float, float, str, float, str]:
     """Arc lengths on both surfaces and the spin, over every sample interval of a segment.
 
-    Returns ``(worst |arc on the object - arc on the finger| [m], where, worst spin [rad/s],
-    where)``.
+    Args:
+        reach: shape (N, n_c), the spectral norm of each contact's point Jacobian [m/rad].
+
+    Returns:
+        ``(|arc on the object - arc on the finger| [m] at the interval where it is largest
+        against its bound, that bound [m], where, worst spin [rad/s], where)``; the bound is
+        ``|J_p| * tolerance + 1e-9 m`` (module docstring).
     """
-    arc, where_arc = 0.0, ""
+    tolerance = _SPEC["arc_length"].tolerance
+    arc, arc_limit, ratio, where_arc = 0.0, tolerance, -1.0, ""
     spin, where_spin = 0.0, ""
     n_c = in_object.shape[1]
     for rows in segment_rows(plan.segment):
         if rows.size < 2:
             continue
         for i in range(n_c):
-            arcs_o = _interval_arcs(in_object[:, i], rows)
-            arcs_f = _interval_arcs(in_geom[:, i], rows)
+            arcs_o = _interval_arcs(in_object[:, i], plan.t, rows)
+            arcs_f = _interval_arcs(in_geom[:, i], plan.t, rows)
             gap = np.abs(arcs_o - arcs_f)
-            j = int(np.argmax(gap))
-            if gap[j] > arc:
-                arc = float(gap[j])
+            bound = np.maximum(reach[rows[:-1], i], reach[rows[1:], i]) * tolerance + 1e-9
+            j = int(np.argmax(gap / bound))
+            if gap[j] / bound[j] > ratio:
+                ratio, arc, arc_limit = float(gap[j] / bound[j]), float(gap[j]), float(bound[j])
                 where_arc = (f"t = {plan.t[rows[j]]:.3f} s, contact {i}: arcs "
                              f"{arcs_o[j]:.4e} / {arcs_f[j]:.4e} m")
         for a, b in zip(rows[:-1], rows[1:], strict=True):
@@ -591,7 +616,7 @@ def _interval_checks(
                 rate = abs(float(turn @ n_obj)) / h if h > 0 else 0.0
                 if rate > spin:
                     spin, where_spin = rate, f"t = {plan.t[a]:.3f} s, contact {i}"
-    return arc, where_arc, spin, where_spin
+    return arc, arc_limit, where_arc, spin, where_spin
 
 
 def format_checks(results: list[CheckResult]) -> str:
