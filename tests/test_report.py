@@ -330,29 +330,11 @@ def test_page_in_chromium_loads_shows_3d_and_the_slider_changes_the_frame(
 
 # ----------------------------------------------------------------------------- any hand
 @pytest.fixture(scope="module")
-def allegro_plan_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A real plan on the Allegro hand (4 capsule tips, the scene's ellipsoid), as
-    tests/test_any_hand.py makes one: synthesized grasp (seed 0), a 20 deg goal."""
-    from model_paths import ALLEGRO_SCENE
+def allegro_plan_path() -> Path:
+    """A real plan on the Allegro hand (4 capsule tips, the scene's ellipsoid)."""
+    from allegro_plans import allegro_plan_file
 
-    if not ALLEGRO_SCENE.is_file():
-        pytest.skip(f"{ALLEGRO_SCENE} not present")
-    from reorient.hand_model import HandModel
-    from reorient.plan_file import write_plan
-    from reorient.subgoal_planner import PlannerParameters, generate_subgoal, paper_task
-
-    folder = tmp_path_factory.mktemp("allegro_report")
-    grasp = folder / "grasp.xml"
-    argv = ["grasp", "--model", str(ALLEGRO_SCENE), "--torque-limit", "0.7", "--seed", "0"]
-    assert main([*argv, "--out", str(grasp)]) == 0
-    hand = HandModel.from_xml_path(grasp, keyframe="grasp", torque_limit=0.7)
-    task = paper_task(
-        hand, goal_axis=(0.0, 1.0, 0.0), goal_angle=math.radians(20.0),
-        parameters=PlannerParameters(r_max=0.01, max_candidates=500, workspace_radius=0.03),
-    )  # fmt: skip
-    plan = generate_subgoal(task, np.random.default_rng(0), seed=0)
-    assert plan.success
-    return write_plan(folder / "plan.json", plan)
+    return allegro_plan_file()
 
 
 def test_report_on_the_allegro_hand_writes_every_figure(

@@ -179,3 +179,47 @@ def test_a_sliding_contact_fails_both_rolling_checks(paper_data: dict[str, Any])
     assert "rolling" in failed and "arc_length" in failed
     for key in ("on_object", "on_finger", "trajectory_fit", "goal_pose", "subgoals"):
         assert key not in failed, (key, failed)
+
+
+# ---------------------------------------------------------------- the Allegro hand
+
+
+@pytest.fixture(scope="module")
+def allegro_data() -> dict[str, Any]:
+    from allegro_plans import allegro_plan_file
+
+    return json.loads(allegro_plan_file().read_text())  # type: ignore[no-any-return]
+
+
+def test_the_allegro_plan_passes_every_check(allegro_data: dict[str, Any]) -> None:
+    checks = validate_plan_file(plan_from_dict(allegro_data))
+    assert [c.name for c in checks if not c.passed] == []
+    by_key = {c.key: c for c in checks}
+    assert by_key["plate"].detail == "no plate contact"  # capsule tips, no plates
+    assert by_key["tangency"].limit == 1e-6  # MuJoCo's convex solver for capsule-ellipsoid
+
+
+def test_allegro_edits_fail_their_checks(allegro_data: dict[str, Any]) -> None:
+    """On capsules and an ellipsoid: a perturbed object sample fails the fit, a contact
+    moved off the ellipsoid along its normal fails both surface checks, a joint velocity
+    changed fails rolling."""
+    rows = np.flatnonzero(np.asarray(allegro_data["trajectory"]["segment"]) == 0)
+    k = int(rows[len(rows) // 2])
+    data = _copy(allegro_data)
+    data["trajectory"]["object_pos"][k][0] += 1e-6
+    assert "trajectory_fit" in _failed(data)
+    data = _copy(allegro_data)
+    traj = data["trajectory"]
+    R = so3.quat_to_matrix(traj["object_quat"][k])
+    x = np.asarray(traj["object_pos"][k])
+    hand = plan_from_dict(allegro_data).hand()
+    a = np.asarray(hand.model.geom_size[hand.object_geom_id])
+    p = np.asarray(traj["contact_points"][k][2])
+    local = R.T @ (p - x)
+    normal = R @ (local / a**2) / np.linalg.norm(local / a**2)
+    traj["contact_points"][k][2] = (p + 1e-6 * normal).tolist()
+    failed = _failed(data)
+    assert "on_object" in failed and "on_finger" in failed
+    data = _copy(allegro_data)
+    data["trajectory"]["qd"][k][5] += 1e-3
+    assert "rolling" in _failed(data)
