@@ -36,10 +36,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     parser = subparsers.add_parser(
         "validate",
         help="re-check a plan file against its embedded model",
-        description="Re-check a plan independently of how it was made: poses, tangency, "
-        "contacts on the plates, rolling, force balance, friction cones, torques from "
-        "MuJoCo's inverse dynamics and their limits, joint ranges, collisions. Exit 0 when "
-        "every check passes, 1 when one fails, 2 on a bad file.",
+        description="Re-check a plan independently of how it was made: poses and the "
+        "object's motion differentiated from them, contacts on both surfaces and tangency, "
+        "rolling (material points and arc lengths), force balance, friction cones, torques "
+        "from MuJoCo's inverse dynamics and their limits, joint ranges, collisions (the rows "
+        "of reorient.checks.VALIDATION). Exit 0 when every check passes, 1 when one fails, "
+        "2 on a bad file.",
     )
     parser.add_argument("plan", type=Path, help="plan file (reorient-plan v1 JSON)")
     parser.add_argument("--json", action="store_true", help="print the checks as JSON")
