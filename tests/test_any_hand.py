@@ -17,7 +17,7 @@ from model_paths import ALLEGRO_SCENE as SCENE  # noqa: E402
 from reorient import cli, so3
 from reorient.configuration import initial_configuration
 from reorient.connect import PLAN_FRICTION_MARGIN, ConnectResult, ConnectSettings, connect
-from reorient.hand_model import HandModel
+from reorient.hand_model import DEFAULT_NULLSPACE_GAIN, HandModel
 from reorient.model_io import ModelSource
 from reorient.plan_file import plan_from_dict, plan_to_dict, read_plan, write_plan
 from reorient.subgoal_planner import PlannerParameters, generate_subgoal, paper_task
@@ -35,10 +35,10 @@ def grasp_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
-def _hand(grasp_file: Path, gain: float = 0.0) -> HandModel:
-    return HandModel.from_xml_path(
-        grasp_file, keyframe="grasp", torque_limit=0.7, nullspace_gain=gain
-    )
+def _hand(grasp_file: Path, gain: float | None = None) -> HandModel:
+    """The synthesized grasp's hand; ``gain`` None: the default null-space gain."""
+    options = {} if gain is None else {"nullspace_gain": gain}
+    return HandModel.from_xml_path(grasp_file, keyframe="grasp", torque_limit=0.7, **options)
 
 
 def _turn(hand: HandModel, axis: tuple[float, float, float], deg: float) -> ConnectResult:
@@ -66,7 +66,7 @@ def test_rolling_on_capsules_keeps_every_contact_on_both_surfaces(grasp_file: Pa
         hand.set_state(s.q[k], s.R_base_object[k], s.p_base_object[k])
         d.qpos[:] = hand.data.qpos
         mujoco.mj_kinematics(m, d)
-        for i, g in enumerate(hand.plate_geom_ids):
+        for i, g in enumerate(hand.contact_geom_ids):
             # MuJoCo's distance between the capsule and the ellipsoid: touching (the gap
             # tolerance of CONNECT's drift correction, 10 um).
             gap = mujoco.mj_geomDistance(m, d, int(g), hand.object_geom_id, 0.1, None)
@@ -131,6 +131,29 @@ def test_a_30_degree_goal_is_planned_on_the_allegro_hand(
     checks = validate_plan_file(read_plan(alone / "plan.json"))
     assert [c.name for c in checks if not c.passed] == []
     assert len(read_plan(alone / "plan.json").model["assets"]) == 11  # the hand's meshes
+    # The null-space gain of a redundant hand is recorded (the default: 0).
+    assert read_plan(alone / "plan.json").task["nullspace_gain"] == DEFAULT_NULLSPACE_GAIN
+
+
+def test_the_null_space_motion_changes_a_redundant_hands_plan_not_the_papers(
+    grasp_file: Path,
+) -> None:
+    """A positive gain moves the Allegro hand's joints (16 joints, 12 rows) but leaves the
+    paper's hand (9 joints, 9 rows: no null space) bit for bit as with gain 0."""
+    steered, pinv = _turn(_hand(grasp_file, 1.0), (0.0, 1.0, 0.0), 15.0), _turn(
+        _hand(grasp_file), (0.0, 1.0, 0.0), 15.0)  # fmt: skip
+    assert steered.success and pinv.success
+    assert not np.allclose(steered.samples.q, pinv.samples.q)
+    paper = HandModel.default()
+    paper.set_nullspace_gain(1.0)
+    c = initial_configuration(paper)
+    R_B = c.R_base_object @ so3.exp_map(math.radians(20.0) * np.array([0.0, 0.6, 0.8]))
+    with_gain = connect(paper, c, R_B, c.p_base_object)
+    paper.set_nullspace_gain(0.0)
+    without = connect(paper, c, R_B, c.p_base_object)
+    assert with_gain.success and without.success
+    assert np.array_equal(with_gain.samples.q, without.samples.q)
+    assert np.array_equal(with_gain.samples.torques, without.samples.torques)
 
 
 def test_position_servos_apply_the_planned_torques(grasp_file: Path) -> None:
@@ -197,3 +220,33 @@ def test_video_and_report_draw_any_hand(
     # The report draws any hand too (tests/test_report.py checks its figures' data).
     assert cli.main(["report", str(path), "--out", str(tmp_path / "report"), "--no-simulate"]) == 0
     assert (tmp_path / "report" / "fig12_contact_paths.png").is_file()
+
+
+def test_contact_points_and_object_correction_on_capsule_fingertips(grasp_file: Path) -> None:
+    """``HandModel.contact_points`` finds each capsule contact on both surfaces, and the
+    closed-loop object correction moves every contact point by the rigid-body displacement
+    it asks for (to first order, with the damping's shrinkage), through each finger's own
+    joints (4 per finger here, not the paper's 3)."""
+    from reorient.controllers import ObjectGains, object_correction
+    from reorient.hand_model import contact_jacobian
+
+    hand = _hand(grasp_file)
+    c = initial_configuration(hand)
+    hand.set_state(c.q, c.R_base_object, c.p_base_object)
+    points, normals = hand.contact_points()
+    for i in range(hand.n_fingers):
+        assert abs(hand.contact_object_distance(i)) < 1e-4  # the synthesized grasp touches
+        excess, normal = hand.finger_surface_at(i, points[i])
+        assert excess < 2e-4
+        assert float(normal @ normals[i]) > 1.0 - 1e-9
+    gains = ObjectGains(damping=1e-4, position=True)
+    dx = np.array([0.0005, -0.0003, 0.0002])
+    dq = object_correction(hand, c.R_base_object, c.p_base_object + dx, c.R_base_object,
+                           c.p_base_object, gains)  # fmt: skip
+    J = contact_jacobian(hand, points)
+    assert J.shape == (3 * hand.n_fingers, hand.n_joints)
+    moved = (J @ dq).reshape(hand.n_fingers, 3)
+    np.testing.assert_allclose(moved, np.tile(dx, (hand.n_fingers, 1)), atol=2e-6)
+    for f in range(hand.n_fingers):  # each finger's point moves by its own joints only
+        others = np.setdiff1d(np.arange(hand.n_joints), hand.finger_joints[f])
+        assert np.all(J[3 * f : 3 * f + 3, others] == 0.0)
