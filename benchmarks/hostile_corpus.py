@@ -147,10 +147,14 @@ def with_fragment(xml: str, fragment: str, rng: random.Random) -> str:
     return xml[:cut] + fragment + xml[cut:]
 
 
-def xml_tricks(xml: str, outside: Path, rng: random.Random) -> str:
-    """Entities, XInclude, processing instructions and DTDs (no file target to compare)."""
+def xml_tricks(xml: str, outside: Path, rng: random.Random) -> tuple[str, str]:
+    """Entities, XInclude, processing instructions and DTDs: (trick, model text)."""
     body = xml[xml.index("<mujoco"):]
     trick = rng.choice(["external_entity", "laughs", "xinclude", "stylesheet", "dtd_file"])
+    return trick, _trick(trick, body, outside)
+
+
+def _trick(trick: str, body: str, outside: Path) -> str:
     if trick == "external_entity":
         return (f'<!DOCTYPE mujoco [<!ENTITY x SYSTEM "file://{outside}/canary.xml">]>'
                 + body.replace("<worldbody>", "<worldbody>&x;", 1))
@@ -182,13 +186,15 @@ def embedded_cases(base: dict[str, Any], root: Path, rng: random.Random, n: int,
             folder = root / f"embedded{k}"
             folder.mkdir()
             data = json.loads(json.dumps(base))
-            data["model"]["xml"] = xml_tricks(xml, outside, rng)
+            trick, data["model"]["xml"] = xml_tricks(xml, outside, rng)
             (folder / "plan.json").write_text(json.dumps(data))
             argv = [command, str(folder / "plan.json"),
                     *[str(folder / a) if a in ("sim.json", "report") else a for a in extra]]
             code, err = run(tally, argv, folder, ("sim.json", "report"))
-            if code == 0 or "canary" in err.replace(f"{outside}/canary.xml", ""):
-                tally.broken.append(f"{command} trick: accepted, or shows the file's contents")
+            # A processing instruction is ignored by MuJoCo's parser (nothing is read).
+            if (code == 0 and trick != "stylesheet") or "canary" in err.replace(
+                    f"{outside}/canary.xml", ""):  # fmt: skip
+                tally.broken.append(f"{command} {trick}: exit {code}, or shows the file")
             continue
         kind = rng.choice(ATTACKS)
         index = rng.randrange(len(file_targets(outside, True)))
@@ -197,7 +203,7 @@ def embedded_cases(base: dict[str, Any], root: Path, rng: random.Random, n: int,
             folder = root / f"embedded{k}{'p' if present else 'm'}"
             folder.mkdir()
             target = file_targets(outside, present)[index]
-            fragment, assets = attack(kind, target, rng)
+            fragment, assets = attack(kind, target, random.Random(k))  # same for both
             data = json.loads(json.dumps(base))
             data["model"]["xml"] = with_fragment(xml, fragment, random.Random(k))
             if assets is not None:
@@ -291,6 +297,8 @@ def output_cases(plan_path: Path, root: Path, rng: random.Random, n: int, tally:
             "report": ["report", str(plan_path), "--no-simulate", "--out", target],
         }[command]
         allowed = tuple(p.name for p in folder.iterdir()) + (os.path.basename(target),)
+        if target.startswith(f"{folder}{os.sep}"):  # a command may create missing parents
+            allowed += (Path(target).relative_to(folder).parts[0],)
         run(tally, argv, folder, allowed)
         if not still():
             tally.broken.append(f"{command} --out {kind}: replaced or damaged what was there")
@@ -319,8 +327,7 @@ def model_file(kind: str, folder: Path, rng: random.Random, good_xml: str) -> st
     elif kind == "directory":
         p.mkdir()
     elif kind == "nan_gravity":
-        end = good_xml.index(">", good_xml.index("<mujoco")) + 1
-        p.write_text(good_xml[:end] + '<option gravity="0 0 nan"/>' + good_xml[end:])
+        p.write_text(re.sub(r'gravity="[^"]*"', 'gravity="0 0 nan"', good_xml))
     elif kind == "no_free_body":
         p.write_text(re.sub(r"<freejoint[^>]*/>|<joint[^>]*type=\"free\"[^>]*/>", "", good_xml))
     else:
