@@ -92,6 +92,18 @@ def test_object_pose_equals_the_trajectory_bit_for_bit() -> None:
         np.testing.assert_array_equal(V, 0.0)
 
 
+def test_object_acceleration_equals_the_trajectory_bit_for_bit() -> None:
+    """The compiled twin of ObjectTrajectory.acceleration (the reference) that the dynamic
+    pass uses for eq. (11): the same numbers, at the ends, inside and outside [0, dT]."""
+    rng = np.random.default_rng(202)
+    Vdot = np.empty(6)
+    for traj in trajectories(rng):
+        dT = traj.duration
+        for t in [0.0, dT, 0.5 * dT, -0.3 * dT, 1.7 * dT, *rng.uniform(0.0, dT, 20)]:
+            kk.object_acceleration(traj.packed(), t, Vdot)
+            np.testing.assert_array_equal(Vdot, traj.acceleration(t))
+
+
 # -------------------------------------------------------------------------- evaluate
 
 

@@ -31,7 +31,7 @@ from reorient import kinematic_kernel, mujoco_native
 from reorient.checks import FailureReason
 from reorient.contact_kinematics import ContactMode, ContactSystem, contact_system
 from reorient.hand_model import HandModel
-from reorient.layouts import TRAJ_ANGLE, TRAJ_AXIS, TRAJ_DURATION, TRAJ_X_END, TRAJ_X_START
+from reorient.layouts import TRAJ_DURATION
 from reorient.segments import ConnectResult, ConnectSettings, Failure
 from reorient.trajectory import ObjectTrajectory
 
@@ -157,11 +157,7 @@ def _sample_dynamics(
                 qdd[k, a] = (f1[a] - f2[a]) / (2.0 * h)
         # the object: eq. (11)
         kinematic_kernel.object_pose(traj, t, R, x, V)
-        s = min(max(t / duration, 0.0), 1.0)
-        ddd = (6.0 - 12.0 * s) / (duration * duration)
-        for a in range(3):
-            Vdot[k, a] = (traj[TRAJ_X_END + a] - traj[TRAJ_X_START + a]) * ddd
-            Vdot[k, 3 + a] = traj[TRAJ_AXIS + a] * (traj[TRAJ_ANGLE] * ddd)
+        kinematic_kernel.object_acceleration(traj, t, Vdot[k])
         for a in range(3):
             for b in range(3):
                 acc = 0.0

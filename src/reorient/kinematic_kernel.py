@@ -93,7 +93,11 @@ MAX_SUBSAMPLES = 64
 def object_pose(
     traj: FloatArray, t: float, R: FloatArray, x: FloatArray, V: FloatArray
 ) -> None:  # pragma: no cover - compiled
-    """R, x, V_O of the object at t (eq. (13) with the cubic time scaling)."""
+    """R, x, V_O of the object at t (eq. (13) with the cubic time scaling).
+
+    The compiled twin of :meth:`reorient.trajectory.ObjectTrajectory.pose` and ``twist``,
+    which are the reference (readable; the oracle of tests/test_kinematic_kernel.py).
+    """
     duration = traj[TRAJ_DURATION]
     s = min(max(t / duration, 0.0), 1.0)
     d = s * s * (3.0 - 2.0 * s)
@@ -109,6 +113,21 @@ def object_pose(
         x[i] = x0 + (x1 - x0) * d
         V[i] = (x1 - x0) * dd
         V[3 + i] = traj[TRAJ_AXIS + i] * (traj[TRAJ_ANGLE] * dd)
+
+
+@njit(cache=True)
+def object_acceleration(traj: FloatArray, t: float, Vdot: FloatArray) -> None:  # pragma: no cover
+    """dV_O/dt = (a, alpha) of the object at t [m/s^2, rad/s^2], into ``Vdot`` (6,).
+
+    The compiled twin of :meth:`reorient.trajectory.ObjectTrajectory.acceleration` (the
+    reference): the cubic time scaling's second derivative times the path's extent.
+    """
+    duration = traj[TRAJ_DURATION]
+    s = min(max(t / duration, 0.0), 1.0)
+    ddd = (6.0 - 12.0 * s) / (duration * duration)
+    for a in range(3):
+        Vdot[a] = (traj[TRAJ_X_END + a] - traj[TRAJ_X_START + a]) * ddd
+        Vdot[3 + a] = traj[TRAJ_AXIS + a] * (traj[TRAJ_ANGLE] * ddd)
 
 
 @njit(cache=True)
