@@ -32,11 +32,10 @@ from reorient.simulation import (
     PhysicsRun,
     _intervals,
     check_playable,
-    control_torques,
     planned_orientation,
     planned_position,
     reference_at,
-    stable_gains,
+    simulate_plan,
 )
 
 FloatArray = NDArray[np.float64]
@@ -196,36 +195,27 @@ def simulation_track(
     tk = np.asarray(times, dtype=np.float64)
     if tk.size > 1 and np.any(np.diff(tk) < 0):
         raise ReorientError("times must be non-decreasing")
-    auto_gains = gains is None
-    gains = gains or PDGains()
-    contact = contact or ContactParameters()
-    run = PhysicsRun(plan.model, contact)
-    hand = run.hand
-    kp, kd = gains.arrays(hand.n_joints)
-    dt = run.timestep
-    t0 = float(plan.t[0])
-    n_steps = int(round((float(plan.t[-1]) - t0) / dt))
-    step_times = t0 + dt * np.arange(n_steps + 1)
-    ref = reference_at(plan, step_times)
-    ref_qd = np.where((step_times > plan.t[-1])[:, None], 0.0, ref.qd)
-    record_step = np.clip(np.rint((tk - t0) / dt), 0, n_steps).astype(np.int64)
-
-    n, nf = tk.size, hand.n_fingers
-    q_out = np.empty((n, hand.n_joints))
+    record_step: NDArray[np.int64] | None = None
+    n = tk.size
+    q_out = np.empty((0, 0))
     quat_out = np.empty((n, 4))
     pos_out = np.empty((n, 3))
-    points = np.full((n, nf, 3), np.nan)
-    finger_of_geom = {int(g): i for i, g in enumerate(hand.contact_geom_ids)}
-    obj_geom = hand.object_geom_id
+    points = np.empty((0, 0, 3))
+    state = {"j": 0}
 
-    run.reset(plan.q[0], so3.quat_to_matrix(plan.object_quat[0]), plan.object_pos[0])
-    if auto_gains:  # as simulate_plan: the defaults capped for the hand's inertia
-        kp, kd = stable_gains(hand, kp, kd)
-    limit = hand.torque_limit
-    j = 0
-    for k in range(n_steps + 1):
-        run.begin_step()
-        q, qd = run.joint_state()
+    def record(k: int, run: PhysicsRun) -> bool:
+        nonlocal record_step, q_out, points
+        hand = run.hand
+        if record_step is None:  # the first step: the run's time step and sizes are known
+            t0 = float(plan.t[0])
+            n_steps = int(round((float(plan.t[-1]) - t0) / run.timestep))
+            record_step = np.clip(np.rint((tk - t0) / run.timestep), 0, n_steps).astype(np.int64)
+            q_out = np.empty((n, hand.n_joints))
+            points = np.full((n, hand.n_fingers, 3), np.nan)
+        finger_of_geom = {int(g): i for i, g in enumerate(hand.contact_geom_ids)}
+        obj_geom = hand.object_geom_id
+        j = state["j"]
+        q, _ = run.joint_state()
         while j < n and record_step[j] == k:
             quat, p = run.object_state()
             q_out[j], quat_out[j], pos_out[j] = q, quat, p
@@ -238,12 +228,11 @@ def simulation_track(
                 if finger >= 0 and np.isnan(points[j, finger, 0]):
                     points[j, finger] = con.pos
             j += 1
-        if k == n_steps or j == n:
-            break
-        tau = control_torques(
-            controller, ref.q[k], ref_qd[k], ref.torques[k], q, qd, kp, kd, limit
-        )
-        run.end_step(tau)
+        state["j"] = j
+        return j == n
+
+    simulate_plan(plan, controller, gains=gains, contact=contact, observer=record)
+    nf = points.shape[1]
     return Track(
         source=f"simulation ({controller})",
         t=tk,

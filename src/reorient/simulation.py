@@ -38,7 +38,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -838,6 +838,7 @@ def simulate_plan(
     hold_time: float = 0.0,
     perturbation: Perturbation = NO_PERTURBATION,
     object_gains: ObjectGains | None = None,
+    observer: Callable[[int, PhysicsRun], bool] | None = None,
 ) -> SimulationResult:
     """Execute ``plan`` in MuJoCo's physics from its initial state and measure the outcome.
 
@@ -861,6 +862,10 @@ def simulate_plan(
         hold_time: extra time at the end with the last sample held [s], >= 0.
         perturbation: model errors of the simulated world (none by default).
         object_gains: gains of ``ff+pd+object``; :class:`ObjectGains` defaults if None.
+        observer: called as ``observer(k, run)`` at every integration step k, after
+            ``mj_step1`` (the state of step k, before its control); returning True ends the
+            run there (the result then covers the steps run). It must not change the state
+            (:func:`reorient.playback.simulation_track` records states with it).
 
     Returns:
         The :class:`SimulationResult`.
@@ -912,6 +917,7 @@ def simulate_plan(
     limit = hand.torque_limit
     for k in range(n_steps + 1):
         run.begin_step()
+        stop = observer is not None and observer(k, run)
         t = float(times[k])
         q_true, qd = run.joint_state()
         q = q_true
@@ -933,8 +939,10 @@ def simulate_plan(
             torque_scale,
         )  # fmt: skip
         mon.step(t, dt, p, snap, bool(np.any(np.abs(tau) >= limit * (1 - 1e-9))))
-        if k % record_every == 0 or k == n_steps:
+        if k % record_every == 0 or k == n_steps or stop:
             mon.record(t, quat, p, q_true, int(snap.in_contact.sum()))
+        if stop:
+            break
         if k < n_steps:
             if delay_steps:
                 pending.append(tau)
