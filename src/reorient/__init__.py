@@ -29,7 +29,25 @@ def _kernel_cache_dir() -> Path:
     for path in sorted(package.rglob("*.py")):
         digest.update(path.relative_to(package).as_posix().encode())
         digest.update(path.read_bytes())
-    return package / "__pycache__" / f"numba-{digest.hexdigest()[:16]}"
+    folder = package / "__pycache__" / f"numba-{digest.hexdigest()[:16]}"
+    if not folder.exists():  # a new version of the sources: drop the caches of old ones
+        _prune_kernel_caches(folder.parent, keep=folder.name)
+    return folder
+
+
+def _prune_kernel_caches(parent: Path, keep: str, age_s: float = 3600.0) -> None:
+    """Remove the kernel caches of other source versions unused for ``age_s`` seconds
+    (about 8 MB each; a process of an older version still running keeps its own)."""
+    import shutil
+    import time
+
+    try:
+        old = [p for p in parent.glob("numba-*") if p.name != keep and p.is_dir()]
+        for path in old:
+            if time.time() - path.stat().st_mtime > age_s:
+                shutil.rmtree(path, ignore_errors=True)
+    except OSError:  # a read-only install or a race with another process: keep them
+        pass
 
 
 # Before any module of the package imports numba (a user's own NUMBA_CACHE_DIR wins).
