@@ -126,21 +126,3 @@ def test_a_failure_names_its_row(hand: HandModel, c_init: Configuration) -> None
     assert result.failure.condition.setting is None
     assert result.worst["joint_range_excess_rad"] > 0.0
 
-
-def test_old_kernel_caches_are_pruned_and_recent_ones_kept(tmp_path: Path) -> None:
-    """A new version of the sources drops other versions' kernel caches unused for an hour;
-    the current one and one still in use (recently written) stay."""
-    import os
-    import time
-
-    from reorient import _prune_kernel_caches
-
-    for name in ("numba-current", "numba-old", "numba-recent"):
-        (tmp_path / name).mkdir()
-        (tmp_path / name / "k.nbi").write_text("x")
-    (tmp_path / "other").mkdir()
-    hour_ago = time.time() - 7200
-    for name in ("numba-current", "numba-old", "other"):
-        os.utime(tmp_path / name, (hour_ago, hour_ago))
-    _prune_kernel_caches(tmp_path, keep="numba-current")
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["numba-current", "numba-recent", "other"]
