@@ -299,6 +299,8 @@ def output_cases(plan_path: Path, root: Path, rng: random.Random, n: int, tally:
         allowed = tuple(p.name for p in folder.iterdir()) + (os.path.basename(target),)
         if target.startswith(f"{folder}{os.sep}"):  # a command may create missing parents
             allowed += (Path(target).relative_to(folder).parts[0],)
+        if kind == "dangling_link":  # the link's target is written, parents created
+            allowed += ("nowhere",)
         run(tally, argv, folder, allowed)
         if not still():
             tally.broken.append(f"{command} --out {kind}: replaced or damaged what was there")
