@@ -254,3 +254,20 @@ def test_contact_points_and_object_correction_on_capsule_fingertips(grasp_file: 
     for f in range(hand.n_fingers):  # each finger's point moves by its own joints only
         others = np.setdiff1d(np.arange(hand.n_joints), hand.finger_joints[f])
         assert np.all(J[3 * f : 3 * f + 3, others] == 0.0)
+
+
+def test_curved_contacts_stay_on_both_surfaces_to_what_validate_checks(
+    grasp_file: Path, tmp_path: Path
+) -> None:
+    """One linearized drift correction leaves a capsule contact about kappa gap^2 off the
+    surfaces (9.4e-9 m measured on this goal, above validate's 1e-9 m); CONNECT iterates the
+    correction and checks the gap after it, so `reorient plan`'s plan validates."""
+    out = tmp_path / "plan.json"
+    argv = ["plan", "--model", str(grasp_file), "--keyframe", "grasp", "--torque-limit", "0.7",
+            "--goal-angle", "30", "--goal-axis", "0.38", "-0.84", "0.4", "--r-max", "0.01",
+            "--out", str(out)]  # fmt: skip
+    assert cli.main(argv) == 0
+    checks = validate_plan_file(read_plan(out))
+    assert [c.name for c in checks if not c.passed] == []
+    worst = {c.key: c.worst for c in checks}
+    assert worst["on_finger"] <= ConnectSettings().tangency_tolerance

@@ -133,6 +133,15 @@ CONDITIONS: tuple[Condition, ...] = (
         "beyond RK4's error a gap means the integration is not following the contact",
     ),
     Condition(
+        "contact_tangent", "5c", "a curved fingertip's contact on both surfaces", KINEMATIC,
+        FailureReason.CONTACT_LOST, "normal gap after the drift correction", "m",
+        "`tangency_tolerance` = {tangency_tolerance} m, after up to 3 more Newton steps of "
+        "the correction (a plate's one step is not checked)", "tangency_tolerance", 5, -1,
+        None, True,
+        "one linearized correction leaves a gap of about kappa gap^2 on a curved tip (8e-9 m "
+        "for a 12 mm capsule at a 1e-5 m gap); validate checks contacts on both surfaces",
+    ),
+    Condition(
         "workspace", "6", "object inside the positional workspace", KINEMATIC,
         FailureReason.WORKSPACE, "distance of the object's centre from the workspace centre",
         "m",

@@ -106,7 +106,8 @@ def _failure_from_kernel(hand: HandModel, code: FloatArray, eta: FloatArray) -> 
     elif reason is FailureReason.UNSOLVABLE:
         detail = f"residual {a:.3g}"
     elif reason is FailureReason.CONTACT_LOST:
-        detail = f"normal gap {a:.3g} m"
+        when = "after the drift correction" if b == 1.0 else "before the drift correction"
+        detail = f"normal gap {a:.3g} m {when}"
     elif reason is FailureReason.WORKSPACE:
         detail = f"object {a:.4f} m from the centre"
     elif reason is FailureReason.UNRESOLVED_STEP:
@@ -188,7 +189,7 @@ def kinematic_pass(
     cfg = np.array([
         s.plate_margin, s.max_condition, s.residual_tolerance, s.gap_tolerance, s.max_qd_change,
         center[0], center[1], center[2], s.workspace_radius, s.collision_margin,
-        s.between_resolution,
+        s.between_resolution, s.tangency_tolerance,
     ], dtype=np.float64)  # fmt: skip
     icfg = np.array([s.max_halvings, s.collision_every, int(s.correct_drift),
                      int(s.between_samples), int(s.strict_steps)], dtype=np.int64)  # fmt: skip

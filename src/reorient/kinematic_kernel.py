@@ -40,6 +40,7 @@ from numpy.typing import NDArray
 
 from reorient import checks
 from reorient.contact_kinematics import (
+    PLANE,
     condition_kernel,
     geometry_kernel,
     needs_rechart_at,
@@ -84,6 +85,11 @@ F_UNRESOLVED = checks.code("step_resolved")
 
 #: Columns of the per-sample metrics record (the conditions with a metrics column).
 N_METRICS = len(checks.kernel_metrics())
+
+#: Newton steps of the drift correction after the first, for curved finger surfaces.
+EXTRA_CORRECTIONS = 3
+#: Below this largest normal gap [m] a curved contact's correction has converged.
+CURVED_GAP = 1e-12
 
 #: Most sub-samples of one step in the between-sample collision check.
 MAX_SUBSAMPLES = 64
@@ -157,6 +163,14 @@ def _max_abs_gap(out: FloatArray, nq: int, n: int) -> float:  # pragma: no cover
     g = 0.0
     for i in range(n):
         g = max(g, abs(out[base + 24 * i + 21]))
+    return g
+
+
+@njit(cache=True)
+def _max_abs(values: FloatArray) -> float:  # pragma: no cover - compiled
+    g = 0.0
+    for v in values:
+        g = max(g, abs(v))
     return g
 
 
@@ -316,6 +330,11 @@ def run_kinematic_pass(
     max_qd_change, ws_radius, collision_margin = cfg[4], cfg[8], cfg[9]
     max_halvings, collision_every, correct_drift = icfg[0], icfg[1], icfg[2] != 0
     check_between, strict_steps, resolution = icfg[3] != 0, icfg[4] != 0, cfg[10]
+    tangency_tol = cfg[11]
+    curved = False  # a curved finger surface: its correction is iterated (below)
+    for i in range(kinds.shape[0]):
+        if kinds[i, 1] != PLANE:
+            curved = True
     out = np.empty(nout)
     J = np.empty((n_rows, nq))
     jacp = np.empty((n, 3, nq))
@@ -339,6 +358,7 @@ def run_kinematic_pass(
     residual = 0.0
     cond = 0.0
     gap = 0.0
+    post_gap = 0.0
     mode = io[2]
     t_end = clock[0]
     pending = True  # the state in y at t_end is to be (corrected,) checked and recorded
@@ -351,6 +371,7 @@ def run_kinematic_pass(
         if pending:
             # The last evaluation was at (t_end, y): out, J, jacp and R, x, V belong to it.
             pending = False
+            post_gap = 0.0
             if first:
                 gap = 0.0
                 first = False
@@ -362,6 +383,23 @@ def run_kinematic_pass(
                                       R, x)  # fmt: skip
                     geometry_kernel(kinds, static, R, x, geom_xmat, geom_xpos, finger_geoms,
                                     y[nq:].reshape(n, 5), gaps, 1)  # fmt: skip
+                    # A curved fingertip's gap after one linearized step is second order
+                    # (about kappa gap^2: 8e-9 m for a 12 mm capsule at a 1e-5 m gap); a few
+                    # Newton steps more make it converge quadratically.
+                    extra = 0
+                    while curved and extra < EXTRA_CORRECTIONS and _max_abs(gaps) > CURVED_GAP:
+                        extra += 1
+                        evaluate(model, data, qpos, hand_qpos, object_qpos, quat, geom_xmat,
+                                 geom_xpos, xpos, dofs, jp, jr, kinds, static, finger_geoms,
+                                 finger_bodies, traj, t_end, y, out, J, jacp, R, x, V,
+                                 False)  # fmt: skip
+                        _gap_step(out, jacp, nq, n, y)
+                        set_configuration(model, data, qpos, hand_qpos, object_qpos, quat,
+                                          y[:nq], R, x)  # fmt: skip
+                        geometry_kernel(kinds, static, R, x, geom_xmat, geom_xpos,
+                                        finger_geoms, y[nq:].reshape(n, 5), gaps, 1)  # fmt: skip
+                    if curved:
+                        post_gap = _max_abs(gaps)
             # --- checks (the first failure in this order wins) and metrics
             k = io[1]
             code = 0
@@ -389,6 +427,8 @@ def run_kinematic_pass(
                 code, fa = F_UNSOLVABLE, residual
             if code == 0 and gap > gap_tol:
                 code, fa = F_CONTACT_LOST, gap
+            if code == 0 and post_gap > tangency_tol:
+                code, fa, fb = F_CONTACT_LOST, post_gap, 1.0
             if code == 0:
                 dist = math.sqrt((x[0] - cfg[5]) ** 2 + (x[1] - cfg[6]) ** 2 + (x[2] - cfg[7]) ** 2)
                 if dist > ws_radius:

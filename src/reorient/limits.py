@@ -98,7 +98,7 @@ TOLERANCE_DEG = Bound("tolerance_deg", 0.0, 180.0, "deg")
 SIMULATED_TIME = Bound("simulated time", 0.0, 300.0, "s", lo_open=True)
 FRICTION_MARGIN = Bound("friction_margin", 0.0, 0.95)
 MIN_NORMAL_FORCE_N = Bound("min_normal_force_N", 0.0, 1e4, "N")
-NULLSPACE_GAIN = Bound("nullspace_gain", 0.0, 100.0)
+NULLSPACE_GAIN = Bound("nullspace_gain", 0.0, 2.0)
 
 #: Resource limits of a plan file (see :mod:`reorient.plan_schema`).
 MAX_PLAN_BYTES = 256 * 2**20

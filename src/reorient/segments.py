@@ -79,6 +79,10 @@ class ConnectSettings:
             for bit with and without; only the reasons some rejected candidates fail
             under change (docs/connect.md).
         between_resolution: see ``between_samples`` [rad].
+        tangency_tolerance: largest normal gap [m] of a curved fingertip's contact after the
+            drift correction (iterated to convergence; a plate's is exact to first order and
+            not checked), so that every sample lies on both surfaces to what ``validate``
+            checks ("contact lost").
         strict_steps: a step over which theta_dot still changes by more than
             ``max_qd_change`` after ``max_halvings`` halvings fails ("step unresolved after
             the last halving") instead of being accepted.
@@ -104,6 +108,7 @@ class ConnectSettings:
     between_samples: bool = True
     between_resolution: float = 0.01
     strict_steps: bool = True
+    tangency_tolerance: float = 1e-9
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.segment_time) and self.segment_time > 0):
