@@ -96,9 +96,8 @@ class GuidedSettings:
 
     tournament: int = 16
     failure_penalty: float = 0.2
-    restart: int = 0
-    restart_schedule: str = "luby"
     screen: int = 1
+    screen_margin: float = math.inf
 
     def __post_init__(self) -> None:
         if self.tournament < 1:
@@ -107,59 +106,6 @@ class GuidedSettings:
             raise ReorientError(f"failure_penalty must be >= 0, got {self.failure_penalty!r}")
         if self.screen < 1:
             raise ReorientError(f"screen must be >= 1 poses per candidate, got {self.screen}")
-        if self.restart < 0:
-            raise ReorientError(f"restart must be >= 0 candidates, got {self.restart}")
-        if self.restart_schedule not in RESTART_SCHEDULES:
-            raise ReorientError(
-                f"unknown restart schedule {self.restart_schedule!r}; expected one of "
-                f"{', '.join(RESTART_SCHEDULES)}"
-            )
-
-
-#: Restart schedules: the budgets of successive trees in units of ``restart`` candidates.
-RESTART_SCHEDULES = ("luby", "doubling", "fixed")
-
-
-def luby(i: int) -> int:
-    """The i-th term (i >= 1) of Luby's sequence 1, 1, 2, 1, 1, 2, 4, 1, 1, 2, ..."""
-    if i < 1:
-        raise ReorientError(f"Luby's sequence starts at 1, got {i}")
-    while True:
-        k = i.bit_length()  # the least k with 2^k - 1 >= i
-        if i == (1 << k) - 1:
-            return 1 << (k - 1)
-        i -= (1 << (k - 1)) - 1
-
-
-def restart_budgets(limit: int, unit: int, schedule: str) -> list[int]:
-    """The candidate budgets of successive trees: they sum to exactly ``limit``.
-
-    Args:
-        limit: the total candidate limit.
-        unit: candidates of the first tree; 0 means one tree of ``limit``.
-        schedule: "luby" (unit times Luby's sequence), "doubling" (unit, 2 unit, 4 unit,
-            ...) or "fixed" (unit every time).
-
-    Returns:
-        The budgets, the last one cut so that the sum is ``limit``.
-    """
-    if unit <= 0 or unit >= limit:
-        return [limit]
-    budgets: list[int] = []
-    total = 0
-    i = 1
-    while total < limit:
-        if schedule == "luby":
-            b = unit * luby(i)
-        elif schedule == "doubling":
-            b = unit << min(i - 1, 40)
-        else:
-            b = unit
-        b = min(b, limit - total)
-        budgets.append(b)
-        total += b
-        i += 1
-    return budgets
 
 
 def plan(
@@ -316,55 +262,57 @@ def guided_search(
         tree.remaining[index] = (1.0 - covered) * distance
         return False
 
+    def draw_candidate(index: int, near: Configuration) -> tuple[FloatArray, FloatArray]:
+        """NEW_SUBGOAL around ``near``: with ``screen`` > 1 the first of up to ``screen``
+        draws whose first-order joint margin reaches ``screen_margin``, else the draw of
+        the largest margin."""
+        R_new = sampler.sample_around(rng, near.R_base_object)
+        x_new = sample_ball(rng, near.p_base_object, params.r_max)
+        if gs.screen == 1:
+            return R_new, x_new
+        A = tree.maps.get(index)
+        if A is None:
+            A = tree.maps[index] = first_order_map(hand, near)
+        best = -math.inf
+        R_k, x_k = R_new, x_new
+        for k in range(gs.screen):
+            if k > 0:
+                R_k = sampler.sample_around(rng, near.R_base_object)
+                x_k = sample_ball(rng, near.p_base_object, params.r_max)
+            twist = np.concatenate((
+                x_k - near.p_base_object,
+                near.R_base_object @ so3.log_map(near.R_base_object.T @ R_k),
+            ))  # fmt: skip
+            q_k = near.q + A @ twist
+            margin = float(np.min(np.minimum(q_k - lo, hi - q_k)))
+            if margin > best:
+                best, R_new, x_new = margin, R_k, x_k
+            if margin >= gs.screen_margin:
+                break
+        return R_new, x_new
+
     if try_goal(0):
         return finish(True, True)
-    root_remaining = float(tree.remaining[0])
-    for trial, budget in enumerate(restart_budgets(params.max_candidates, gs.restart,
-                                                    gs.restart_schedule)):  # fmt: skip
-        if trial > 0:  # a fresh tree; C_init's goal attempt is the same (CONNECT is pure)
-            tree = _Tree(task.start, 256)
-            tree.remaining[0] = root_remaining
-        stop = candidates + budget
-        while candidates < stop:
-            n = len(tree.nodes)
-            if gs.tournament > 1:
-                drawn = rng.integers(n, size=gs.tournament)
-                score = tree.remaining[drawn] * (1.0 + gs.failure_penalty * tree.failed[drawn])
-                index = int(drawn[np.argmin(score)])
-            else:
-                index = int(rng.integers(n))
-            near = tree.nodes[index].config
-            R_new = sampler.sample_around(rng, near.R_base_object)
-            x_new = sample_ball(rng, near.p_base_object, params.r_max)
-            if gs.screen > 1:
-                A = tree.maps.get(index)
-                if A is None:
-                    A = tree.maps[index] = first_order_map(hand, near)
-                best = -math.inf
-                for k in range(gs.screen):
-                    if k > 0:
-                        R_k = sampler.sample_around(rng, near.R_base_object)
-                        x_k = sample_ball(rng, near.p_base_object, params.r_max)
-                    else:
-                        R_k, x_k = R_new, x_new
-                    twist = np.concatenate((
-                        x_k - near.p_base_object,
-                        near.R_base_object @ so3.log_map(near.R_base_object.T @ R_k),
-                    ))
-                    q_k = near.q + A @ twist
-                    margin = float(np.min(np.minimum(q_k - lo, hi - q_k)))
-                    if margin > best:
-                        best, R_new, x_new = margin, R_k, x_k
-            candidates += 1
-            result = attempt(near, R_new, x_new)
-            if not result.success:
-                tree.failed[index] += 1.0
-            if result.success and result.end is not None and try_goal(tree.add(index, result)):
-                if progress is not None:
-                    progress(candidates, len(tree.nodes), calls)
-                return finish(True, False)
+    while candidates < params.max_candidates:
+        n = len(tree.nodes)
+        if gs.tournament > 1:
+            drawn = rng.integers(n, size=gs.tournament)
+            score = tree.remaining[drawn] * (1.0 + gs.failure_penalty * tree.failed[drawn])
+            index = int(drawn[np.argmin(score)])
+        else:
+            index = int(rng.integers(n))
+        near = tree.nodes[index].config
+        R_new, x_new = draw_candidate(index, near)
+        candidates += 1
+        result = attempt(near, R_new, x_new)
+        if not result.success:
+            tree.failed[index] += 1.0
+        if result.success and result.end is not None and try_goal(tree.add(index, result)):
             if progress is not None:
                 progress(candidates, len(tree.nodes), calls)
+            return finish(True, False)
+        if progress is not None:
+            progress(candidates, len(tree.nodes), calls)
     return finish(False, False)
 
 
