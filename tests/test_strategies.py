@@ -19,11 +19,13 @@ from reorient.errors import ReorientError
 from reorient.hand_model import HandModel
 from reorient.plan_file import plan_from_dict, plan_to_dict
 from reorient.shortcut import COSTS, plan_costs, segment_torque_cost, shortcut_plan
-from reorient.strategies import GuidedSettings, best_of, default_sampler, plan
+from reorient.connect import connect
+from reorient.strategies import GuidedSettings, best_of, default_sampler, first_order_map, plan
 from reorient.subgoal_planner import (
     Plan,
     PlannerParameters,
     Task,
+    connect_settings,
     generate_subgoal,
     paper_task,
 )
@@ -120,6 +122,8 @@ def test_unknown_strategy_is_refused(changes: dict[str, str], match: str) -> Non
 def test_bad_guided_settings_are_refused() -> None:
     with pytest.raises(ReorientError, match="tournament must be >= 1, got 0"):
         GuidedSettings(tournament=0)
+    with pytest.raises(ReorientError, match="screen must be >= 1 poses per candidate, got 0"):
+        GuidedSettings(screen=0)
 
 
 # ---------------------------------------------------------------- the guided strategy
@@ -191,6 +195,32 @@ def test_guided_finds_plans_where_the_paper_strategy_does_not(
     found = plan(goal_task(hand, axis, angle, "guided", GUIDED_BUDGET), np.random.default_rng(0))
     assert found.success, found.stats
     assert all_checks_pass(found) == []
+
+
+def test_first_order_map_is_the_derivative_of_the_joints_along_a_segment(
+    hand: HandModel, paper_task: Task
+) -> None:
+    """theta(end) - theta(start) of a real CONNECT segment is A (dx, R log(R^T R_B)) to
+    first order: theta_dot is linear in V_O and a segment moves along one constant
+    twist direction, so the error is O(step^2) (it falls 4x when the step halves)."""
+    start = paper_task.start
+    A = first_order_map(hand, start)
+    assert A.shape == (hand.n_joints, 6) and np.all(np.isfinite(A))
+    axis = np.array([0.3, -0.8, 0.52]) / np.linalg.norm([0.3, -0.8, 0.52])
+    shift = np.array([1.0, -2.0, 0.5]) * 1e-3  # [m] per unit step
+    errors = []
+    for step in (0.08, 0.04):  # rotation [rad] (x 1 / rad for the shift)
+        R_B = start.R_base_object @ so3.equivalent_axis_matrix(axis, step)
+        x_B = start.p_base_object + shift * step
+        result = connect(hand, start, R_B, x_B, connect_settings(paper_task))
+        assert result.success and result.end is not None, result.failure
+        twist = np.concatenate((x_B - start.p_base_object, start.R_base_object @ axis * step))
+        dq = result.end.q - start.q
+        predicted = A @ twist
+        assert np.linalg.norm(predicted) > 0.5 * step  # the joints do move
+        errors.append(float(np.linalg.norm(dq - predicted)))
+        assert errors[-1] < 0.1 * np.linalg.norm(dq)
+    assert errors[1] < 0.35 * errors[0]  # second order: ~ 0.25
 
 
 # ---------------------------------------------------------------- costs and shortcutting
