@@ -133,12 +133,13 @@ def test_bad_guided_settings_are_refused() -> None:
 #: sampler, finds none within the same budget (seed 0; with the haar sampler not even
 #: within 2000): axis 3 of ``reorient reach``'s goal axes.
 #: 30 deg goals (axes drawn from seed 7) that the paper's strategy misses within the budget
-#: with either sampler (and still at 600 candidates), found by guided at 331 and 258.
+#: with either sampler, found by guided at 204 and 529 (before candidate screening: 331
+#: and 258).
 HARD_GOALS = [
     ((0.11251663010909582, -0.9931591773409472, -0.031222690664738276), 30.0),
     ((-0.17846471749248885, -0.9621565782328234, 0.2059248978963709), 30.0),
 ]
-GUIDED_BUDGET = 400
+GUIDED_BUDGET = 600
 
 
 @pytest.fixture(scope="module")
@@ -221,6 +222,33 @@ def test_first_order_map_is_the_derivative_of_the_joints_along_a_segment(
         errors.append(float(np.linalg.norm(dq - predicted)))
         assert errors[-1] < 0.1 * np.linalg.norm(dq)
     assert errors[1] < 0.35 * errors[0]  # second order: ~ 0.25
+
+
+#: 45 deg goals (axes 12 and 17 of ``reorient reach``'s goal axes) that the guided
+#: strategy before candidate screening (tournament 16, no screen) misses within
+#: SCREEN_BUDGET candidates (and still at 500; seed 0), found by the default settings
+#: (screen 4, tournament 24) at 153 and 101.
+SCREEN_GOALS = [
+    ((0.9392901928606858, -0.2093546638850306, 0.271853928250672), 45.0),
+    ((-0.4658670691833994, 0.31469027321367044, -0.8270053843810057), 45.0),
+]
+SCREEN_BUDGET = 200
+UNSCREENED = GuidedSettings(tournament=16, failure_penalty=0.2, screen=1)
+
+
+@pytest.mark.parametrize(("axis", "angle"), SCREEN_GOALS)
+def test_screening_finds_plans_the_unscreened_search_misses(
+    hand: HandModel, axis: tuple[float, float, float], angle: float
+) -> None:
+    task = goal_task(hand, axis, angle, "guided", SCREEN_BUDGET)
+    unscreened = plan(task, np.random.default_rng(0), guided=UNSCREENED)
+    assert not unscreened.success and unscreened.stats.candidates == SCREEN_BUDGET
+    found = plan(task, np.random.default_rng(0))
+    assert found.success, found.stats
+    assert found.stats.candidates <= SCREEN_BUDGET
+    assert all_checks_pass(found) == []
+    again = plan(task, np.random.default_rng(0))
+    assert plan_hash(again) == plan_hash(found)
 
 
 # ---------------------------------------------------------------- costs and shortcutting

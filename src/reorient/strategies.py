@@ -22,11 +22,23 @@
   failed (``failure_penalty``), so the search leaves a promising node whose
   neighbourhood is blocked.
 
+  Candidate screening (``screen``): rolling makes theta_dot linear in the object's
+  twist, theta_dot = A(C) V_O (eq. (6)), so the joint motion of a candidate segment is
+  to first order A(C) (x_new - x, R log(R^T R_new)) (:func:`first_order_map`, six
+  evaluations of eq. (6) per grown node, cached). NEW_SUBGOAL draws up to ``screen``
+  poses around the chosen node and CONNECTs the first whose predicted joint angles keep
+  ``screen_margin`` from every joint limit (else the one of the largest predicted
+  margin). Most failed candidates run a joint out of its range, collide or stop at an
+  unresolved step near a straightened finger; the screen spends CONNECT calls (and the
+  candidate limit, which counts CONNECTed candidates) on the draws that do not head
+  straight for a joint limit. The screened-out draws cost no CONNECT call.
+
   Ideas measured with ``reorient reach`` and not kept (README, section Reach): goal
   bias (a fraction of candidates steered from the nearest node towards a target near the
   goal), extension on failure (a rest-to-rest CONNECT to the pose shortly before a failed
   segment's failure joins the tree), node choice by joint-limit margin and by pose
-  distance to the goal. Each found fewer plans at the same candidate limit.
+  distance to the goal, restarts (fresh trees from C_init on Luby, doubling or fixed
+  budgets within the same limit). Each found fewer plans at the same candidate limit.
 
 :func:`best_of` runs N independent searches (generators spawned from ``rng``), shortcuts
 each found plan (:mod:`reorient.shortcut`) and keeps the one of least cost.
@@ -92,12 +104,17 @@ class GuidedSettings:
         failure_penalty: a node's score is its remaining distance times
             ``1 + failure_penalty * (its failed expansions so far)``, so that a node whose
             candidates keep failing (a hand configuration near a joint limit) gives way.
+        screen: NEW_SUBGOAL draws up to this many poses per candidate and CONNECTs the
+            first that passes the first-order joint-limit screen (module docstring); 1 is
+            the unscreened draw.
+        screen_margin: the predicted distance [rad] every joint must keep from its limits
+            for a draw to pass the screen (``inf``: always the draw of the largest margin).
     """
 
-    tournament: int = 16
+    tournament: int = 24
     failure_penalty: float = 0.2
-    screen: int = 1
-    screen_margin: float = math.inf
+    screen: int = 4
+    screen_margin: float = 0.0
 
     def __post_init__(self) -> None:
         if self.tournament < 1:
@@ -106,6 +123,8 @@ class GuidedSettings:
             raise ReorientError(f"failure_penalty must be >= 0, got {self.failure_penalty!r}")
         if self.screen < 1:
             raise ReorientError(f"screen must be >= 1 poses per candidate, got {self.screen}")
+        if math.isnan(self.screen_margin):
+            raise ReorientError("screen_margin must be a number or inf, got nan")
 
 
 def plan(
