@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 
 from reorient import so3
+from reorient.connect import connect
 from reorient.errors import ReorientError
 from reorient.hand_model import HandModel
 from reorient.plan_file import plan_from_dict, plan_to_dict
 from reorient.shortcut import COSTS, plan_costs, segment_torque_cost, shortcut_plan
-from reorient.connect import connect
 from reorient.strategies import GuidedSettings, best_of, default_sampler, first_order_map, plan
 from reorient.subgoal_planner import (
     Plan,
