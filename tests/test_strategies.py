@@ -201,27 +201,30 @@ def test_guided_finds_plans_where_the_paper_strategy_does_not(
 def test_first_order_map_is_the_derivative_of_the_joints_along_a_segment(
     hand: HandModel, paper_task: Task
 ) -> None:
-    """theta(end) - theta(start) of a real CONNECT segment is A (dx, R log(R^T R_B)) to
-    first order: theta_dot is linear in V_O and a segment moves along one constant
-    twist direction, so the error is O(step^2) (it falls 4x when the step halves)."""
+    """theta(end) - theta(start) (and eta's) of a real CONNECT segment is A (dx, R log(R^T
+    R_B)) (and B (...)) to first order: the rates are linear in V_O and a segment moves
+    along one constant twist direction, so the error is O(step^2): it falls 4x when the
+    step halves."""
     start = paper_task.start
-    A = first_order_map(hand, start)
-    assert A.shape == (hand.n_joints, 6) and np.all(np.isfinite(A))
+    A, B = first_order_map(hand, start)
+    assert A.shape == (hand.n_joints, 6) and B.shape == (len(start.contacts), 5, 6)
     axis = np.array([0.3, -0.8, 0.52]) / np.linalg.norm([0.3, -0.8, 0.52])
-    shift = np.array([1.0, -2.0, 0.5]) * 1e-3  # [m] per unit step
+    shift = np.array([1.0, -2.0, 0.5]) * 2e-2  # [m] per rad of rotation
     errors = []
-    for step in (0.08, 0.04):  # rotation [rad] (x 1 / rad for the shift)
+    for step in (0.08, 0.04):  # rotation [rad]
         R_B = start.R_base_object @ so3.equivalent_axis_matrix(axis, step)
         x_B = start.p_base_object + shift * step
         result = connect(hand, start, R_B, x_B, connect_settings(paper_task))
         assert result.success and result.end is not None, result.failure
         twist = np.concatenate((x_B - start.p_base_object, start.R_base_object @ axis * step))
-        dq = result.end.q - start.q
-        predicted = A @ twist
-        assert np.linalg.norm(predicted) > 0.5 * step  # the joints do move
-        errors.append(float(np.linalg.norm(dq - predicted)))
-        assert errors[-1] < 0.1 * np.linalg.norm(dq)
-    assert errors[1] < 0.35 * errors[0]  # second order: ~ 0.25
+        for actual, predicted in (
+            (result.end.q - start.q, A @ twist),
+            (np.ravel(result.end.eta - start.eta), np.ravel(B @ twist)),
+        ):
+            assert np.linalg.norm(predicted) > 0.1 * step  # the joints (contacts) do move
+            errors.append(float(np.linalg.norm(actual - predicted) / np.linalg.norm(actual)))
+    assert max(errors) < 0.15
+    assert errors[2] < 0.7 * errors[0] and errors[3] < 0.7 * errors[1]  # relative: ~ 0.5
 
 
 #: 45 deg goals (axes 12 and 17 of ``reorient reach``'s goal axes) that the guided

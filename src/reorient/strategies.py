@@ -73,6 +73,7 @@ from reorient.subgoal_planner import (
     connect_settings,
     generate_subgoal,
 )
+from reorient.surfaces.kernels import edge_kernel
 from reorient.trajectory import time_scaling
 
 FloatArray = NDArray[np.float64]
@@ -109,12 +110,17 @@ class GuidedSettings:
             the unscreened draw.
         screen_margin: the predicted distance [rad] every joint must keep from its limits
             for a draw to pass the screen (``inf``: always the draw of the largest margin).
+        screen_plate: the screen also predicts the contact coordinates on the finger
+            plates (eq. (4)) and asks each contact to keep the plate margin from the plate's
+            edge (its distance counted as rotation of the object rolled over it:
+            metres / object radius). Measured within the noise (README), so off.
     """
 
     tournament: int = 24
     failure_penalty: float = 0.2
     screen: int = 4
     screen_margin: float = 0.0
+    screen_plate: bool = False
 
     def __post_init__(self) -> None:
         if self.tournament < 1:
@@ -164,7 +170,7 @@ class _Tree:
         self.x = np.empty((capacity, 3))
         self.remaining = np.full(capacity, np.inf)
         self.failed = np.zeros(capacity)
-        self.maps: dict[int, FloatArray] = {}
+        self.maps: dict[int, tuple[FloatArray, FloatArray]] = {}
         self.R[0], self.x[0] = root.R_base_object, root.p_base_object
 
     def add(self, parent: int, result: ConnectResult) -> int:
@@ -181,26 +187,31 @@ class _Tree:
         return n
 
 
-def first_order_map(hand: HandModel, config: Configuration) -> FloatArray:
-    """d theta / d(x, rotation) at ``config``: theta_dot (eq. (6)) of the six unit twists.
+def first_order_map(hand: HandModel, config: Configuration) -> tuple[FloatArray, FloatArray]:
+    """d theta / d(x, rotation) and d eta / d(x, rotation) at ``config`` (eqs. (4), (6)).
 
     Args:
         hand: the model (its state is used as scratch space).
         config: the configuration.
 
     Returns:
-        Shape (n_joints, 6): column i is theta_dot [rad/s] for the object twist e_i,
-        V_O = (v [m/s], omega [rad/s]) in the base frame; theta_dot is linear in V_O.
+        ``(A, B)``: A, shape (n_joints, 6), column i is theta_dot [rad/s] for the unit
+        object twist e_i, V_O = (v [m/s], omega [rad/s]) in the base frame; B, shape
+        (n_contacts, 5, 6), the contact coordinates' rates eta_dot for the same twists.
+        Both rates are linear in V_O.
     """
     system = contact_system(hand, config.contacts)
     A = np.empty((hand.n_joints, 6))
+    B = np.empty((len(config.contacts), 5, 6))
     for i in range(6):
         V = np.zeros(6)
         V[i] = 1.0
-        A[:, i] = system.rates(
+        rates = system.rates(
             hand, config.R_base_object, config.p_base_object, V, config.q, config.eta
-        ).qd
-    return A
+        )
+        A[:, i] = rates.qd
+        B[:, :, i] = rates.eta_dot
+    return A, B
 
 
 def guided_search(
@@ -239,6 +250,7 @@ def guided_search(
     goal_x = np.asarray(task.p_base_goal, dtype=np.float64)
     weight = params.phi_max / params.r_max if params.r_max > 0.0 else 0.0
     lo, hi = hand.joint_range[:, 0], hand.joint_range[:, 1]
+    radius = float(hand.object_radius)
     calls = 0
     candidates = 0
 
@@ -289,9 +301,10 @@ def guided_search(
         x_new = sample_ball(rng, near.p_base_object, params.r_max)
         if gs.screen == 1:
             return R_new, x_new
-        A = tree.maps.get(index)
-        if A is None:
-            A = tree.maps[index] = first_order_map(hand, near)
+        maps = tree.maps.get(index)
+        if maps is None:
+            maps = tree.maps[index] = first_order_map(hand, near)
+        A, B = maps
         best = -math.inf
         R_k, x_k = R_new, x_new
         for k in range(gs.screen):
@@ -304,6 +317,12 @@ def guided_search(
             ))  # fmt: skip
             q_k = near.q + A @ twist
             margin = float(np.min(np.minimum(q_k - lo, hi - q_k)))
+            if gs.screen_plate:
+                eta_k = near.eta + B @ twist
+                for i, pair in enumerate(near.contacts):
+                    surface = pair.finger_surface
+                    edge = edge_kernel(surface.kind, surface.params(), eta_k[i, 2:4])
+                    margin = min(margin, (edge - connect_with.plate_margin) / radius)
             if margin > best:
                 best, R_new, x_new = margin, R_k, x_k
             if margin >= gs.screen_margin:
