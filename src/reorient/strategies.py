@@ -198,19 +198,24 @@ def first_order_map(hand: HandModel, config: Configuration) -> tuple[FloatArray,
         ``(A, B)``: A, shape (n_joints, 6), column i is theta_dot [rad/s] for the unit
         object twist e_i, V_O = (v [m/s], omega [rad/s]) in the base frame; B, shape
         (n_contacts, 5, 6), the contact coordinates' rates eta_dot for the same twists.
-        Both rates are linear in V_O.
+        Both rates are linear in V_O (a redundant hand's null-space motion, which does
+        not scale with V_O, is taken out: the rates at V_O = 0 are subtracted).
     """
     system = contact_system(hand, config.contacts)
     A = np.empty((hand.n_joints, 6))
     B = np.empty((len(config.contacts), 5, 6))
-    for i in range(6):
+    for i in range(-1, 6):
         V = np.zeros(6)
-        V[i] = 1.0
+        if i >= 0:
+            V[i] = 1.0
         rates = system.rates(
             hand, config.R_base_object, config.p_base_object, V, config.q, config.eta
         )
-        A[:, i] = rates.qd
-        B[:, :, i] = rates.eta_dot
+        if i < 0:
+            qd0, eta_dot0 = rates.qd.copy(), rates.eta_dot.copy()
+        else:
+            A[:, i] = rates.qd - qd0
+            B[:, :, i] = rates.eta_dot - eta_dot0
     return A, B
 
 
