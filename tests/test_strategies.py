@@ -15,15 +15,17 @@ import numpy as np
 import pytest
 
 from reorient import so3
+from reorient.connect import connect
 from reorient.errors import ReorientError
 from reorient.hand_model import HandModel
 from reorient.plan_file import plan_from_dict, plan_to_dict
 from reorient.shortcut import COSTS, plan_costs, segment_torque_cost, shortcut_plan
-from reorient.strategies import GuidedSettings, best_of, default_sampler, plan
+from reorient.strategies import GuidedSettings, best_of, default_sampler, first_order_map, plan
 from reorient.subgoal_planner import (
     Plan,
     PlannerParameters,
     Task,
+    connect_settings,
     generate_subgoal,
     paper_task,
 )
@@ -120,6 +122,8 @@ def test_unknown_strategy_is_refused(changes: dict[str, str], match: str) -> Non
 def test_bad_guided_settings_are_refused() -> None:
     with pytest.raises(ReorientError, match="tournament must be >= 1, got 0"):
         GuidedSettings(tournament=0)
+    with pytest.raises(ReorientError, match="screen must be >= 1 poses per candidate, got 0"):
+        GuidedSettings(screen=0)
 
 
 # ---------------------------------------------------------------- the guided strategy
@@ -129,12 +133,13 @@ def test_bad_guided_settings_are_refused() -> None:
 #: sampler, finds none within the same budget (seed 0; with the haar sampler not even
 #: within 2000): axis 3 of ``reorient reach``'s goal axes.
 #: 30 deg goals (axes drawn from seed 7) that the paper's strategy misses within the budget
-#: with either sampler (and still at 600 candidates), found by guided at 331 and 258.
+#: with either sampler, found by guided at 204 and 529 (before candidate screening: 331
+#: and 258).
 HARD_GOALS = [
     ((0.11251663010909582, -0.9931591773409472, -0.031222690664738276), 30.0),
     ((-0.17846471749248885, -0.9621565782328234, 0.2059248978963709), 30.0),
 ]
-GUIDED_BUDGET = 400
+GUIDED_BUDGET = 600
 
 
 @pytest.fixture(scope="module")
@@ -191,6 +196,62 @@ def test_guided_finds_plans_where_the_paper_strategy_does_not(
     found = plan(goal_task(hand, axis, angle, "guided", GUIDED_BUDGET), np.random.default_rng(0))
     assert found.success, found.stats
     assert all_checks_pass(found) == []
+
+
+def test_first_order_map_is_the_derivative_of_the_joints_along_a_segment(
+    hand: HandModel, paper_task: Task
+) -> None:
+    """theta(end) - theta(start) (and eta's) of a real CONNECT segment is A (dx, R log(R^T
+    R_B)) (and B (...)) to first order: the rates are linear in V_O and a segment moves
+    along one constant twist direction, so the error is O(step^2): it falls 4x when the
+    step halves."""
+    start = paper_task.start
+    A, B = first_order_map(hand, start)
+    assert A.shape == (hand.n_joints, 6) and B.shape == (len(start.contacts), 5, 6)
+    axis = np.array([0.3, -0.8, 0.52]) / np.linalg.norm([0.3, -0.8, 0.52])
+    shift = np.array([1.0, -2.0, 0.5]) * 2e-2  # [m] per rad of rotation
+    errors = []
+    for step in (0.08, 0.04):  # rotation [rad]
+        R_B = start.R_base_object @ so3.equivalent_axis_matrix(axis, step)
+        x_B = start.p_base_object + shift * step
+        result = connect(hand, start, R_B, x_B, connect_settings(paper_task))
+        assert result.success and result.end is not None, result.failure
+        twist = np.concatenate((x_B - start.p_base_object, start.R_base_object @ axis * step))
+        for actual, predicted in (
+            (result.end.q - start.q, A @ twist),
+            (np.ravel(result.end.eta - start.eta), np.ravel(B @ twist)),
+        ):
+            assert np.linalg.norm(predicted) > 0.1 * step  # the joints (contacts) do move
+            errors.append(float(np.linalg.norm(actual - predicted) / np.linalg.norm(actual)))
+    assert max(errors) < 0.15
+    assert errors[2] < 0.7 * errors[0] and errors[3] < 0.7 * errors[1]  # relative: ~ 0.5
+
+
+#: 45 deg goals (axes 12 and 17 of ``reorient reach``'s goal axes) that the guided
+#: strategy before candidate screening (tournament 16, no screen) misses within
+#: SCREEN_BUDGET candidates (and still at 500; seed 0), found by the default settings
+#: (screen 4, tournament 24) at 153 and 101.
+SCREEN_GOALS = [
+    ((0.9392901928606858, -0.2093546638850306, 0.271853928250672), 45.0),
+    ((-0.4658670691833994, 0.31469027321367044, -0.8270053843810057), 45.0),
+]
+SCREEN_BUDGET = 200
+UNSCREENED = GuidedSettings(tournament=16, failure_penalty=0.2, screen=1)
+
+
+@pytest.mark.parametrize(("axis", "angle"), SCREEN_GOALS)
+def test_screening_finds_plans_the_unscreened_search_misses(
+    hand: HandModel, axis: tuple[float, float, float], angle: float
+) -> None:
+    task = goal_task(hand, axis, angle, "guided", SCREEN_BUDGET)
+    unscreened = plan(task, np.random.default_rng(0), guided=UNSCREENED)
+    assert not unscreened.success and unscreened.stats.candidates == SCREEN_BUDGET
+    found = plan(task, np.random.default_rng(0))
+    assert found.success, found.stats
+    assert found.stats.candidates <= SCREEN_BUDGET
+    assert all_checks_pass(found) == []
+    again = plan(task, np.random.default_rng(0))
+    assert plan_hash(again) == plan_hash(found)
 
 
 # ---------------------------------------------------------------- costs and shortcutting

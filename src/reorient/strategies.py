@@ -22,11 +22,23 @@
   failed (``failure_penalty``), so the search leaves a promising node whose
   neighbourhood is blocked.
 
+  Candidate screening (``screen``): rolling makes theta_dot linear in the object's
+  twist, theta_dot = A(C) V_O (eq. (6)), so the joint motion of a candidate segment is
+  to first order A(C) (x_new - x, R log(R^T R_new)) (:func:`first_order_map`, six
+  evaluations of eq. (6) per grown node, cached). NEW_SUBGOAL draws up to ``screen``
+  poses around the chosen node and CONNECTs the first whose predicted joint angles keep
+  ``screen_margin`` from every joint limit (else the one of the largest predicted
+  margin). Most failed candidates run a joint out of its range, collide or stop at an
+  unresolved step near a straightened finger; the screen spends CONNECT calls (and the
+  candidate limit, which counts CONNECTed candidates) on the draws that do not head
+  straight for a joint limit. The screened-out draws cost no CONNECT call.
+
   Ideas measured with ``reorient reach`` and not kept (README, section Reach): goal
   bias (a fraction of candidates steered from the nearest node towards a target near the
   goal), extension on failure (a rest-to-rest CONNECT to the pose shortly before a failed
   segment's failure joins the tree), node choice by joint-limit margin and by pose
-  distance to the goal. Each found fewer plans at the same candidate limit.
+  distance to the goal, restarts (fresh trees from C_init on Luby, doubling or fixed
+  budgets within the same limit). Each found fewer plans at the same candidate limit.
 
 :func:`best_of` runs N independent searches (generators spawned from ``rng``), shortcuts
 each found plan (:mod:`reorient.shortcut`) and keeps the one of least cost.
@@ -45,7 +57,9 @@ from numpy.typing import NDArray
 from reorient import so3
 from reorient.configuration import Configuration
 from reorient.connect import ConnectResult, connect, warm_up
+from reorient.contact_kinematics import contact_system
 from reorient.errors import ReorientError
+from reorient.hand_model import HandModel
 from reorient.sampling import make_rotation_sampler, sample_ball
 from reorient.subgoal_planner import (
     STRATEGY_NAMES,
@@ -59,6 +73,7 @@ from reorient.subgoal_planner import (
     connect_settings,
     generate_subgoal,
 )
+from reorient.surfaces.kernels import edge_kernel
 from reorient.trajectory import time_scaling
 
 FloatArray = NDArray[np.float64]
@@ -90,16 +105,32 @@ class GuidedSettings:
         failure_penalty: a node's score is its remaining distance times
             ``1 + failure_penalty * (its failed expansions so far)``, so that a node whose
             candidates keep failing (a hand configuration near a joint limit) gives way.
+        screen: NEW_SUBGOAL draws up to this many poses per candidate and CONNECTs the
+            first that passes the first-order joint-limit screen (module docstring); 1 is
+            the unscreened draw.
+        screen_margin: the predicted distance [rad] every joint must keep from its limits
+            for a draw to pass the screen (``inf``: always the draw of the largest margin).
+        screen_plate: the screen also predicts the contact coordinates on the finger
+            plates (eq. (4)) and asks each contact to keep the plate margin from the plate's
+            edge (its distance counted as rotation of the object rolled over it:
+            metres / object radius). Measured within the noise (README), so off.
     """
 
-    tournament: int = 16
+    tournament: int = 24
     failure_penalty: float = 0.2
+    screen: int = 4
+    screen_margin: float = 0.0
+    screen_plate: bool = False
 
     def __post_init__(self) -> None:
         if self.tournament < 1:
             raise ReorientError(f"tournament must be >= 1, got {self.tournament}")
         if not (math.isfinite(self.failure_penalty) and self.failure_penalty >= 0.0):
             raise ReorientError(f"failure_penalty must be >= 0, got {self.failure_penalty!r}")
+        if self.screen < 1:
+            raise ReorientError(f"screen must be >= 1 poses per candidate, got {self.screen}")
+        if math.isnan(self.screen_margin):
+            raise ReorientError("screen_margin must be a number or inf, got nan")
 
 
 def plan(
@@ -139,6 +170,7 @@ class _Tree:
         self.x = np.empty((capacity, 3))
         self.remaining = np.full(capacity, np.inf)
         self.failed = np.zeros(capacity)
+        self.maps: dict[int, tuple[FloatArray, FloatArray]] = {}
         self.R[0], self.x[0] = root.R_base_object, root.p_base_object
 
     def add(self, parent: int, result: ConnectResult) -> int:
@@ -153,6 +185,38 @@ class _Tree:
         self.nodes.append(TreeNode(parent, result.end, result))
         self.R[n], self.x[n] = result.end.R_base_object, result.end.p_base_object
         return n
+
+
+def first_order_map(hand: HandModel, config: Configuration) -> tuple[FloatArray, FloatArray]:
+    """d theta / d(x, rotation) and d eta / d(x, rotation) at ``config`` (eqs. (4), (6)).
+
+    Args:
+        hand: the model (its state is used as scratch space).
+        config: the configuration.
+
+    Returns:
+        ``(A, B)``: A, shape (n_joints, 6), column i is theta_dot [rad/s] for the unit
+        object twist e_i, V_O = (v [m/s], omega [rad/s]) in the base frame; B, shape
+        (n_contacts, 5, 6), the contact coordinates' rates eta_dot for the same twists.
+        Both rates are linear in V_O (a redundant hand's null-space motion, which does
+        not scale with V_O, is taken out: the rates at V_O = 0 are subtracted).
+    """
+    system = contact_system(hand, config.contacts)
+    A = np.empty((hand.n_joints, 6))
+    B = np.empty((len(config.contacts), 5, 6))
+    for i in range(-1, 6):
+        V = np.zeros(6)
+        if i >= 0:
+            V[i] = 1.0
+        rates = system.rates(
+            hand, config.R_base_object, config.p_base_object, V, config.q, config.eta
+        )
+        if i < 0:
+            qd0, eta_dot0 = rates.qd.copy(), rates.eta_dot.copy()
+        else:
+            A[:, i] = rates.qd - qd0
+            B[:, :, i] = rates.eta_dot - eta_dot0
+    return A, B
 
 
 def guided_search(
@@ -190,6 +254,8 @@ def guided_search(
     goal_R = np.asarray(task.R_base_goal, dtype=np.float64)
     goal_x = np.asarray(task.p_base_goal, dtype=np.float64)
     weight = params.phi_max / params.r_max if params.r_max > 0.0 else 0.0
+    lo, hi = hand.joint_range[:, 0], hand.joint_range[:, 1]
+    radius = float(hand.object_radius)
     calls = 0
     candidates = 0
 
@@ -232,6 +298,42 @@ def guided_search(
         tree.remaining[index] = (1.0 - covered) * distance
         return False
 
+    def draw_candidate(index: int, near: Configuration) -> tuple[FloatArray, FloatArray]:
+        """NEW_SUBGOAL around ``near``: with ``screen`` > 1 the first of up to ``screen``
+        draws whose first-order joint margin reaches ``screen_margin``, else the draw of
+        the largest margin."""
+        R_new = sampler.sample_around(rng, near.R_base_object)
+        x_new = sample_ball(rng, near.p_base_object, params.r_max)
+        if gs.screen == 1:
+            return R_new, x_new
+        maps = tree.maps.get(index)
+        if maps is None:
+            maps = tree.maps[index] = first_order_map(hand, near)
+        A, B = maps
+        best = -math.inf
+        R_k, x_k = R_new, x_new
+        for k in range(gs.screen):
+            if k > 0:
+                R_k = sampler.sample_around(rng, near.R_base_object)
+                x_k = sample_ball(rng, near.p_base_object, params.r_max)
+            twist = np.concatenate((
+                x_k - near.p_base_object,
+                near.R_base_object @ so3.log_map(near.R_base_object.T @ R_k),
+            ))  # fmt: skip
+            q_k = near.q + A @ twist
+            margin = float(np.min(np.minimum(q_k - lo, hi - q_k)))
+            if gs.screen_plate:
+                eta_k = near.eta + B @ twist
+                for i, pair in enumerate(near.contacts):
+                    surface = pair.finger_surface
+                    edge = edge_kernel(surface.kind, surface.params(), eta_k[i, 2:4])
+                    margin = min(margin, (edge - connect_with.plate_margin) / radius)
+            if margin > best:
+                best, R_new, x_new = margin, R_k, x_k
+            if margin >= gs.screen_margin:
+                break
+        return R_new, x_new
+
     if try_goal(0):
         return finish(True, True)
     while candidates < params.max_candidates:
@@ -243,8 +345,7 @@ def guided_search(
         else:
             index = int(rng.integers(n))
         near = tree.nodes[index].config
-        R_new = sampler.sample_around(rng, near.R_base_object)
-        x_new = sample_ball(rng, near.p_base_object, params.r_max)
+        R_new, x_new = draw_candidate(index, near)
         candidates += 1
         result = attempt(near, R_new, x_new)
         if not result.success:
