@@ -13,6 +13,7 @@ Library users never import this module, so ``import reorient`` changes no signal
 """
 
 import os  # already imported by Python's start-up: costs nothing
+import sys
 
 # ``signal`` imports ``enum`` and ``functools`` (milliseconds, interruptible); CPython's
 # built-in ``_signal`` under it has the same functions and imports nothing.
@@ -30,9 +31,19 @@ def _leave(signum: int, frame: object) -> None:
         os._exit(code)
 
 
-for _number in (signals.SIGINT, signals.SIGTERM):
-    if signals.getsignal(_number) is not signals.SIG_IGN:
-        signals.signal(_number, _leave)
+
+def _in_spawned_worker() -> bool:
+    """A worker process multiprocessing spawned imports the console script (and so this
+    module) as ``__mp_main__``; its parent stops it with SIGTERM, which must stay silent."""
+    process = sys.modules.get("multiprocessing.process")  # only there in such a worker
+    current = getattr(process, "_current_process", None)
+    return bool(getattr(current, "_inheriting", False))  # set while it imports the main module
+
+
+if not _in_spawned_worker():
+    for _number in (signals.SIGINT, signals.SIGTERM):
+        if signals.getsignal(_number) is not signals.SIG_IGN:
+            signals.signal(_number, _leave)
 
 
 def main() -> int:

@@ -658,6 +658,24 @@ def test_launcher_keeps_an_ignored_sigint_and_the_library_installs_nothing() -> 
     assert library.stdout.split() == ["True", "True"], library.stderr
 
 
+def test_spawned_workers_of_the_console_script_stop_silently(tmp_path: Path) -> None:
+    """Worker processes import the console script as ``__mp_main__`` (multiprocessing's
+    spawn): the launcher's one-line handlers must not be theirs, or every worker the parent
+    stops at the end prints "reorient: terminated"."""
+    script = Path(sys.executable).parent / "reorient"
+    if not script.is_file():
+        pytest.skip(f"no console script at {script}")
+    proc = subprocess.run([str(script), "sample", "rotations", "--n", "4", "--out",
+                           str(tmp_path / "r.npy")], capture_output=True, text=True,
+                          timeout=300)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    proc = subprocess.run([str(script), "reach", "--axes", "2", "--seeds", "1", "--angles", "15",
+                           "--jobs", "2"], capture_output=True, text=True, timeout=600,
+                          cwd=tmp_path)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "terminated" not in proc.stderr, proc.stderr
+
+
 def test_sigterm_during_report_leaves_no_folder(paper_plan_path: Path, tmp_path: Path) -> None:
     out = tmp_path / "report"
     proc = _start_and_wait_for_handlers(["report", str(paper_plan_path), "--out", str(out),
