@@ -33,7 +33,6 @@ from __future__ import annotations
 import argparse
 import base64
 import contextlib
-import io
 import json
 import os
 import random
@@ -50,6 +49,7 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 import numpy as np  # noqa: E402
+from fuzz_plan import Capture  # noqa: E402 (the same in-process capture)
 
 from fuzz_strategies import check_contract  # noqa: E402
 from reorient.hand_model import HandModel  # noqa: E402
@@ -58,20 +58,6 @@ from reorient.subgoal_planner import generate_subgoal, paper_task  # noqa: E402
 
 CANARY_XML = ('<mujoco><worldbody><body name="canary"><geom size="0.01"/></body>'
               '</worldbody></mujoco>')
-
-
-class Capture:
-    """stdout and stderr of in-process runs, read and reset by calling it."""
-
-    def __init__(self) -> None:
-        self.out, self.err = io.StringIO(), io.StringIO()
-
-    def __call__(self) -> tuple[str, str]:
-        out, err = self.out.getvalue(), self.err.getvalue()
-        for buffer in (self.out, self.err):
-            buffer.seek(0)
-            buffer.truncate()
-        return out, err
 
 
 class Tally:
