@@ -58,7 +58,12 @@ from reorient.layouts import (
     TRAJ_X_END,
     TRAJ_X_START,
 )
-from reorient.mujoco_native import body_jacobians, closest_checked_pair, set_configuration
+from reorient.mujoco_native import (
+    body_jacobians,
+    closest_checked_pair,
+    set_configuration,
+    set_pose,
+)
 from reorient.surfaces import edge_kernel
 
 FloatArray = NDArray[np.float64]
@@ -293,7 +298,7 @@ def between_samples(
         for j in range(nq):
             q[j] = hermite(y0[j], qd0[j], y1[j], qd1[j], h, s)
         object_pose(traj, t + s * h, R, x, V)
-        set_configuration(model, data, qpos, hand_qpos, object_qpos, quat, q, R, x)
+        set_pose(model, data, qpos, hand_qpos, object_qpos, quat, q, R, x)  # poses suffice
         pair, dist = closest_checked_pair(model, data, geom_xpos, geom_rbound, checked_pairs,
                                           collision_margin)  # fmt: skip
         if pair >= 0:

@@ -106,6 +106,18 @@ def set_configuration(
 
     ``R_base_object`` must be C-contiguous (3, 3); its quaternion comes from ``mju_mat2Quat``.
     """
+    set_pose(model, data, qpos, hand_qpos, object_qpos, quat, q, R_base_object, p_base_object)
+    mj_comPos(model, data)
+
+
+@njit(cache=True)
+def set_pose(
+    model: np.uint64, data: np.uint64, qpos: FloatArray, hand_qpos: IntArray, object_qpos: int,
+    quat: FloatArray, q: FloatArray, R_base_object: FloatArray, p_base_object: FloatArray,
+) -> None:  # pragma: no cover - compiled  # fmt: skip
+    """Write (theta, R, x) into qpos and run ``mj_kinematics`` only: the bodies' and geoms'
+    poses, all that ``mj_geomDistance`` reads (no Jacobians or dynamics afterwards before a
+    :func:`set_configuration`)."""
     for k in range(hand_qpos.shape[0]):
         qpos[hand_qpos[k]] = q[k]
     for a in range(3):
@@ -114,7 +126,6 @@ def set_configuration(
     for a in range(4):
         qpos[object_qpos + 3 + a] = quat[a]
     mj_kinematics(model, data)
-    mj_comPos(model, data)
 
 
 @njit(cache=True)
