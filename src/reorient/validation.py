@@ -358,8 +358,8 @@ class _Geometry:
         G = mujoco.mjtGeom
         self.object_type = int(m.geom_type[hand.object_geom_id])
         self.object_size = m.geom_size[hand.object_geom_id].astype(np.float64)
-        self.types = [int(m.geom_type[g]) for g in hand.plate_geom_ids]
-        self.sizes = [m.geom_size[g].astype(np.float64) for g in hand.plate_geom_ids]
+        self.types = [int(m.geom_type[g]) for g in hand.contact_geom_ids]
+        self.sizes = [m.geom_size[g].astype(np.float64) for g in hand.contact_geom_ids]
         self.plates = [t == int(G.mjGEOM_BOX) for t in self.types]
         # MuJoCo's distance is closed-form for a box face on a sphere; else its convex solver.
         exact = self.object_type == int(G.mjGEOM_SPHERE) and all(self.plates)
@@ -371,7 +371,7 @@ class _Geometry:
         R_o, x_o = d.geom_xmat[go].reshape(3, 3), d.geom_xpos[go]
         off_object, n_o = surface_distance(self.object_type, self.object_size, R_o.T @ (p - x_o))
         R_b, x_b = self.hand.object_pose()
-        g = int(self.hand.plate_geom_ids[i])
+        g = int(self.hand.contact_geom_ids[i])
         R_g, x_g = d.geom_xmat[g].reshape(3, 3).copy(), d.geom_xpos[g]
         in_geom = R_g.T @ (p - x_g)
         off_finger, n_f = surface_distance(self.types[i], self.sizes[i], in_geom)
@@ -485,7 +485,7 @@ def _sample_checks(
             note("on_finger", c.off_finger, k, at)
             if c.outside_plate > -math.inf:
                 note("plate", c.outside_plate, k, at)
-            note("tangency", abs(hand.plate_object_distance(i)), k, at)
+            note("tangency", abs(hand.contact_object_distance(i)), k, at)
             cos = float(np.clip(-c.normal_object @ c.normal_finger, -1.0, 1.0))
             note("normals", math.acos(cos) if cos < 1.0 - 1e-15 else
                  float(np.linalg.norm(np.cross(c.normal_object, c.normal_finger))), k, at)

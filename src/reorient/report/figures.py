@@ -112,7 +112,7 @@ def figure_contact_paths(plan: PlanFile, hand: HandModel) -> MplFigure:
     for j, (ax, i) in enumerate(zip(axes, fingers, strict=True)):
         chart = charts[j]
         if chart.kind == "box":
-            hx, hy = chart.scale * hand.model.geom_size[int(hand.plate_geom_ids[i]), :2]
+            hx, hy = chart.scale * hand.model.geom_size[int(hand.contact_geom_ids[i]), :2]
             ax.add_patch(_rectangle(hx, hy))
         else:
             for line in chart.outline:

@@ -81,7 +81,7 @@ def finger_colours(n: int) -> list[str]:
 
 def plate_indices(plan: PlanFile, hand: HandModel) -> list[int]:
     """Index of the finger of each contact, from ``model.contact_geoms``."""
-    names = list(hand.plate_geom_names)
+    names = list(hand.contact_geom_names)
     return [names.index(g) if g in names else j for j, g in enumerate(plan.model["contact_geoms"])]
 
 
@@ -98,7 +98,7 @@ def contact_points_in_fingers(plan: PlanFile, hand: HandModel) -> FloatArray:
     for n in range(plan.n_samples):
         hand.set_state(plan.q[n], R_all[n], plan.object_pos[n])
         for j, i in enumerate(fingers):
-            R_base_geom, p_base_geom = hand.plate_pose(i)
+            R_base_geom, p_base_geom = hand.contact_geom_pose(i)
             out[n, j] = R_base_geom.T @ (plan.contact_points[n, j] - p_base_geom)
     return out
 
@@ -134,7 +134,7 @@ def finger_chart(hand: HandModel, i: int) -> SurfaceChart:
       (a capsule's ends continue beyond the seams ``z = +-h``);
     * sphere, ellipsoid: longitude and latitude about the geom's z axis [deg].
     """
-    g = int(hand.plate_geom_ids[i])
+    g = int(hand.contact_geom_ids[i])
     kind = hand.description.fingers[i].contact_geom_type
     size = hand.model.geom_size[g].astype(np.float64)
     if kind == "box":
@@ -157,7 +157,7 @@ def chart_coordinates(chart: SurfaceChart, hand: HandModel, i: int,
     if chart.kind == "box":
         return chart.scale * p[..., 0:2]
     if chart.kind in ("capsule", "cylinder"):
-        r = float(hand.model.geom_size[int(hand.plate_geom_ids[i]), 0])
+        r = float(hand.model.geom_size[int(hand.contact_geom_ids[i]), 0])
         phi = np.arctan2(p[..., 1], p[..., 0])
         return np.stack((chart.scale * p[..., 2], chart.scale * r * phi), axis=-1)
     lon = np.degrees(np.arctan2(p[..., 1], p[..., 0]))
@@ -227,9 +227,9 @@ def finger_chain_bodies(hand: HandModel) -> list[list[int]]:
 
 def _finger_tip(hand: HandModel, i: int) -> FloatArray:
     """The polyline's last point: a plate's far end, else the contact geom's centre."""
-    R_base_geom, p_base_geom = hand.plate_pose(i)
+    R_base_geom, p_base_geom = hand.contact_geom_pose(i)
     if hand.description.fingers[i].contact_geom_type == "box":
-        size = hand.model.geom_size[int(hand.plate_geom_ids[i])]
+        size = hand.model.geom_size[int(hand.contact_geom_ids[i])]
         return p_base_geom + R_base_geom[:, 0] * float(size[0])  # type: ignore[no-any-return]
     return p_base_geom
 
@@ -261,13 +261,13 @@ def plate_faces(plan: PlanFile, hand: HandModel) -> dict[int, FloatArray]:
     boxes = [f.index for f in hand.description.fingers if f.contact_geom_type == "box"]
     local = {}
     for i in boxes:
-        hx, hy, hz = hand.model.geom_size[int(hand.plate_geom_ids[i])]
+        hx, hy, hz = hand.model.geom_size[int(hand.contact_geom_ids[i])]
         local[i] = np.array([[-hx, -hy, hz], [hx, -hy, hz], [hx, hy, hz], [-hx, hy, hz]])
     out = {i: np.zeros((plan.n_samples, 4, 3)) for i in boxes}
     for n in range(plan.n_samples):
         hand.set_state(plan.q[n], R_all[n], plan.object_pos[n])
         for i in boxes:
-            R_base_plate, p_base_plate = hand.plate_pose(i)
+            R_base_plate, p_base_plate = hand.contact_geom_pose(i)
             out[i][n] = p_base_plate + local[i] @ R_base_plate.T
     return out
 
