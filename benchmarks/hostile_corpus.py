@@ -41,7 +41,6 @@ import stat
 import sys
 import tempfile
 import time
-from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -49,7 +48,7 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 import numpy as np  # noqa: E402
-from fuzz_plan import Capture  # noqa: E402 (the same in-process capture)
+from fuzz_plan import Capture, Tally  # noqa: E402 (the same capture and tally)
 
 from fuzz_strategies import check_contract  # noqa: E402
 from reorient.hand_model import HandModel  # noqa: E402
@@ -58,13 +57,6 @@ from reorient.subgoal_planner import generate_subgoal, paper_task  # noqa: E402
 
 CANARY_XML = ('<mujoco><worldbody><body name="canary"><geom size="0.01"/></body>'
               '</worldbody></mujoco>')
-
-
-class Tally:
-    def __init__(self) -> None:
-        self.codes: Counter[int] = Counter()
-        self.broken: list[str] = []
-        self.times: list[float] = []
 
 
 def run(
@@ -80,9 +72,9 @@ def run(
         tally.codes[outcome.code] += 1
         code, err = outcome.code, outcome.err
     except AssertionError as exc:
-        tally.broken.append(f"{' '.join(a[:50] for a in argv)[:200]}: {str(exc)[:300]}")
+        tally.violations.append(f"{' '.join(a[:50] for a in argv)[:200]}: {str(exc)[:300]}")
     except Exception as exc:  # noqa: BLE001 - a hang or a harness bug
-        tally.broken.append(f"{argv[:3]}: {exc.__class__.__name__}: {exc}"[:300])
+        tally.violations.append(f"{argv[:3]}: {exc.__class__.__name__}: {exc}"[:300])
     tally.times.append(time.perf_counter() - started)
     return code, err
 
@@ -158,6 +150,13 @@ def _trick(trick: str, body: str, outside: Path) -> str:
     return f'<!DOCTYPE mujoco SYSTEM "{outside}/canary.xml">' + body
 
 
+def plan_argv(command: str, folder: Path) -> list[str]:
+    """``command`` on ``folder/plan.json``, its outputs (if any) in ``folder``."""
+    outputs = {"validate": [], "simulate": ["--out", str(folder / "sim.json")],
+               "report": ["--out", str(folder / "report"), "--no-simulate"]}  # fmt: skip
+    return [command, str(folder / "plan.json"), *outputs[command]]
+
+
 def embedded_cases(base: dict[str, Any], root: Path, rng: random.Random, n: int,
                    tally: Tally) -> None:  # fmt: skip
     outside = root / "outside"
@@ -166,21 +165,18 @@ def embedded_cases(base: dict[str, Any], root: Path, rng: random.Random, n: int,
     xml = base["model"]["xml"]
     for k in range(n):
         command = rng.choice(["validate", "simulate", "report"])
-        extra = {"validate": [], "simulate": ["--out", "sim.json"],
-                 "report": ["--out", "report", "--no-simulate"]}[command]  # fmt: skip
         if rng.random() < 0.15:  # tricks without a file target
             folder = root / f"embedded{k}"
             folder.mkdir()
             data = json.loads(json.dumps(base))
             trick, data["model"]["xml"] = xml_tricks(xml, outside, rng)
             (folder / "plan.json").write_text(json.dumps(data))
-            argv = [command, str(folder / "plan.json"),
-                    *[str(folder / a) if a in ("sim.json", "report") else a for a in extra]]
+            argv = plan_argv(command, folder)
             code, err = run(tally, argv, folder, ("sim.json", "report"))
             # A processing instruction is ignored by MuJoCo's parser (nothing is read).
             if (code == 0 and trick != "stylesheet") or "canary" in err.replace(
                     f"{outside}/canary.xml", ""):  # fmt: skip
-                tally.broken.append(f"{command} {trick}: exit {code}, or shows the file")
+                tally.violations.append(f"{command} {trick}: exit {code}, or shows the file")
             continue
         kind = rng.choice(ATTACKS)
         index = rng.randrange(len(file_targets(outside, True)))
@@ -195,17 +191,16 @@ def embedded_cases(base: dict[str, Any], root: Path, rng: random.Random, n: int,
             if assets is not None:
                 data["model"]["assets"] = assets
             (folder / "plan.json").write_text(json.dumps(data))
-            argv = [command, str(folder / "plan.json"),
-                    *[str(folder / a) if a in ("sim.json", "report") else a for a in extra]]
+            argv = plan_argv(command, folder)
             code, err = run(tally, argv, folder, ("sim.json", "report"))
             if code not in (2, -1):
-                tally.broken.append(f"{command} {kind} {target}: exit {code} for a model "
+                tally.violations.append(f"{command} {kind} {target}: exit {code} for a model "
                                     "naming a file outside the plan")  # fmt: skip
             # The refused path is quoted (maybe truncated): compare what surrounds it.
             text = err.replace(str(folder), "<plan>").replace(str(outside), "<outside>")
             messages.append(re.sub(r"(canary|missing)[^'\s]*|(can|mis)$", "<name>", text.strip()))
         if messages[0] != messages[1]:
-            tally.broken.append(f"{command} {kind}: the message reveals whether the file "
+            tally.violations.append(f"{command} {kind}: the message reveals whether the file "
                                 f"exists: {messages[0]!r} vs {messages[1]!r}")  # fmt: skip
 
 
@@ -289,7 +284,7 @@ def output_cases(plan_path: Path, root: Path, rng: random.Random, n: int, tally:
             allowed += ("nowhere",)
         run(tally, argv, folder, allowed)
         if not still():
-            tally.broken.append(f"{command} --out {kind}: replaced or damaged what was there")
+            tally.violations.append(f"{command} --out {kind}: replaced or damaged what was there")
 
 
 # ------------------------------------------------------------------- model files (class 1)
@@ -339,7 +334,7 @@ def model_cases(root: Path, rng: random.Random, n: int, tally: Tally, good_xml: 
                 if command == "plan" else ["grasp", "--model", path, "--out", out])
         code, _ = run(tally, argv, folder, ("out",) + tuple(p.name for p in folder.iterdir()))
         if code == 0:
-            tally.broken.append(f"{command} --model {kind}: accepted a broken model")
+            tally.violations.append(f"{command} --model {kind}: accepted a broken model")
 
 
 def main() -> int:
@@ -375,10 +370,10 @@ def main() -> int:
     for name, t in tallies.items():
         n = len(t.times)
         print(f"{name:<16}{n:>7}{t.codes[0]:>8}{t.codes[1]:>8}{t.codes[2]:>8}"
-              f"{len(t.broken):>8}{max(t.times, default=0.0):>8.1f}")
-        broken += len(t.broken)
+              f"{len(t.violations):>8}{max(t.times, default=0.0):>8.1f}")
+        broken += len(t.violations)
     for name, t in tallies.items():
-        for line in t.broken[:15]:
+        for line in t.violations[:15]:
             print(f"BROKEN {name}: {line}")
     print(f"\n(cases in {root})")
     return 1 if broken else 0

@@ -372,14 +372,6 @@ def doc_block(stage: str) -> str:
             f"{markdown(stage)}\n<!-- end conditions -->")  # fmt: skip
 
 
-def markdown_validation() -> str:
-    """The docs' table of validate's checks and tolerances."""
-    lines = ["| check | tolerance | how |", "| --- | --- | --- |"]
-    for v in VALIDATION:
-        lines.append(f"| {v.name} | {v.tolerance:g} {v.unit} | {v.how} |")
-    return "\n".join(lines)
-
-
 def _main() -> None:  # pragma: no cover - a documentation helper
     for stage in STAGES:
         print(doc_block(stage))

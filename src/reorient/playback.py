@@ -195,43 +195,9 @@ def simulation_track(
     tk = np.asarray(times, dtype=np.float64)
     if tk.size > 1 and np.any(np.diff(tk) < 0):
         raise ReorientError("times must be non-decreasing")
-    record_step: NDArray[np.int64] | None = None
-    n = tk.size
-    q_out = np.empty((0, 0))
-    quat_out = np.empty((n, 4))
-    pos_out = np.empty((n, 3))
-    points = np.empty((0, 0, 3))
-    state = {"j": 0}
-
-    def record(k: int, run: PhysicsRun) -> bool:
-        nonlocal record_step, q_out, points
-        hand = run.hand
-        if record_step is None:  # the first step: the run's time step and sizes are known
-            t0 = float(plan.t[0])
-            n_steps = int(round((float(plan.t[-1]) - t0) / run.timestep))
-            record_step = np.clip(np.rint((tk - t0) / run.timestep), 0, n_steps).astype(np.int64)
-            q_out = np.empty((n, hand.n_joints))
-            points = np.full((n, hand.n_fingers, 3), np.nan)
-        finger_of_geom = {int(g): i for i, g in enumerate(hand.contact_geom_ids)}
-        obj_geom = hand.object_geom_id
-        j = state["j"]
-        q, _ = run.joint_state()
-        while j < n and record_step[j] == k:
-            quat, p = run.object_state()
-            q_out[j], quat_out[j], pos_out[j] = q, quat, p
-            d = hand.data
-            for c in range(d.ncon):
-                con = d.contact[c]
-                g1, g2 = int(con.geom1), int(con.geom2)
-                other = g2 if g1 == obj_geom else g1 if g2 == obj_geom else -1
-                finger = finger_of_geom.get(other, -1)
-                if finger >= 0 and np.isnan(points[j, finger, 0]):
-                    points[j, finger] = con.pos
-            j += 1
-        state["j"] = j
-        return j == n
-
-    simulate_plan(plan, controller, gains=gains, contact=contact, observer=record)
+    recorder = _TrackRecorder(plan, tk)
+    simulate_plan(plan, controller, gains=gains, contact=contact, observer=recorder)
+    q_out, quat_out, pos_out, points = recorder.arrays()
     nf = points.shape[1]
     return Track(
         source=f"simulation ({controller})",
@@ -244,3 +210,55 @@ def simulation_track(
         contact_fingers=tuple(range(nf)),
         contact_forces=None,
     )
+
+
+class _TrackRecorder:
+    """``simulate_plan``'s observer for :func:`simulation_track`: records the state at the
+    integration step nearest each requested time; ends the run after the last one."""
+
+    def __init__(self, plan: PlanFile, times: FloatArray) -> None:
+        self.plan, self.times, self.next = plan, times, 0
+        self.record_step: NDArray[np.int64] | None = None
+        self.q = np.empty((0, 0))
+        self.quat = np.empty((times.size, 4))
+        self.pos = np.empty((times.size, 3))
+        self.points = np.empty((0, 0, 3))
+        self.finger_of_geom: dict[int, int] = {}
+
+    def _start(self, run: PhysicsRun) -> NDArray[np.int64]:
+        """At the first step: the run's time step, the hand's sizes and geoms are known."""
+        hand, n = run.hand, self.times.size
+        t0 = float(self.plan.t[0])
+        n_steps = int(round((float(self.plan.t[-1]) - t0) / run.timestep))
+        steps = np.clip(np.rint((self.times - t0) / run.timestep), 0, n_steps).astype(np.int64)
+        self.q = np.empty((n, hand.n_joints))
+        self.points = np.full((n, hand.n_fingers, 3), np.nan)
+        self.finger_of_geom = {int(g): i for i, g in enumerate(hand.contact_geom_ids)}
+        self.record_step = steps
+        return steps
+
+    def __call__(self, k: int, run: PhysicsRun) -> bool:
+        steps = self.record_step if self.record_step is not None else self._start(run)
+        n, j = self.times.size, self.next
+        if j < n and steps[j] == k:
+            hand = run.hand
+            q, _ = run.joint_state()
+            quat, p = run.object_state()
+            obj_geom = hand.object_geom_id
+            while j < n and steps[j] == k:
+                self.q[j], self.quat[j], self.pos[j] = q, quat, p
+                d = hand.data
+                for c in range(d.ncon):
+                    con = d.contact[c]
+                    g1, g2 = int(con.geom1), int(con.geom2)
+                    other = g2 if g1 == obj_geom else g1 if g2 == obj_geom else -1
+                    finger = self.finger_of_geom.get(other, -1)
+                    if finger >= 0 and np.isnan(self.points[j, finger, 0]):
+                        self.points[j, finger] = con.pos
+                j += 1
+            self.next = j
+        return j == n
+
+    def arrays(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """(q, object_quat, object_pos, contact_points) at the requested times."""
+        return self.q, self.quat, self.pos, self.points
