@@ -201,7 +201,9 @@ def kinematic_pass(
         status = kk.run_kinematic_pass(
             native.model, native.data, native.qpos, native.hand_qpos, native.object_qpos,
             native.quat, native.geom_xmat, native.geom_xpos, native.xpos, native.geom_rbound,
-            native.checked_pairs, native.hand_dofs, system.jacp_body, system.jacr_body, lo, hi,
+            native.geom_swept, native.geom_levers, native.xanchor, native.xaxis,
+            native.hand_joint_ids, native.hand_joint_hinge, native.checked_pairs,
+            native.hand_dofs, system.jacp_body, system.jacr_body, lo, hi,
             system.kinds, system.static, system.finger_geoms, system.finger_bodies,
             system.chart_limits, traj, cfg, icfg,
             system.n_rows, y, clock, stack, io, rec_t, rec_y, rec_out, rec_pose, rec_metrics,

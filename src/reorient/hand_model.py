@@ -31,6 +31,7 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from reorient import clearance
 from reorient.errors import ModelError, ReorientError
 from reorient.hand_description import HandDescription, geom_label
 from reorient.model_io import ModelSource, compile_model, load_mjcf
@@ -557,6 +558,7 @@ class HandModel:
         self._dynamics_current = False
         if self._native is None:
             m, d = self.model, self.data
+            joint_ids = np.array([j.joint_id for j in self.description.joints], dtype=np.int64)
             self._native = NativeHand(
                 model=np.uint64(m._address),
                 data=np.uint64(d._address),
@@ -575,6 +577,14 @@ class HandModel:
                 checked_pairs=self._checked_pair_ids,
                 quat=np.zeros(4),
                 rne=np.zeros(m.nv),
+                geom_swept=clearance.swept_spheres(m),
+                geom_levers=clearance.motion_levers(m, joint_ids, self.object_body_id),
+                xanchor=d.xanchor,
+                xaxis=d.xaxis,
+                hand_joint_ids=joint_ids,
+                hand_joint_hinge=(m.jnt_type[joint_ids] == mujoco.mjtJoint.mjJNT_HINGE).astype(
+                    np.float64
+                ),
             )
         return self._native
 

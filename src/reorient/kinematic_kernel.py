@@ -39,6 +39,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from reorient import checks
+from reorient.clearance import motion_bounds, unproven_pairs
 from reorient.contact_kinematics import (
     PLANE,
     condition_kernel,
@@ -252,12 +253,56 @@ def hermite_range_excess(
 
 
 @njit(cache=True)
+def hermite_deviation(
+    q0: float, v0: float, q1: float, v1: float, h: float, s_lo: float, s_hi: float, ref: float
+) -> float:  # pragma: no cover - compiled
+    """Largest ``|q(s) - ref|`` of the Hermite interpolant over s in [s_lo, s_hi].
+
+    At the interval's ends or at an interior extremum of the cubic (the roots of its
+    derivative, as in :func:`hermite_range_excess`).
+    """
+    a = 6.0 * (q0 - q1) + 3.0 * h * (v0 + v1)
+    b = -6.0 * (q0 - q1) - h * (4.0 * v0 + 2.0 * v1)
+    c = h * v0
+    best = max(abs(hermite(q0, v0, q1, v1, h, s_lo) - ref),
+               abs(hermite(q0, v0, q1, v1, h, s_hi) - ref))  # fmt: skip
+    r0 = r1 = -1.0
+    if abs(a) < 1e-300:
+        if abs(b) > 1e-300:
+            r0 = -c / b
+    else:
+        disc = b * b - 4.0 * a * c
+        if disc >= 0.0:
+            r = math.sqrt(disc)
+            r0 = (-b - r) / (2.0 * a)
+            r1 = (-b + r) / (2.0 * a)
+    for root in (r0, r1):
+        if s_lo < root < s_hi:
+            best = max(best, abs(hermite(q0, v0, q1, v1, h, root) - ref))
+    return best
+
+
+@njit(cache=True)
+def _time_scaling_span(traj: FloatArray, ta: float, tb: float) -> float:  # pragma: no cover
+    """d(tb) - d(ta) of the cubic time scaling (>= 0 for ta <= tb: it is monotone)."""
+    duration = traj[TRAJ_DURATION]
+    sa = min(max(ta / duration, 0.0), 1.0)
+    sb = min(max(tb / duration, 0.0), 1.0)
+    return sb * sb * (3.0 - 2.0 * sb) - sa * sa * (3.0 - 2.0 * sa)
+
+
+@njit(cache=True)
 def between_samples(
     model: np.uint64, data: np.uint64, qpos: FloatArray, hand_qpos: IntArray, object_qpos: int,
-    quat: FloatArray, geom_xpos: FloatArray, geom_rbound: FloatArray,
-    checked_pairs: NDArray[np.int32], lo: FloatArray, hi: FloatArray, traj: FloatArray,
+    quat: FloatArray, geom_xmat: FloatArray, geom_xpos: FloatArray, geom_rbound: FloatArray,
+    geom_swept: FloatArray, geom_levers: FloatArray, xanchor: FloatArray, xaxis: FloatArray,
+    joint_ids: IntArray, hinge: FloatArray, checked_pairs: NDArray[np.int32],
+    lo: FloatArray, hi: FloatArray, traj: FloatArray,
     t: float, h: float, y0: FloatArray, qd0: FloatArray, y1: FloatArray, qd1: FloatArray,
     resolution: float, collision_margin: float, collisions: bool, result: FloatArray,
+    start_xpos: FloatArray, start_xmat: FloatArray, start_xanchor: FloatArray,
+    start_xaxis: FloatArray, deviation: FloatArray, motion: FloatArray,
+    active: NDArray[np.bool_],
 ) -> int:  # pragma: no cover - compiled  # fmt: skip
     """Joint ranges and collisions strictly between two accepted samples.
 
@@ -266,7 +311,12 @@ def between_samples(
     exact extrema (:func:`hermite_range_excess`). Collisions (when ``collisions``): at
     ``n - 1`` interior sub-samples with ``n = ceil(max_j max(|dq_j|, h |qd_j|) /
     resolution)`` (at most :data:`MAX_SUBSAMPLES`), so that no joint moves more than
-    ``resolution`` [rad] between two checked states. MuJoCo's state is left at a
+    ``resolution`` [rad] between two checked states. The pairs :mod:`reorient.clearance`
+    proves clear over a half of the step are not checked at its sub-samples, and no
+    sub-sample of a half is set when it proves all of them: the first half from the start
+    sample's geometry (``start_*``: geom_xpos, geom_xmat, xanchor, xaxis at y0), the second
+    from MuJoCo's state, which must be the step's end y1. ``deviation`` (2, nq),
+    ``motion`` (2, ngeom), ``active`` (2, n_pairs) are scratch. MuJoCo's state is left at a
     sub-sample: the caller restores it.
 
     Returns:
@@ -289,18 +339,51 @@ def between_samples(
     n = min(MAX_SUBSAMPLES, int(math.ceil(travel / resolution)))
     if n < 2:
         return 0
+    # Each half of the step is proven clear from its nearer end (reorient.clearance): the
+    # first from the start sample's geometry (the caller's snapshot), the second from MuJoCo's
+    # state (the step's end). What can move within a half: the joints' Hermite deviations
+    # from that end, the object's travel and turn (the time scaling is monotone).
+    span = 0.0
+    for a in range(3):
+        span += (traj[TRAJ_X_END + a] - traj[TRAJ_X_START + a]) ** 2
+    span = math.sqrt(span)
+    angle = abs(traj[TRAJ_ANGLE])
+    unproven = np.zeros(2, dtype=np.int64)
+    for half in range(2):
+        lo_s, hi_s = 0.5 * half, 0.5 + 0.5 * half
+        for j in range(nq):
+            ref = y0[j] if half == 0 else y1[j]
+            deviation[half, j] = hermite_deviation(y0[j], qd0[j], y1[j], qd1[j], h, lo_s, hi_s,
+                                                   ref)  # fmt: skip
+        dd = _time_scaling_span(traj, t + lo_s * h, t + hi_s * h)
+        if half == 0:
+            motion_bounds(geom_levers, start_xpos, geom_rbound, start_xanchor, start_xaxis,
+                          joint_ids, hinge, deviation[0], span * dd, angle * dd,
+                          motion[0])  # fmt: skip
+            unproven[0] = unproven_pairs(start_xpos, start_xmat, geom_swept, checked_pairs,
+                                         motion[0], collision_margin, active[0])  # fmt: skip
+        else:
+            motion_bounds(geom_levers, geom_xpos, geom_rbound, xanchor, xaxis, joint_ids, hinge,
+                          deviation[1], span * dd, angle * dd, motion[1])  # fmt: skip
+            unproven[1] = unproven_pairs(geom_xpos, geom_xmat, geom_swept, checked_pairs,
+                                         motion[1], collision_margin, active[1])  # fmt: skip
+    if unproven[0] == 0 and unproven[1] == 0:
+        return 0
     q = np.empty(nq)
     R = np.empty((3, 3))
     x = np.empty(3)
     V = np.empty(6)
     for m in range(1, n):
         s = m / n
+        half = 0 if s <= 0.5 else 1
+        if unproven[half] == 0:
+            continue
         for j in range(nq):
             q[j] = hermite(y0[j], qd0[j], y1[j], qd1[j], h, s)
         object_pose(traj, t + s * h, R, x, V)
         set_pose(model, data, qpos, hand_qpos, object_qpos, quat, q, R, x)  # poses suffice
         pair, dist = closest_checked_pair(model, data, geom_xpos, geom_rbound, checked_pairs,
-                                          collision_margin)  # fmt: skip
+                                          collision_margin, active[half])  # fmt: skip
         if pair >= 0:
             result[0] = t + s * h
             result[1] = pair
@@ -313,7 +396,9 @@ def between_samples(
 def run_kinematic_pass(
     model: np.uint64, data: np.uint64, qpos: FloatArray, hand_qpos: IntArray, object_qpos: int,
     quat: FloatArray, geom_xmat: FloatArray, geom_xpos: FloatArray, xpos: FloatArray,
-    geom_rbound: FloatArray, checked_pairs: NDArray[np.int32], dofs: IntArray, jp: FloatArray,
+    geom_rbound: FloatArray, geom_swept: FloatArray, geom_levers: FloatArray,
+    xanchor: FloatArray, xaxis: FloatArray, joint_ids: IntArray, hinge: FloatArray,
+    checked_pairs: NDArray[np.int32], dofs: IntArray, jp: FloatArray,
     jr: FloatArray, lo: FloatArray, hi: FloatArray, kinds: IntArray, static: FloatArray,
     finger_geoms: IntArray, finger_bodies: IntArray, chart_limit: FloatArray, traj: FloatArray,
     cfg: FloatArray, icfg: IntArray, n_rows: int, y: FloatArray, clock: FloatArray,
@@ -359,6 +444,13 @@ def run_kinematic_pass(
     gaps = np.empty(n)
     between = np.zeros(3)
     between_code = 0
+    between_deviation = np.empty((2, nq))
+    between_motion = np.empty((2, geom_levers.shape[0]))
+    between_active = np.empty((2, checked_pairs.shape[0]), dtype=np.bool_)
+    start_xpos = np.empty_like(geom_xpos)
+    start_xmat = np.empty_like(geom_xmat)
+    start_xanchor = np.empty_like(xanchor)
+    start_xaxis = np.empty_like(xaxis)
     unresolved = 0.0
     residual = 0.0
     cond = 0.0
@@ -405,6 +497,12 @@ def run_kinematic_pass(
                                         finger_geoms, y[nq:].reshape(n, 5), gaps, 1)  # fmt: skip
                     if curved:
                         post_gap = _max_abs(gaps)
+            if check_between:
+                # MuJoCo's state is this sample's: the start of the next step's interpolant.
+                start_xpos[:, :] = geom_xpos
+                start_xmat[:, :] = geom_xmat
+                start_xanchor[:, :] = xanchor
+                start_xaxis[:, :] = xaxis
             # --- checks (the first failure in this order wins) and metrics
             k = io[1]
             code = 0
@@ -515,13 +613,20 @@ def run_kinematic_pass(
             unresolved = qd_change  # fails at this step's end sample (named, not accepted)
         if check_between:
             k = io[1]
+            collide_between = k % collision_every == 0 or t1 >= duration
             between_code = between_samples(
-                model, data, qpos, hand_qpos, object_qpos, quat, geom_xpos, geom_rbound,
+                model, data, qpos, hand_qpos, object_qpos, quat, geom_xmat, geom_xpos,
+                geom_rbound, geom_swept, geom_levers, xanchor, xaxis, joint_ids, hinge,
                 checked_pairs, lo, hi, traj, t, t1 - t, y, out, y1, end_out, resolution,
-                collision_margin, k % collision_every == 0 or t1 >= duration, between,
+                collision_margin, collide_between, between, start_xpos, start_xmat,
+                start_xanchor, start_xaxis, between_deviation, between_motion, between_active,
             )  # fmt: skip
-            # back to the step's end state (R, x are still those of t1)
-            set_configuration(model, data, qpos, hand_qpos, object_qpos, quat, y1[:nq], R, x)
+            # Back to the step's end state (R, x are still those of t1). With the drift
+            # correction the next thing done is the corrected state's set_configuration (or,
+            # on RECHART, the RESUME call's evaluation), which overwrites MuJoCo's state.
+            if not correct_drift:
+                set_configuration(model, data, qpos, hand_qpos, object_qpos, quat, y1[:nq],
+                                  R, x)  # fmt: skip
         # accept the step
         y[:] = y1
         out[:] = end_out

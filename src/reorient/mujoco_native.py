@@ -74,6 +74,13 @@ class NativeHand(NamedTuple):
         object_dof: dof address of the free joint (linear, then angular in the body frame).
         armature: (n_joints,) joint armature (added to inverse dynamics, as ``mj_inverse`` does).
         geom_rbound: (ngeom,) bounding-sphere radii [m] (0: unbounded).
+        geom_swept: (ngeom, 3) each geom's enclosing capsule
+            (:func:`reorient.clearance.swept_spheres`).
+        geom_levers: (ngeom, n_joints + 2) bounds on the geoms' motion per joint and with
+            the object (:func:`reorient.clearance.motion_levers`).
+        xanchor, xaxis: views of MuJoCo's joint anchors and axes (njnt, 3).
+        hand_joint_ids: (n_joints,) MuJoCo joint ids of the hand joints.
+        hand_joint_hinge: (n_joints,) 1.0 for a hinge, 0.0 for a slide joint.
         checked_pairs: (k, 2) geom pairs of the collision check (all but the contacts).
         quat: (4,) scratch for ``mju_mat2Quat``; rne: (nv,) scratch for ``mj_rne``.
     """
@@ -95,6 +102,12 @@ class NativeHand(NamedTuple):
     checked_pairs: NDArray[np.int32]
     quat: FloatArray
     rne: FloatArray
+    geom_swept: FloatArray
+    geom_levers: FloatArray
+    xanchor: FloatArray
+    xaxis: FloatArray
+    hand_joint_ids: IntArray
+    hand_joint_hinge: FloatArray
 
 
 @njit(cache=True)
@@ -144,15 +157,19 @@ def body_jacobians(
 @njit(cache=True)
 def closest_checked_pair(
     model: np.uint64, data: np.uint64, geom_xpos: FloatArray, geom_rbound: FloatArray,
-    pairs: NDArray[np.int32], margin: float,
+    pairs: NDArray[np.int32], margin: float, active: NDArray[np.bool_] | None = None,
 ) -> tuple[int, float]:  # pragma: no cover - compiled  # fmt: skip
     """The first checked geom pair closer than ``margin`` [m] (``mj_geomDistance``).
 
     Pairs whose bounding spheres are farther apart than ``margin`` are skipped, as MuJoCo's
-    broad phase would. Returns (pair index, signed distance [m]), or (-1, inf) when clear.
+    broad phase would, and so are the pairs with ``active[k]`` false (proven clear by the
+    caller, :mod:`reorient.clearance`). Returns (pair index, signed distance [m]), or
+    (-1, inf) when clear.
     """
     distmax = max(margin, 0.0) + 1e-3
     for k in range(pairs.shape[0]):
+        if active is not None and not active[k]:
+            continue
         g1, g2 = pairs[k, 0], pairs[k, 1]
         r1, r2 = geom_rbound[g1], geom_rbound[g2]
         if r1 > 0.0 and r2 > 0.0:

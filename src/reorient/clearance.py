@@ -1,0 +1,252 @@
+"""Proven clearance: lower bounds on geom distances over a step, to skip collision sub-samples.
+
+CONNECT checks collisions at sub-samples between accepted samples (so that no joint moves
+more than ``between_resolution`` between two checked states). Each sub-sample costs one
+``mj_kinematics`` and the narrow phase of the close pairs, and a plan of the paper's task
+has about 5 of them per step. Most of them cannot find anything: the geoms are farther
+apart than any point of them can move within the step. This module proves that, so the
+sub-samples are run only for the pairs it cannot clear (and not at all when it clears
+every pair). The check itself is unchanged: a pair is skipped only where its distance is
+proven larger than the collision margin at every instant of the step, which implies that
+every sub-sample would have passed it.
+
+Two bounds, both independent of the configuration within the step:
+
+* **Swept spheres.** Every geom lies inside a capsule fixed to it: a segment of half-length
+  ``a`` along one of its axes, inflated by a radius ``r`` (:func:`swept_spheres`): a sphere
+  is a point and its radius; a capsule or a cylinder its axis and radius; a box with
+  half-sizes ``s_k`` its longest axis and ``sqrt`` of the two other ``s^2`` (every point of
+  the box is that close to the axis); other geoms their centre and MuJoCo's bounding
+  radius ``geom_rbound`` (none when it is 0: planes, height fields). The distance of two
+  geoms is at least the distance of their segments minus both radii
+  (:func:`pair_lower_bound`, with :func:`segment_distance` exact for segments).
+* **Motion.** A point of a geom moved by hinge ``j`` through an angle ``delta`` moves by at
+  most ``|delta|`` times its distance to the axis, and that distance is at most a *lever*
+  ``L_jg``: the joint's anchor offset, plus along the chain to the geom's body every body
+  offset and twice every joint anchor offset of the bodies between (a hinge moves its
+  body's origin by at most that; a slide joint by its range), plus the geom's offset and
+  bounding radius (:func:`motion_levers`). A slide joint moves it by ``|delta|``. The
+  object's geoms move by at most ``|dx| + dphi * r_g`` (``r_g`` the bound on their
+  points' distance from the object's origin). Composing the joints' motions one at a time,
+  the displacement of any point of geom ``g`` is at most
+  ``M_g = sum_j L_jg |delta_j| + [g on the object] (|dx| + r_g dphi)``
+  (:func:`motion_bounds`), with ``delta_j`` the largest deviation of joint ``j`` from the
+  step's end over the step (the caller's Hermite interpolant) and ``dx``, ``dphi`` the
+  object's travel and turn over the step.
+
+A pair is clear over the step when ``lower bound at the step's end - M_g1 - M_g2 >
+margin + PROOF_SLACK``; ``PROOF_SLACK`` covers the engine's rounding in the narrow phase.
+Tested against ``mj_geomDistance`` and against the motion of every geom's points
+(tests/test_clearance.py).
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+from numba import njit
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: Distance [m] a proven lower bound must exceed the collision margin by for a pair to be
+#: skipped: far above the rounding of MuJoCo's narrow phase (about 1e-12 m for the analytic
+#: pairs, 1e-6 m relative for its convex solvers at these sizes).
+PROOF_SLACK = 1e-5
+
+_GEOM = mujoco.mjtGeom
+_JOINT = mujoco.mjtJoint
+
+
+def swept_spheres(model: mujoco.MjModel) -> FloatArray:
+    """Each geom's enclosing capsule, shape (ngeom, 3): (axis, half-length [m], radius [m]).
+
+    ``axis`` is the geom frame's axis (0, 1, 2) the segment lies along, or -1 for a point at
+    the geom's centre; the radius is ``inf`` for a geom without a bound (a plane).
+    """
+    out = np.zeros((model.ngeom, 3))
+    for g in range(model.ngeom):
+        kind = int(model.geom_type[g])
+        size = model.geom_size[g]
+        rbound = float(model.geom_rbound[g])
+        if kind == _GEOM.mjGEOM_SPHERE:
+            out[g] = (-1.0, 0.0, float(size[0]))
+        elif kind in (_GEOM.mjGEOM_CAPSULE, _GEOM.mjGEOM_CYLINDER):
+            out[g] = (2.0, float(size[1]), float(size[0]))
+        elif kind == _GEOM.mjGEOM_BOX:
+            k = int(np.argmax(size[:3]))
+            others = [float(size[i]) for i in range(3) if i != k]
+            out[g] = (float(k), float(size[k]), math.hypot(*others))
+        else:
+            out[g] = (-1.0, 0.0, rbound if rbound > 0.0 else math.inf)
+    return out
+
+
+def _joint_extent(model: mujoco.MjModel, j: int) -> float:
+    """How far joint ``j`` can move its body's origin [m] (inf when unbounded)."""
+    kind = int(model.jnt_type[j])
+    if kind in (_JOINT.mjJNT_HINGE, _JOINT.mjJNT_BALL):
+        return 2.0 * float(np.linalg.norm(model.jnt_pos[j]))
+    if kind == _JOINT.mjJNT_SLIDE and model.jnt_limited[j]:
+        return float(np.max(np.abs(model.jnt_range[j])))
+    return math.inf
+
+
+def _body_joints(model: mujoco.MjModel, body: int) -> range:
+    start = int(model.body_jntadr[body])
+    return range(start, start + int(model.body_jntnum[body])) if start >= 0 else range(0)
+
+
+def motion_levers(
+    model: mujoco.MjModel, joint_ids: ArrayLike, object_body: int
+) -> FloatArray:
+    """Configuration-independent motion bounds of each geom, shape (ngeom, nq + 2).
+
+    Column ``k < nq``: the most the geom's *centre* moves per radian (hinge) or metre (slide)
+    of hand joint ``joint_ids[k]``, 0 when the joint does not move the geom: the distance
+    bound from the joint's anchor to the centre along the chain (module docstring). Column
+    ``nq``: 1 for a geom that moves with the object, else 0; column ``nq + 1``: the bound
+    ``r_g`` [m] on its points' distance from the object's origin.
+    """
+    ids = [int(j) for j in np.asarray(joint_ids).ravel()]
+    nq = len(ids)
+    out = np.zeros((model.ngeom, nq + 2))
+    for g in range(model.ngeom):
+        rbound = float(model.geom_rbound[g])
+        # Walk up from the geom's body, summing what lies between each joint and the centre.
+        path = float(np.linalg.norm(model.geom_pos[g]))
+        b = int(model.geom_bodyid[g])
+        while b > 0:
+            for k, j in enumerate(ids):
+                if int(model.jnt_bodyid[j]) != b:
+                    continue
+                if int(model.jnt_type[j]) == _JOINT.mjJNT_SLIDE:
+                    out[g, k] = 1.0
+                else:
+                    others = sum(_joint_extent(model, i) for i in _body_joints(model, b) if i != j)
+                    out[g, k] = path + float(np.linalg.norm(model.jnt_pos[j])) + others
+            if b == object_body:
+                out[g, nq] = 1.0
+                out[g, nq + 1] = path + (rbound if rbound > 0.0 else math.inf)
+            path += float(np.linalg.norm(model.body_pos[b])) + sum(
+                _joint_extent(model, i) for i in _body_joints(model, b)
+            )
+            b = int(model.body_parentid[b])
+    return out
+
+
+@njit(cache=True)
+def segment_distance(
+    r0: float, r1: float, r2: float, u0: float, u1: float, u2: float, a1: float,
+    w0: float, w1: float, w2: float, a2: float,
+) -> float:  # pragma: no cover - compiled  # fmt: skip
+    """Distance [m] of the segments ``c1 + s u`` (|s| <= a1) and ``c2 + t w`` (|t| <= a2).
+
+    ``r = c1 - c2``; ``u``, ``w`` unit vectors. The stationary point of the squared distance
+    clamped to the first segment, then the second's closest point to it, then the first's
+    to that: exact for segments (for parallel ones too, from the first segment's middle).
+    """
+    b = u0 * w0 + u1 * w1 + u2 * w2
+    e = u0 * r0 + u1 * r1 + u2 * r2
+    f = w0 * r0 + w1 * r1 + w2 * r2
+    denom = 1.0 - b * b
+    s = 0.0
+    if denom > 1e-12:
+        s = min(max((b * f - e) / denom, -a1), a1)
+    t = min(max(b * s + f, -a2), a2)
+    s = min(max(b * t - e, -a1), a1)
+    d0 = r0 + s * u0 - t * w0
+    d1 = r1 + s * u1 - t * w1
+    d2 = r2 + s * u2 - t * w2
+    return math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+
+
+@njit(cache=True)
+def pair_lower_bound(
+    geom_xpos: FloatArray, geom_xmat: FloatArray, swept: FloatArray, g1: int, g2: int
+) -> float:  # pragma: no cover - compiled
+    """A lower bound [m] on the distance of geoms g1 and g2 (negative: they may touch)."""
+    k1, k2 = int(swept[g1, 0]), int(swept[g2, 0])
+    a1, a2 = swept[g1, 1], swept[g2, 1]
+    # A point is a segment of length 0 along any axis.
+    k1, a1 = (k1, a1) if k1 >= 0 else (0, 0.0)
+    k2, a2 = (k2, a2) if k2 >= 0 else (0, 0.0)
+    r0 = geom_xpos[g1, 0] - geom_xpos[g2, 0]
+    r1 = geom_xpos[g1, 1] - geom_xpos[g2, 1]
+    r2 = geom_xpos[g1, 2] - geom_xpos[g2, 2]
+    u0, u1, u2 = geom_xmat[g1, k1], geom_xmat[g1, 3 + k1], geom_xmat[g1, 6 + k1]
+    w0, w1, w2 = geom_xmat[g2, k2], geom_xmat[g2, 3 + k2], geom_xmat[g2, 6 + k2]
+    return (
+        segment_distance(r0, r1, r2, u0, u1, u2, a1, w0, w1, w2, a2) - swept[g1, 2] - swept[g2, 2]
+    )
+
+
+@njit(cache=True)
+def motion_bounds(
+    levers: FloatArray, geom_xpos: FloatArray, geom_rbound: FloatArray, xanchor: FloatArray,
+    xaxis: FloatArray, joint_ids: IntArray, hinge: FloatArray, deviation: FloatArray,
+    travel: float, turn: float, out: FloatArray,
+) -> None:  # pragma: no cover - compiled  # fmt: skip
+    """``out[g]`` := the most any point of geom g moves over the step [m].
+
+    From MuJoCo's state at the step's end (``geom_xpos``, the joints' ``xanchor``,
+    ``xaxis``): a hand geom's centre moves by at most ``sum_j delta_j (rho_j + e)``, with
+    ``rho_j`` its distance to hinge j's axis now (1 for a slide joint) and ``e = sum_i L_i
+    delta_i`` (the levers) the most it moves relative to any of its joints' axes within the
+    step; its points turn about the centre by at most ``sum_hinges delta_j`` times its
+    bounding radius. An object geom moves by ``travel + r_g turn``. ``deviation`` (nq,):
+    each hand joint's largest deviation from the step's end [rad or m].
+    """
+    nq = deviation.shape[0]
+    for g in range(levers.shape[0]):
+        e = 0.0
+        turned = 0.0
+        for k in range(nq):
+            if levers[g, k] != 0.0:
+                e += levers[g, k] * deviation[k]
+                turned += hinge[k] * deviation[k]
+        m = 0.0
+        if e > 0.0:
+            centre = 0.0
+            for k in range(nq):
+                if levers[g, k] == 0.0:
+                    continue
+                rho = 1.0
+                if hinge[k] != 0.0:
+                    j = joint_ids[k]
+                    d0 = geom_xpos[g, 0] - xanchor[j, 0]
+                    d1 = geom_xpos[g, 1] - xanchor[j, 1]
+                    d2 = geom_xpos[g, 2] - xanchor[j, 2]
+                    c0 = d1 * xaxis[j, 2] - d2 * xaxis[j, 1]
+                    c1 = d2 * xaxis[j, 0] - d0 * xaxis[j, 2]
+                    c2 = d0 * xaxis[j, 1] - d1 * xaxis[j, 0]
+                    rho = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+                centre += deviation[k] * (rho + e)
+            m = min(centre, e) + turned * geom_rbound[g]
+        if levers[g, nq] != 0.0:
+            m += travel + levers[g, nq + 1] * turn
+        out[g] = m
+
+
+@njit(cache=True)
+def unproven_pairs(
+    geom_xpos: FloatArray, geom_xmat: FloatArray, swept: FloatArray, pairs: NDArray[np.int32],
+    motion: FloatArray, margin: float, active: NDArray[np.bool_],
+) -> int:  # pragma: no cover - compiled  # fmt: skip
+    """Mark the pairs not proven clear over the step in ``active``; returns their number.
+
+    A pair is proven clear when its lower bound at the current state minus both geoms'
+    motion bounds exceeds ``margin + PROOF_SLACK``.
+    """
+    count = 0
+    for k in range(pairs.shape[0]):
+        g1, g2 = pairs[k, 0], pairs[k, 1]
+        clear = motion[g1] + motion[g2] + margin + PROOF_SLACK
+        proven = pair_lower_bound(geom_xpos, geom_xmat, swept, g1, g2) > clear
+        active[k] = not proven
+        if not proven:
+            count += 1
+    return count
