@@ -237,3 +237,32 @@ def test_swept_spheres_enclose_their_geoms(hand: HandModel) -> None:
                 nearest[k] = along
             assert np.linalg.norm(p - nearest) <= radius + 1e-12
         assert math.isfinite(radius)
+
+
+def test_prove_by_distance_uses_the_reference_pose_and_restores_the_state(
+    hand: HandModel, c_init: Configuration
+) -> None:
+    """At a recorded pose (not MuJoCo's state) the exact distance decides, and MuJoCo's
+    geom poses are left as they were."""
+    native = hand.native()
+    m, d = hand.model, hand.data
+    hand.set_state(c_init.q, c_init.R_base_object, c_init.p_base_object)
+    mujoco.mj_kinematics(m, d)
+    ref_xpos, ref_xmat = d.geom_xpos.copy(), d.geom_xmat.copy()
+    true = np.array([mujoco.mj_geomDistance(m, d, int(a), int(b), 10.0, None)
+                     for a, b in native.checked_pairs])  # fmt: skip
+    moved = c_init.q + 0.3
+    hand.set_state(moved, c_init.R_base_object, c_init.p_base_object)
+    mujoco.mj_kinematics(m, d)
+    state_xpos, state_xmat = d.geom_xpos.copy(), d.geom_xmat.copy()
+    # motion bounds that put the threshold between the closest pair's distance and the rest
+    levels = np.unique(np.round(true, 6))  # the hand is symmetric: equal distances repeat
+    threshold = 0.5 * (levels[0] + levels[1])
+    close = true < threshold
+    motion = np.full(m.ngeom, 0.5 * threshold)
+    active = np.ones(len(native.checked_pairs), dtype=bool)
+    left = clearance.prove_by_distance(native.model, native.data, d.geom_xpos, d.geom_xmat,
+                                       ref_xpos, ref_xmat, False, native.checked_pairs, motion,
+                                       0.0, active)  # fmt: skip
+    assert left == close.sum() and np.array_equal(active, close)
+    assert np.array_equal(d.geom_xpos, state_xpos) and np.array_equal(d.geom_xmat, state_xmat)

@@ -34,8 +34,12 @@ Two bounds, both independent of the configuration within the step:
   step's end over the step (the caller's Hermite interpolant) and ``dx``, ``dphi`` the
   object's travel and turn over the step.
 
-A pair is clear over the step when ``lower bound at the step's end - M_g1 - M_g2 >
-margin + PROOF_SLACK``; ``PROOF_SLACK`` covers the engine's rounding in the narrow phase.
+A pair is clear over a stretch of the step when ``lower bound at one end of it - M_g1 -
+M_g2 > margin + PROOF_SLACK``; ``PROOF_SLACK`` covers the engine's rounding in the narrow
+phase. CONNECT proves each half of a step from its nearer end: first with the swept
+spheres (:func:`unproven_pairs`, a few flops per pair), then, for the pairs they leave,
+with MuJoCo's exact distance at that end (:func:`prove_by_distance`, one narrow phase per
+pair instead of one per sub-sample).
 Tested against ``mj_geomDistance`` and against the motion of every geom's points
 (tests/test_clearance.py).
 """
@@ -48,6 +52,8 @@ import mujoco
 import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
+
+from reorient.mujoco_native import mj_geomDistance
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -245,8 +251,61 @@ def unproven_pairs(
     for k in range(pairs.shape[0]):
         g1, g2 = pairs[k, 0], pairs[k, 1]
         clear = motion[g1] + motion[g2] + margin + PROOF_SLACK
-        proven = pair_lower_bound(geom_xpos, geom_xmat, swept, g1, g2) > clear
+        # Far pairs first: every point of a swept sphere is within a + r of its centre.
+        reach = swept[g1, 1] + swept[g1, 2] + swept[g2, 1] + swept[g2, 2] + clear
+        d0 = geom_xpos[g1, 0] - geom_xpos[g2, 0]
+        d1 = geom_xpos[g1, 1] - geom_xpos[g2, 1]
+        d2 = geom_xpos[g1, 2] - geom_xpos[g2, 2]
+        proven = d0 * d0 + d1 * d1 + d2 * d2 > reach * reach
+        if not proven:
+            proven = pair_lower_bound(geom_xpos, geom_xmat, swept, g1, g2) > clear
         active[k] = not proven
         if not proven:
             count += 1
     return count
+
+
+@njit(cache=True)
+def prove_by_distance(
+    model: np.uint64, data: np.uint64, geom_xpos: FloatArray, geom_xmat: FloatArray,
+    ref_xpos: FloatArray, ref_xmat: FloatArray, at_state: bool, pairs: NDArray[np.int32],
+    motion: FloatArray, margin: float, active: NDArray[np.bool_],
+) -> int:  # pragma: no cover - compiled  # fmt: skip
+    """Clear the active pairs whose exact distance at the reference pose proves them clear.
+
+    ``mj_geomDistance`` of each pair still marked in ``active``, at the geoms' poses
+    ``ref_xpos`` (ngeom, 3) and ``ref_xmat`` (ngeom, 9): MuJoCo's state when ``at_state``;
+    else those two geoms' poses are written into MuJoCo's ``geom_xpos``/``geom_xmat``
+    (all the narrow phase reads) for the call and restored after it. A pair is cleared when
+    that distance exceeds ``motion[g1] + motion[g2] + margin + PROOF_SLACK``. Returns the
+    number of pairs left active.
+    """
+    left = 0
+    kept = np.empty((2, 12))
+    for k in range(pairs.shape[0]):
+        if not active[k]:
+            continue
+        g1, g2 = pairs[k, 0], pairs[k, 1]
+        clear = motion[g1] + motion[g2] + margin + PROOF_SLACK
+        if not at_state:
+            for i in range(2):
+                g = g1 if i == 0 else g2
+                for a in range(3):
+                    kept[i, a] = geom_xpos[g, a]
+                    geom_xpos[g, a] = ref_xpos[g, a]
+                for a in range(9):
+                    kept[i, 3 + a] = geom_xmat[g, a]
+                    geom_xmat[g, a] = ref_xmat[g, a]
+        dist = mj_geomDistance(model, data, g1, g2, 2.0 * clear + 1e-3, np.uint64(0))
+        if not at_state:
+            for i in range(2):
+                g = g1 if i == 0 else g2
+                for a in range(3):
+                    geom_xpos[g, a] = kept[i, a]
+                for a in range(9):
+                    geom_xmat[g, a] = kept[i, 3 + a]
+        if dist > clear:
+            active[k] = False
+        else:
+            left += 1
+    return left

@@ -39,7 +39,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from reorient import checks
-from reorient.clearance import motion_bounds, unproven_pairs
+from reorient.clearance import motion_bounds, prove_by_distance, unproven_pairs
 from reorient.contact_kinematics import (
     PLANE,
     condition_kernel,
@@ -362,11 +362,19 @@ def between_samples(
                           motion[0])  # fmt: skip
             unproven[0] = unproven_pairs(start_xpos, start_xmat, geom_swept, checked_pairs,
                                          motion[0], collision_margin, active[0])  # fmt: skip
+            if unproven[0]:
+                unproven[0] = prove_by_distance(model, data, geom_xpos, geom_xmat, start_xpos,
+                                                start_xmat, False, checked_pairs, motion[0],
+                                                collision_margin, active[0])  # fmt: skip
         else:
             motion_bounds(geom_levers, geom_xpos, geom_rbound, xanchor, xaxis, joint_ids, hinge,
                           deviation[1], span * dd, angle * dd, motion[1])  # fmt: skip
             unproven[1] = unproven_pairs(geom_xpos, geom_xmat, geom_swept, checked_pairs,
                                          motion[1], collision_margin, active[1])  # fmt: skip
+            if unproven[1]:
+                unproven[1] = prove_by_distance(model, data, geom_xpos, geom_xmat, geom_xpos,
+                                                geom_xmat, True, checked_pairs, motion[1],
+                                                collision_margin, active[1])  # fmt: skip
     if unproven[0] == 0 and unproven[1] == 0:
         return 0
     q = np.empty(nq)
