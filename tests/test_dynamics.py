@@ -459,3 +459,32 @@ def test_sliding_force_lies_on_the_cone_boundary_opposite_the_slip(hand: HandMod
         assert np.hypot(*f[k, 0, 0:2]) <= -mu * f[k, 0, 2] + TOL
     # The rolling contacts stay within their cones.
     assert np.all(np.hypot(f[:, 1:, 0], f[:, 1:, 1]) <= -mu * f[:, 1:, 2] + TOL)
+
+
+def test_connect_checks_the_hermite_rule_as_validate_does(
+    hand: HandModel, c_init: Configuration, rolling_success: ConnectResult
+) -> None:
+    """CONNECT's dynamic pass measures q = integral of qd by the cubic Hermite rule between
+    consecutive samples (validate's check): its worst value is that rule's residual computed
+    here from the samples, and a tolerance below it fails the segment, by name, at the end
+    sample of the first interval over it."""
+    from reorient.checks import FailureReason
+
+    s = rolling_success.samples
+    assert s.qdd is not None
+    h = np.diff(s.t)[:, None]
+    residual = np.abs(s.q[1:] - s.q[:-1] - 0.5 * h * (s.qd[1:] + s.qd[:-1])
+                      - h * h * (s.qdd[:-1] - s.qdd[1:]) / 12.0).max(axis=1)  # fmt: skip
+    worst = rolling_success.worst["hermite_residual_rad"]
+    assert worst == pytest.approx(float(residual.max()), rel=1e-12)
+    assert 0.0 < worst < ConnectSettings().hermite_tolerance
+    strict = connect(
+        hand, c_init, rotvec([0.0, math.radians(20.0), 0.0]),
+        c_init.p_base_object + [0.01, 0.005, -0.005],
+        ConnectSettings(steps=40, hermite_tolerance=0.5 * worst),
+    )  # fmt: skip
+    assert strict.failure is not None
+    assert strict.failure.reason is FailureReason.UNRESOLVED_STEP
+    first = int(np.flatnonzero(residual > 0.5 * worst)[0])
+    assert strict.failure.time == pytest.approx(float(s.t[first + 1]))
+    assert "q = integral of qd" in strict.failure.detail

@@ -205,6 +205,17 @@ CONDITIONS: tuple[Condition, ...] = (
         "or --torque-limit)", None, 0, -1, "torque_ratio", True,
         "tau = M_H theta_ddot + h_H - tau_H (eqs. (10), (12)) plus passive joint torques",
     ),
+    Condition(
+        "hermite_rule", "10", "the samples resolve q = integral of qd", DYNAMIC,
+        FailureReason.UNRESOLVED_STEP,
+        "largest |q1 - q0 - h (qd0 + qd1) / 2 - h^2 (qdd0 - qdd1) / 12| over consecutive "
+        "samples (the cubic Hermite rule)", "rad",
+        "`hermite_tolerance` = {hermite_tolerance} rad, validate's tolerance",
+        "hermite_tolerance", 0, -1, "hermite_residual_rad", True,
+        "validate checks the same rule on the plan file; a steep null-space objective once "
+        "changed theta_dot faster than the samples resolve, in segments CONNECT accepted and "
+        "validate refused (the paper's task: at most 2.8e-4 rad in every segment of seeds 0-5)",
+    ),
 )
 
 

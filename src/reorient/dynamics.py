@@ -277,9 +277,26 @@ def dynamic_pass(
     tau[count:] = 0.0
     ratio = np.abs(tau[:count]) / hand.torque_limit
     over = np.flatnonzero((ratio > 1.0).any(axis=1))
+    # q = integral of qd between samples (the cubic Hermite rule, as validate checks it)
+    h = np.diff(s.t)[:, None]
+    hermite = np.abs(s.q[1:] - s.q[:-1] - 0.5 * h * (qd[1:] + qd[:-1])
+                     - h * h * (qdd[:-1] - qdd[1:]) / 12.0).max(axis=1, initial=0.0)  # fmt: skip
+    unresolved = np.flatnonzero(hermite > settings.hermite_tolerance)
     failure: Failure | None = None
     last = count
-    if over.size:
+    if unresolved.size and int(unresolved[0]) + 1 < min(count, over[0] if over.size else n):
+        k = int(unresolved[0])
+        j = int(np.argmax(np.abs(s.q[k + 1] - s.q[k] - 0.5 * h[k] * (qd[k + 1] + qd[k])
+                                 - h[k] * h[k] * (qdd[k] - qdd[k + 1]) / 12.0)))  # fmt: skip
+        failure = Failure(
+            FailureReason.UNRESOLVED_STEP,
+            float(s.t[k + 1]),
+            f"q = integral of qd off by {hermite[k]:.2e} rad at joint {hand.joint_names[j]} "
+            f"between t = {s.t[k]:.3f} s and {s.t[k + 1]:.3f} s (the samples do not resolve "
+            f"the motion)",
+        )
+        last = k + 2
+    elif over.size:
         k = int(over[0])
         j = int(np.argmax(ratio[k]))
         failure = Failure(
@@ -297,6 +314,8 @@ def dynamic_pass(
     if processed:
         worst["torque_ratio"] = float(ratio[:processed].max())
         worst["min_normal_force_N"] = float(forces.min_normal_force[:processed].min())
+    if last > 1:
+        worst["hermite_residual_rad"] = float(hermite[: last - 1].max())
     samples = replace(
         s,
         t=s.t[:last],

@@ -86,6 +86,11 @@ class ConnectSettings:
         strict_steps: a step over which theta_dot still changes by more than
             ``max_qd_change`` after ``max_halvings`` halvings fails ("step unresolved after
             the last halving") instead of being accepted.
+        hermite_tolerance: largest error [rad] of the cubic Hermite rule ``q1 - q0 = h (qd0
+            + qd1) / 2 + h^2 (qdd0 - qdd1) / 12`` between consecutive samples (the dynamic
+            pass, once theta_ddot is known); a larger one fails ("step unresolved after the
+            last halving"): the samples do not resolve the motion. ``validate`` checks the
+            same rule with the same tolerance.
     """
 
     segment_time: float = 1.0
@@ -109,6 +114,7 @@ class ConnectSettings:
     between_resolution: float = 0.01
     strict_steps: bool = True
     tangency_tolerance: float = 1e-9
+    hermite_tolerance: float = 1e-3
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.segment_time) and self.segment_time > 0):
@@ -122,6 +128,10 @@ class ConnectSettings:
         if not (math.isfinite(self.between_resolution) and self.between_resolution > 0.0):
             raise ReorientError(
                 f"between-sample resolution must be > 0 rad, got {self.between_resolution!r}"
+            )
+        if not (math.isfinite(self.hermite_tolerance) and self.hermite_tolerance > 0.0):
+            raise ReorientError(
+                f"Hermite tolerance must be > 0 rad, got {self.hermite_tolerance!r}"
             )
         for name in ("min_normal_force", "normal_force_ratio"):
             value = getattr(self, name)
