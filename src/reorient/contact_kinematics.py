@@ -534,7 +534,6 @@ def nullspace_motion(
     nq = q.shape[0]
     k = params[N_STATIC]
     scale = params[N_STATIC + 1]
-    band = params[N_STATIC + 2 + 2 * nq]
     speed = math.sqrt(V[3] * V[3] + V[4] * V[4] + V[5] * V[5]) + math.sqrt(
         V[0] * V[0] + V[1] * V[1] + V[2] * V[2]
     ) / scale
@@ -544,16 +543,7 @@ def nullspace_motion(
     for a in range(nq):
         mid = params[N_STATIC + 2 + a]
         w = params[N_STATIC + 2 + nq + a]
-        if band > 0.0:
-            z[a] = 0.0
-            if w > 0.0:
-                r = 1.0 / math.sqrt(w)
-                b = band * 2.0 * r
-                m = r - abs(q[a] - mid)
-                if m < b:
-                    z[a] = -k * speed * math.copysign((b - m) ** 2 / (b * b * b), q[a] - mid) * r
-        else:
-            z[a] = -k * speed * (q[a] - mid) * w
+        z[a] = -k * speed * (q[a] - mid) * w
     Jz = J @ z
     correction = np.linalg.lstsq(J, Jz)[0]
     for a in range(nq):
@@ -860,8 +850,7 @@ class ContactSystem:
             finite = np.isfinite(lo) & np.isfinite(hi) & (hi > lo)
             mid = np.where(finite, 0.5 * (lo + hi), 0.0)
             inv_r2 = np.where(finite, 1.0 / np.square(0.5 * np.where(finite, hi - lo, 1.0)), 0.0)
-            band = float(getattr(hand, "nullspace_band", 0.0))
-            extra = np.concatenate(([gain, float(hand.object_radius)], mid, inv_r2, [band]))
+            extra = np.concatenate(([gain, float(hand.object_radius)], mid, inv_r2))
             pad = np.zeros((len(contacts), extra.size))
             pad[0] = extra
             self.static = np.hstack((self.static, pad))
