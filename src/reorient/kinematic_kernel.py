@@ -356,25 +356,19 @@ def between_samples(
             deviation[half, j] = hermite_deviation(y0[j], qd0[j], y1[j], qd1[j], h, lo_s, hi_s,
                                                    ref)  # fmt: skip
         dd = _time_scaling_span(traj, t + lo_s * h, t + hi_s * h)
-        if half == 0:
-            motion_bounds(geom_levers, start_xpos, geom_rbound, start_xanchor, start_xaxis,
-                          joint_ids, hinge, deviation[0], span * dd, angle * dd,
-                          motion[0])  # fmt: skip
-            unproven[0] = unproven_pairs(start_xpos, start_xmat, geom_swept, checked_pairs,
-                                         motion[0], collision_margin, active[0])  # fmt: skip
-            if unproven[0]:
-                unproven[0] = prove_by_distance(model, data, geom_xpos, geom_xmat, start_xpos,
-                                                start_xmat, False, checked_pairs, motion[0],
-                                                collision_margin, active[0])  # fmt: skip
-        else:
-            motion_bounds(geom_levers, geom_xpos, geom_rbound, xanchor, xaxis, joint_ids, hinge,
-                          deviation[1], span * dd, angle * dd, motion[1])  # fmt: skip
-            unproven[1] = unproven_pairs(geom_xpos, geom_xmat, geom_swept, checked_pairs,
-                                         motion[1], collision_margin, active[1])  # fmt: skip
-            if unproven[1]:
-                unproven[1] = prove_by_distance(model, data, geom_xpos, geom_xmat, geom_xpos,
-                                                geom_xmat, True, checked_pairs, motion[1],
-                                                collision_margin, active[1])  # fmt: skip
+        at_end = half == 1
+        ref_xpos = geom_xpos if at_end else start_xpos
+        ref_xmat = geom_xmat if at_end else start_xmat
+        ref_xanchor = xanchor if at_end else start_xanchor
+        ref_xaxis = xaxis if at_end else start_xaxis
+        motion_bounds(geom_levers, ref_xpos, geom_rbound, ref_xanchor, ref_xaxis, joint_ids,
+                      hinge, deviation[half], span * dd, angle * dd, motion[half])  # fmt: skip
+        unproven[half] = unproven_pairs(ref_xpos, ref_xmat, geom_swept, checked_pairs,
+                                        motion[half], collision_margin, active[half])  # fmt: skip
+        if unproven[half]:
+            unproven[half] = prove_by_distance(model, data, geom_xpos, geom_xmat, ref_xpos,
+                                               ref_xmat, at_end, checked_pairs, motion[half],
+                                               collision_margin, active[half])  # fmt: skip
     if unproven[0] == 0 and unproven[1] == 0:
         return 0
     q = np.empty(nq)
