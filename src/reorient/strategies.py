@@ -55,9 +55,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from reorient import so3
+from reorient.checks import FailureReason
 from reorient.configuration import Configuration
-from reorient.connect import ConnectResult, connect, warm_up
+from reorient.connect import ConnectResult, connect, kinematic_pass, warm_up
 from reorient.contact_kinematics import contact_system
+from reorient.dynamics import dynamic_pass
 from reorient.errors import ReorientError
 from reorient.hand_model import HandModel
 from reorient.sampling import make_rotation_sampler, sample_ball
@@ -74,7 +76,7 @@ from reorient.subgoal_planner import (
     generate_subgoal,
 )
 from reorient.surfaces.kernels import edge_kernel
-from reorient.trajectory import time_scaling
+from reorient.trajectory import ObjectTrajectory, time_scaling
 
 FloatArray = NDArray[np.float64]
 
@@ -121,6 +123,13 @@ class GuidedSettings:
     screen: int = 4
     screen_margin: float = 0.0
     screen_plate: bool = False
+    screen_order: int = 1
+    screen_bend: float = math.inf
+    screen_unblock: bool = False
+    screen_goal: bool = False
+    step_scale: float = 1.0
+    screen_collision: bool = False
+    lazy_dynamics: bool = True
 
     def __post_init__(self) -> None:
         if self.tournament < 1:
@@ -131,6 +140,10 @@ class GuidedSettings:
             raise ReorientError(f"screen must be >= 1 poses per candidate, got {self.screen}")
         if math.isnan(self.screen_margin):
             raise ReorientError("screen_margin must be a number or inf, got nan")
+        if self.screen_order not in (1, 2):
+            raise ReorientError(f"screen_order must be 1 or 2, got {self.screen_order}")
+        if not self.screen_bend > 0.0:
+            raise ReorientError(f"screen_bend must be > 0 rad or inf, got {self.screen_bend!r}")
 
 
 def plan(
@@ -170,7 +183,9 @@ class _Tree:
         self.x = np.empty((capacity, 3))
         self.remaining = np.full(capacity, np.inf)
         self.failed = np.zeros(capacity)
+        self.dead = np.zeros(capacity, dtype=bool)
         self.maps: dict[int, tuple[FloatArray, FloatArray]] = {}
+        self.block: dict[int, tuple[int, float]] = {}
         self.R[0], self.x[0] = root.R_base_object, root.p_base_object
 
     def add(self, parent: int, result: ConnectResult) -> int:
@@ -182,9 +197,32 @@ class _Tree:
             self.x = np.concatenate((self.x, np.empty_like(self.x)))
             self.remaining = np.concatenate((self.remaining, np.full(n, np.inf)))
             self.failed = np.concatenate((self.failed, np.zeros(n)))
+            self.dead = np.concatenate((self.dead, np.zeros(n, dtype=bool)))
         self.nodes.append(TreeNode(parent, result.end, result))
         self.R[n], self.x[n] = result.end.R_base_object, result.end.p_base_object
         return n
+
+    def kill(self, index: int) -> None:
+        """Take node ``index`` and its subtree out of the search (children follow their
+        parents in index order)."""
+        self.dead[index] = True
+        for k in range(index + 1, len(self.nodes)):
+            if self.dead[self.nodes[k].parent]:
+                self.dead[k] = True
+        self.remaining[: len(self.nodes)][self.dead[: len(self.nodes)]] = np.inf
+
+    def alive(self, chain: tuple[int, ...]) -> tuple[tuple[TreeNode, ...], tuple[int, ...]]:
+        """The tree without its dead nodes, and ``chain`` in its indices."""
+        n = len(self.nodes)
+        if not self.dead[:n].any():
+            return tuple(self.nodes), chain
+        new = np.cumsum(~self.dead[:n]) - 1
+        nodes = tuple(
+            TreeNode(int(new[node.parent]) if node.parent >= 0 else -1, node.config, node.segment)
+            for k, node in enumerate(self.nodes)
+            if not self.dead[k]
+        )
+        return nodes, tuple(int(new[k]) for k in chain)
 
 
 def first_order_map(hand: HandModel, config: Configuration) -> tuple[FloatArray, FloatArray]:
@@ -244,7 +282,8 @@ def guided_search(
     params = task.parameters
     connect_with = connect_settings(task)
     dT = connect_with.segment_time
-    sampler = make_rotation_sampler(params.sampler, params.phi_max)
+    sampler = make_rotation_sampler(params.sampler, min(math.pi, gs.step_scale * params.phi_max))
+    r_step = gs.step_scale * params.r_max
     hand = task.hand
     warm_up(hand, task.start)  # compilation is not the planner's time
     started = time.perf_counter()
@@ -259,6 +298,9 @@ def guided_search(
     calls = 0
     candidates = 0
 
+    lazy = gs.lazy_dynamics and connect_with.dynamics
+    pending: dict[int, ObjectTrajectory] = {}  # nodes whose dynamic pass has not run yet
+
     def attempt(start: Configuration, R: FloatArray, x: FloatArray) -> ConnectResult:
         nonlocal calls
         calls += 1
@@ -267,11 +309,47 @@ def guided_search(
             failures[result.failure.reason.value] += 1
         return result
 
+    def attempt_kinematic(
+        start: Configuration, R: FloatArray, x: FloatArray
+    ) -> tuple[ConnectResult, ObjectTrajectory]:
+        """CONNECT's kinematic pass only (its first half, exactly as :func:`connect` runs
+        it); the trajectory is kept for the dynamic pass."""
+        nonlocal calls
+        calls += 1
+        trajectory = ObjectTrajectory.between(
+            start.R_base_object, start.p_base_object, R, x, connect_with.segment_time
+        )
+        result = kinematic_pass(hand, start, trajectory, connect_with)
+        if result.failure is not None:
+            failures[result.failure.reason.value] += 1
+        return result, trajectory
+
+    def chain_is_dynamic(goal: int) -> bool:
+        """Run the pending dynamic passes of the chain to ``goal`` (C_init first); True
+        when every segment passes. A failing segment's node and its subtree (the goal
+        with it) leave the search."""
+        for k in chain_to(tree.nodes, goal)[1:]:
+            trajectory = pending.pop(k, None)
+            if trajectory is None:
+                continue
+            node = tree.nodes[k]
+            assert node.segment is not None
+            result = dynamic_pass(hand, node.segment, trajectory, connect_with)
+            if not result.success:
+                assert result.failure is not None
+                failures[result.failure.reason.value] += 1
+                tree.failed[node.parent] += 1.0
+                tree.kill(k)
+                return False
+            tree.nodes[k] = TreeNode(node.parent, node.config, result)
+        return True
+
     def finish(success: bool, direct: bool) -> Plan:
         chain = chain_to(tree.nodes, len(tree.nodes) - 1) if success else (0,)
+        nodes, chain = tree.alive(chain)
         stats = PlanStats(
             candidates=candidates,
-            tree_nodes=len(tree.nodes),
+            tree_nodes=len(nodes),
             intermediate_subgoals=max(len(chain) - 2, 0),
             connect_calls=calls,
             failures=dict(sorted(failures.items())),
@@ -279,7 +357,7 @@ def guided_search(
             wall_time_s=time.perf_counter() - started,
             goal_blockers=dict(sorted(blockers.items())),
         )
-        return Plan(success, task, tuple(tree.nodes), chain, stats, seed)
+        return Plan(success, task, nodes, chain, stats, seed)
 
     def try_goal(index: int) -> bool:
         """CONNECT(node, goal); True when it passed (the goal joined the tree), else the
@@ -296,64 +374,155 @@ def guided_search(
             np.linalg.norm(node.p_base_object - goal_x)
         )
         tree.remaining[index] = (1.0 - covered) * distance
+        if gs.screen_unblock:
+            joint = blocking_joint(result)
+            if joint is not None:
+                tree.block[index] = joint
         return False
+
+    def blocking_joint(result: ConnectResult) -> tuple[int, float] | None:
+        """(joint, direction) of a failed goal attempt: the joint at its limit, or the
+        fastest joint at the last sample of an unresolved step; direction +-1 the way it
+        moved."""
+        assert result.failure is not None
+        reason = result.failure.reason
+        samples = result.samples
+        if samples is None or len(samples.t) == 0:
+            return None
+        q, qd = samples.q[-1], samples.qd[-1]
+        if reason is FailureReason.JOINT_RANGE:
+            j = hand.joint_names.index(result.failure.detail.split()[1])
+            return j, (1.0 if hi[j] - q[j] < q[j] - lo[j] else -1.0)
+        if reason is FailureReason.UNRESOLVED_STEP:
+            j = int(np.argmax(np.abs(qd)))
+            return j, (1.0 if qd[j] > 0.0 else -1.0)
+        return None
+
+    second = gs.screen_order == 2 or math.isfinite(gs.screen_bend)
+
+    def end_motion(
+        near: Configuration, R_k: FloatArray, x_k: FloatArray, q_k: FloatArray,
+        eta_k: FloatArray, twist: FloatArray,
+    ) -> FloatArray:  # fmt: skip
+        """A(C_end) twist at the first-order predicted end state C_end of a candidate:
+        the joint motion the segment's twist would cause at its end [rad]."""
+        system = contact_system(hand, near.contacts)
+        qd = system.rates(hand, R_k, x_k, twist, q_k, eta_k).qd.copy()
+        if system.n_rows < hand.n_joints:  # a redundant hand's null-space motion
+            qd -= system.rates(hand, R_k, x_k, np.zeros(6), q_k, eta_k).qd
+        return qd
 
     def draw_candidate(index: int, near: Configuration) -> tuple[FloatArray, FloatArray]:
         """NEW_SUBGOAL around ``near``: with ``screen`` > 1 the first of up to ``screen``
         draws whose first-order joint margin reaches ``screen_margin``, else the draw of
         the largest margin."""
         R_new = sampler.sample_around(rng, near.R_base_object)
-        x_new = sample_ball(rng, near.p_base_object, params.r_max)
+        x_new = sample_ball(rng, near.p_base_object, r_step)
         if gs.screen == 1:
             return R_new, x_new
         maps = tree.maps.get(index)
         if maps is None:
             maps = tree.maps[index] = first_order_map(hand, near)
         A, B = maps
+        block = tree.block.get(index)
         best = -math.inf
+        best_remaining = math.inf
+        R_goalward, x_goalward = R_new, x_new
         R_k, x_k = R_new, x_new
         for k in range(gs.screen):
             if k > 0:
                 R_k = sampler.sample_around(rng, near.R_base_object)
-                x_k = sample_ball(rng, near.p_base_object, params.r_max)
+                x_k = sample_ball(rng, near.p_base_object, r_step)
             twist = np.concatenate((
                 x_k - near.p_base_object,
                 near.R_base_object @ so3.log_map(near.R_base_object.T @ R_k),
             ))  # fmt: skip
-            q_k = near.q + A @ twist
+            dq = A @ twist
+            q_k = near.q + dq
             margin = float(np.min(np.minimum(q_k - lo, hi - q_k)))
+            if block is not None and margin >= gs.screen_margin:
+                j, direction = block
+                margin = min(margin, -direction * float(dq[j]))
+            if margin >= gs.screen_margin and second:
+                eta_k = near.eta + B @ twist
+                dq_end = end_motion(near, R_k, x_k, q_k, eta_k, twist)
+                if gs.screen_order == 2:
+                    q_k = near.q + 0.5 * (dq + dq_end)
+                    margin = float(np.min(np.minimum(q_k - lo, hi - q_k)))
+                bend = float(np.max(np.abs(dq_end - dq)))
+                if not bend <= gs.screen_bend:  # (nan: the prediction broke down)
+                    margin = min(margin, -bend)
             if gs.screen_plate:
                 eta_k = near.eta + B @ twist
                 for i, pair in enumerate(near.contacts):
                     surface = pair.finger_surface
                     edge = edge_kernel(surface.kind, surface.params(), eta_k[i, 2:4])
                     margin = min(margin, (edge - connect_with.plate_margin) / radius)
+            if gs.screen_collision and margin >= gs.screen_margin:
+                hand.set_state(q_k, R_k, x_k)
+                for _, _, gap in hand.unexpected_contacts(connect_with.collision_margin):
+                    margin = min(margin, (gap - connect_with.collision_margin) / radius - 1e-3)
+            if gs.screen_goal and margin >= gs.screen_margin:
+                eta_k = near.eta + B @ twist
+                rem = predicted_remaining(near, R_k, x_k, q_k, eta_k)
+                if not rem >= best_remaining:
+                    best_remaining, R_goalward, x_goalward = rem, R_k, x_k
+                continue
             if margin > best:
                 best, R_new, x_new = margin, R_k, x_k
             if margin >= gs.screen_margin:
                 break
+        if best_remaining < math.inf:
+            return R_goalward, x_goalward
         return R_new, x_new
+
+    def predicted_remaining(
+        near: Configuration, R_k: FloatArray, x_k: FloatArray, q_k: FloatArray,
+        eta_k: FloatArray,
+    ) -> float:  # fmt: skip
+        """The remaining distance of a goal attempt from a candidate's predicted end,
+        to first order: the joint motion towards the goal from there is A(C_end) times the
+        twist to the goal; the path covers the fraction s of it until the first joint
+        reaches a limit."""
+        twist = np.concatenate((goal_x - x_k, R_k @ so3.log_map(R_k.T @ goal_R)))
+        dq = end_motion(near, R_k, x_k, q_k, eta_k, twist)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            room = np.where(dq > 0.0, (hi - q_k) / dq, np.where(dq < 0.0, (lo - q_k) / dq, 1.0))
+        covered = min(1.0, max(0.0, float(np.min(room))))
+        distance = so3.geodesic_angle(R_k, goal_R) + weight * float(np.linalg.norm(x_k - goal_x))
+        if not math.isfinite(covered):
+            return distance
+        return (1.0 - covered) * distance
 
     if try_goal(0):
         return finish(True, True)
     while candidates < params.max_candidates:
         n = len(tree.nodes)
-        if gs.tournament > 1:
-            drawn = rng.integers(n, size=gs.tournament)
-            score = tree.remaining[drawn] * (1.0 + gs.failure_penalty * tree.failed[drawn])
-            index = int(drawn[np.argmin(score)])
-        else:
-            index = int(rng.integers(n))
+        index = -1
+        while index < 0 or tree.dead[index]:  # (dead nodes only after a failed chain)
+            if gs.tournament > 1:
+                drawn = rng.integers(n, size=gs.tournament)
+                score = tree.remaining[drawn] * (1.0 + gs.failure_penalty * tree.failed[drawn])
+                index = int(drawn[np.argmin(score)])
+            else:
+                index = int(rng.integers(n))
         near = tree.nodes[index].config
         R_new, x_new = draw_candidate(index, near)
         candidates += 1
-        result = attempt(near, R_new, x_new)
+        if lazy:
+            result, trajectory = attempt_kinematic(near, R_new, x_new)
+        else:
+            result = attempt(near, R_new, x_new)
         if not result.success:
             tree.failed[index] += 1.0
-        if result.success and result.end is not None and try_goal(tree.add(index, result)):
-            if progress is not None:
-                progress(candidates, len(tree.nodes), calls)
-            return finish(True, False)
+        elif result.end is not None:
+            child = tree.add(index, result)
+            if lazy:
+                pending[child] = trajectory
+            if try_goal(child) and chain_is_dynamic(len(tree.nodes) - 1):
+                if progress is not None:
+                    progress(candidates, len(tree.nodes), calls)
+                return finish(True, False)
         if progress is not None:
             progress(candidates, len(tree.nodes), calls)
     return finish(False, False)
