@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from reorient import so3
-from reorient.connect import connect
+from reorient.connect import ConnectResult, connect
 from reorient.errors import ReorientError
 from reorient.hand_model import HandModel
 from reorient.plan_file import plan_from_dict, plan_to_dict
@@ -133,8 +133,8 @@ def test_bad_guided_settings_are_refused() -> None:
 #: sampler, finds none within the same budget (seed 0; with the haar sampler not even
 #: within 2000): axis 3 of ``reorient reach``'s goal axes.
 #: 30 deg goals (axes drawn from seed 7) that the paper's strategy misses within the budget
-#: with either sampler, found by guided at 204 and 529 (before candidate screening: 331
-#: and 258).
+#: with either sampler, found by guided at 320 and 480 (with the dynamic pass on every
+#: candidate: 204 and 529; before candidate screening: 331 and 258).
 HARD_GOALS = [
     ((0.11251663010909582, -0.9931591773409472, -0.031222690664738276), 30.0),
     ((-0.17846471749248885, -0.9621565782328234, 0.2059248978963709), 30.0),
@@ -357,3 +357,79 @@ def test_best_of_one_is_the_plain_search(hand: HandModel) -> None:
     shortcut = best_of(task, np.random.default_rng(3), 1)
     assert shortcut.stats.cost_before == plan_costs(plain)
     assert len(shortcut.segments) <= len(plain.segments)
+
+
+# ---------------------------------------------------------------- the deferred dynamic pass
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_deferred_dynamics_gives_the_plan_of_full_connect_calls(hand: HandModel, seed: int) -> None:
+    """Seeds 1 and 2 of the paper's task: no candidate fails CONNECT's dynamic pass, so
+    running it only on the chain (the default) gives the very same plan, bit for bit
+    (torques and contact forces included), as running it on every candidate."""
+    task = goal_task(hand, (-0.5, 0.5, math.sqrt(0.5)), 30.0, "guided", 1000)
+    deferred = plan(task, np.random.default_rng(seed))
+    full = plan(task, np.random.default_rng(seed), guided=GuidedSettings(lazy_dynamics=False))
+    assert deferred.success and full.success
+    assert plan_hash(deferred) == plan_hash(full)
+    for segment in deferred.segments:
+        assert segment.samples.torques is not None and segment.samples.forces_base is not None
+    assert all_checks_pass(deferred) == []
+    # Nodes off the chain keep the kinematic pass only: CONNECT's dynamic pass ran fewer times.
+    off_chain = [n.segment for k, n in enumerate(deferred.tree) if k not in deferred.chain]
+    assert any(s is not None and s.samples.torques is None for s in off_chain)
+
+
+def test_a_killed_node_leaves_the_tree_with_its_subtree(hand: HandModel) -> None:
+    """The tree without the subtree of a node whose dynamic pass failed: parents and the
+    chain re-indexed, nothing of the subtree left."""
+    from reorient.strategies import _Tree
+
+    start = paper_task(hand).start
+    turn = start.R_base_object @ so3.equivalent_axis_matrix(np.array([0.0, 0.0, 1.0]), 0.05)
+    step = connect(hand, start, turn, start.p_base_object)
+    assert step.success
+    tree = _Tree(start, 2)  # grows past its capacity below
+    a = tree.add(0, step)  # 1
+    b = tree.add(a, step)  # 2
+    c = tree.add(0, step)  # 3
+    d = tree.add(b, step)  # 4
+    e = tree.add(c, step)  # 5
+    tree.remaining[: len(tree.nodes)] = 1.0
+    tree.kill(a)
+    assert tree.dead[: len(tree.nodes)].tolist() == [False, True, True, False, True, False]
+    assert np.isinf(tree.remaining[[a, b, d]]).all() and tree.remaining[c] == 1.0
+    nodes, chain = tree.alive((0, c, e))
+    assert [n.parent for n in nodes] == [-1, 0, 1] and chain == (0, 1, 2)
+    assert nodes[2].config is tree.nodes[e].config
+
+
+def test_a_chain_whose_dynamic_pass_fails_is_dropped_and_the_search_goes_on(
+    hand: HandModel, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Segments of 0.175 s (fast enough for the torque limits to bind): the chains of two
+    found goals fail CONNECT's dynamic pass and leave the tree; the third is the plan,
+    and it passes every check of ``validate``."""
+    import reorient.strategies as strategies
+
+    outcomes: list[bool] = []
+    real = strategies.dynamic_pass
+
+    def observed(*args: object) -> ConnectResult:
+        result = real(*args)  # type: ignore[arg-type]
+        outcomes.append(result.success)
+        return result
+
+    monkeypatch.setattr(strategies, "dynamic_pass", observed)
+    params = PlannerParameters(
+        max_candidates=200, sampler="haar", strategy="guided", segment_time=0.175
+    )
+    task = paper_task(hand, goal_angle=math.radians(30.0), parameters=params)
+    found = plan(task, np.random.default_rng(2))
+    assert found.success, found.stats
+    assert outcomes.count(False) == 2 and outcomes[-1]
+    assert all(n.segment is None or n.segment.success for n in found.tree)
+    assert all(n.parent < k for k, n in enumerate(found.tree))
+    for segment in found.segments:
+        assert segment.samples.torques is not None
+    assert all_checks_pass(found) == []

@@ -33,6 +33,15 @@
   candidate limit, which counts CONNECTed candidates) on the draws that do not head
   straight for a joint limit. The screened-out draws cost no CONNECT call.
 
+  The dynamic pass deferred to the chain (``lazy_dynamics``): CONNECT's dynamic pass
+  (contact forces by a QP per sample, torques) costs about as much as its kinematic pass
+  and a goal attempt together, and it almost never fails where the kinematic pass passed
+  (well under 1 % of the candidates on the paper's hand), while most tree nodes never
+  lie on the plan. So a candidate joins the tree after the kinematic pass, and the
+  dynamic pass runs on the chain's segments once a goal attempt passes; a segment that
+  fails it is dropped with its subtree and the search goes on. The plans are exactly as
+  valid; the searches take about 25 % less CPU (README, section Reach).
+
   Ideas measured with ``reorient reach`` and not kept (README, section Reach): goal
   bias (a fraction of candidates steered from the nearest node towards a target near the
   goal), extension on failure (a rest-to-rest CONNECT to the pose shortly before a failed
@@ -55,7 +64,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from reorient import so3
-from reorient.checks import FailureReason
 from reorient.configuration import Configuration
 from reorient.connect import ConnectResult, connect, kinematic_pass, warm_up
 from reorient.contact_kinematics import contact_system
@@ -116,6 +124,14 @@ class GuidedSettings:
             plates (eq. (4)) and asks each contact to keep the plate margin from the plate's
             edge (its distance counted as rotation of the object rolled over it:
             metres / object radius). Measured within the noise (README), so off.
+        lazy_dynamics: a candidate segment gets CONNECT's kinematic pass when it is
+            drawn and CONNECT's dynamic pass (on the same trajectory and samples, exactly
+            as :func:`reorient.connect.connect` runs it) only once it lies on the chain to
+            a reached goal; a chain segment that fails it takes its node and subtree out
+            of the search, which goes on. Every segment of a returned plan has passed both
+            passes; tree nodes off the chain may carry the kinematic pass only. Off: both
+            passes on every candidate (the search before; the same plan whenever no
+            candidate fails the dynamic pass).
     """
 
     tournament: int = 24
@@ -123,12 +139,6 @@ class GuidedSettings:
     screen: int = 4
     screen_margin: float = 0.0
     screen_plate: bool = False
-    screen_order: int = 1
-    screen_bend: float = math.inf
-    screen_unblock: bool = False
-    screen_goal: bool = False
-    step_scale: float = 1.0
-    screen_collision: bool = False
     lazy_dynamics: bool = True
 
     def __post_init__(self) -> None:
@@ -140,10 +150,6 @@ class GuidedSettings:
             raise ReorientError(f"screen must be >= 1 poses per candidate, got {self.screen}")
         if math.isnan(self.screen_margin):
             raise ReorientError("screen_margin must be a number or inf, got nan")
-        if self.screen_order not in (1, 2):
-            raise ReorientError(f"screen_order must be 1 or 2, got {self.screen_order}")
-        if not self.screen_bend > 0.0:
-            raise ReorientError(f"screen_bend must be > 0 rad or inf, got {self.screen_bend!r}")
 
 
 def plan(
@@ -185,7 +191,6 @@ class _Tree:
         self.failed = np.zeros(capacity)
         self.dead = np.zeros(capacity, dtype=bool)
         self.maps: dict[int, tuple[FloatArray, FloatArray]] = {}
-        self.block: dict[int, tuple[int, float]] = {}
         self.R[0], self.x[0] = root.R_base_object, root.p_base_object
 
     def add(self, parent: int, result: ConnectResult) -> int:
@@ -282,8 +287,7 @@ def guided_search(
     params = task.parameters
     connect_with = connect_settings(task)
     dT = connect_with.segment_time
-    sampler = make_rotation_sampler(params.sampler, min(math.pi, gs.step_scale * params.phi_max))
-    r_step = gs.step_scale * params.r_max
+    sampler = make_rotation_sampler(params.sampler, params.phi_max)
     hand = task.hand
     warm_up(hand, task.start)  # compilation is not the planner's time
     started = time.perf_counter()
@@ -374,125 +378,43 @@ def guided_search(
             np.linalg.norm(node.p_base_object - goal_x)
         )
         tree.remaining[index] = (1.0 - covered) * distance
-        if gs.screen_unblock:
-            joint = blocking_joint(result)
-            if joint is not None:
-                tree.block[index] = joint
         return False
-
-    def blocking_joint(result: ConnectResult) -> tuple[int, float] | None:
-        """(joint, direction) of a failed goal attempt: the joint at its limit, or the
-        fastest joint at the last sample of an unresolved step; direction +-1 the way it
-        moved."""
-        assert result.failure is not None
-        reason = result.failure.reason
-        samples = result.samples
-        if samples is None or len(samples.t) == 0:
-            return None
-        q, qd = samples.q[-1], samples.qd[-1]
-        if reason is FailureReason.JOINT_RANGE:
-            j = hand.joint_names.index(result.failure.detail.split()[1])
-            return j, (1.0 if hi[j] - q[j] < q[j] - lo[j] else -1.0)
-        if reason is FailureReason.UNRESOLVED_STEP:
-            j = int(np.argmax(np.abs(qd)))
-            return j, (1.0 if qd[j] > 0.0 else -1.0)
-        return None
-
-    second = gs.screen_order == 2 or math.isfinite(gs.screen_bend)
-
-    def end_motion(
-        near: Configuration, R_k: FloatArray, x_k: FloatArray, q_k: FloatArray,
-        eta_k: FloatArray, twist: FloatArray,
-    ) -> FloatArray:  # fmt: skip
-        """A(C_end) twist at the first-order predicted end state C_end of a candidate:
-        the joint motion the segment's twist would cause at its end [rad]."""
-        system = contact_system(hand, near.contacts)
-        qd = system.rates(hand, R_k, x_k, twist, q_k, eta_k).qd.copy()
-        if system.n_rows < hand.n_joints:  # a redundant hand's null-space motion
-            qd -= system.rates(hand, R_k, x_k, np.zeros(6), q_k, eta_k).qd
-        return qd
 
     def draw_candidate(index: int, near: Configuration) -> tuple[FloatArray, FloatArray]:
         """NEW_SUBGOAL around ``near``: with ``screen`` > 1 the first of up to ``screen``
         draws whose first-order joint margin reaches ``screen_margin``, else the draw of
         the largest margin."""
         R_new = sampler.sample_around(rng, near.R_base_object)
-        x_new = sample_ball(rng, near.p_base_object, r_step)
+        x_new = sample_ball(rng, near.p_base_object, params.r_max)
         if gs.screen == 1:
             return R_new, x_new
         maps = tree.maps.get(index)
         if maps is None:
             maps = tree.maps[index] = first_order_map(hand, near)
         A, B = maps
-        block = tree.block.get(index)
         best = -math.inf
-        best_remaining = math.inf
-        R_goalward, x_goalward = R_new, x_new
         R_k, x_k = R_new, x_new
         for k in range(gs.screen):
             if k > 0:
                 R_k = sampler.sample_around(rng, near.R_base_object)
-                x_k = sample_ball(rng, near.p_base_object, r_step)
+                x_k = sample_ball(rng, near.p_base_object, params.r_max)
             twist = np.concatenate((
                 x_k - near.p_base_object,
                 near.R_base_object @ so3.log_map(near.R_base_object.T @ R_k),
             ))  # fmt: skip
-            dq = A @ twist
-            q_k = near.q + dq
+            q_k = near.q + A @ twist
             margin = float(np.min(np.minimum(q_k - lo, hi - q_k)))
-            if block is not None and margin >= gs.screen_margin:
-                j, direction = block
-                margin = min(margin, -direction * float(dq[j]))
-            if margin >= gs.screen_margin and second:
-                eta_k = near.eta + B @ twist
-                dq_end = end_motion(near, R_k, x_k, q_k, eta_k, twist)
-                if gs.screen_order == 2:
-                    q_k = near.q + 0.5 * (dq + dq_end)
-                    margin = float(np.min(np.minimum(q_k - lo, hi - q_k)))
-                bend = float(np.max(np.abs(dq_end - dq)))
-                if not bend <= gs.screen_bend:  # (nan: the prediction broke down)
-                    margin = min(margin, -bend)
             if gs.screen_plate:
                 eta_k = near.eta + B @ twist
                 for i, pair in enumerate(near.contacts):
                     surface = pair.finger_surface
                     edge = edge_kernel(surface.kind, surface.params(), eta_k[i, 2:4])
                     margin = min(margin, (edge - connect_with.plate_margin) / radius)
-            if gs.screen_collision and margin >= gs.screen_margin:
-                hand.set_state(q_k, R_k, x_k)
-                for _, _, gap in hand.unexpected_contacts(connect_with.collision_margin):
-                    margin = min(margin, (gap - connect_with.collision_margin) / radius - 1e-3)
-            if gs.screen_goal and margin >= gs.screen_margin:
-                eta_k = near.eta + B @ twist
-                rem = predicted_remaining(near, R_k, x_k, q_k, eta_k)
-                if not rem >= best_remaining:
-                    best_remaining, R_goalward, x_goalward = rem, R_k, x_k
-                continue
             if margin > best:
                 best, R_new, x_new = margin, R_k, x_k
             if margin >= gs.screen_margin:
                 break
-        if best_remaining < math.inf:
-            return R_goalward, x_goalward
         return R_new, x_new
-
-    def predicted_remaining(
-        near: Configuration, R_k: FloatArray, x_k: FloatArray, q_k: FloatArray,
-        eta_k: FloatArray,
-    ) -> float:  # fmt: skip
-        """The remaining distance of a goal attempt from a candidate's predicted end,
-        to first order: the joint motion towards the goal from there is A(C_end) times the
-        twist to the goal; the path covers the fraction s of it until the first joint
-        reaches a limit."""
-        twist = np.concatenate((goal_x - x_k, R_k @ so3.log_map(R_k.T @ goal_R)))
-        dq = end_motion(near, R_k, x_k, q_k, eta_k, twist)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            room = np.where(dq > 0.0, (hi - q_k) / dq, np.where(dq < 0.0, (lo - q_k) / dq, 1.0))
-        covered = min(1.0, max(0.0, float(np.min(room))))
-        distance = so3.geodesic_angle(R_k, goal_R) + weight * float(np.linalg.norm(x_k - goal_x))
-        if not math.isfinite(covered):
-            return distance
-        return (1.0 - covered) * distance
 
     if try_goal(0):
         return finish(True, True)
