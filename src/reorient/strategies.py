@@ -34,13 +34,14 @@
   straight for a joint limit. The screened-out draws cost no CONNECT call.
 
   The dynamic pass deferred to the chain (``lazy_dynamics``): CONNECT's dynamic pass
-  (contact forces by a QP per sample, torques) costs about as much as its kinematic pass
-  and a goal attempt together, and it almost never fails where the kinematic pass passed
+  (contact forces by a QP per sample, torques) costs about twice its kinematic pass, as
+  much as a goal attempt, and it almost never fails where the kinematic pass passed
   (well under 1 % of the candidates on the paper's hand), while most tree nodes never
-  lie on the plan. So a candidate joins the tree after the kinematic pass, and the
-  dynamic pass runs on the chain's segments once a goal attempt passes; a segment that
-  fails it is dropped with its subtree and the search goes on. The plans are exactly as
-  valid; the searches take about 25 % less CPU (README, section Reach).
+  lie on the plan (a third are never even expanded). So a candidate joins the tree
+  after the kinematic pass, and the dynamic pass runs on the chain's segments once a
+  goal attempt passes; a segment that fails it is dropped with its subtree and the
+  search goes on. The plans are exactly as valid; a search takes about a fifth less CPU
+  (README, section Reach).
 
   Ideas measured with ``reorient reach`` and not kept (README, section Reach): goal
   bias (a fraction of candidates steered from the nearest node towards a target near the
