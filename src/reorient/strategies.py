@@ -33,6 +33,16 @@
   candidate limit, which counts CONNECTed candidates) on the draws that do not head
   straight for a joint limit. The screened-out draws cost no CONNECT call.
 
+  The dynamic pass deferred to the chain (``lazy_dynamics``): CONNECT's dynamic pass
+  (contact forces by a QP per sample, torques) costs about twice its kinematic pass, as
+  much as a goal attempt, and it almost never fails where the kinematic pass passed
+  (well under 1 % of the candidates on the paper's hand), while most tree nodes never
+  lie on the plan (a third are never even expanded). So a candidate joins the tree
+  after the kinematic pass, and the dynamic pass runs on the chain's segments once a
+  goal attempt passes; a segment that fails it is dropped with its subtree and the
+  search goes on. The plans are exactly as valid; a search takes about a fifth less CPU
+  (README, section Reach).
+
   Ideas measured with ``reorient reach`` and not kept (README, section Reach): goal
   bias (a fraction of candidates steered from the nearest node towards a target near the
   goal), extension on failure (a rest-to-rest CONNECT to the pose shortly before a failed
@@ -56,8 +66,9 @@ from numpy.typing import NDArray
 
 from reorient import so3
 from reorient.configuration import Configuration
-from reorient.connect import ConnectResult, connect, warm_up
+from reorient.connect import ConnectResult, connect, kinematic_pass, warm_up
 from reorient.contact_kinematics import contact_system
+from reorient.dynamics import dynamic_pass
 from reorient.errors import ReorientError
 from reorient.hand_model import HandModel
 from reorient.sampling import make_rotation_sampler, sample_ball
@@ -74,7 +85,7 @@ from reorient.subgoal_planner import (
     generate_subgoal,
 )
 from reorient.surfaces.kernels import edge_kernel
-from reorient.trajectory import time_scaling
+from reorient.trajectory import ObjectTrajectory, time_scaling
 
 FloatArray = NDArray[np.float64]
 
@@ -114,6 +125,14 @@ class GuidedSettings:
             plates (eq. (4)) and asks each contact to keep the plate margin from the plate's
             edge (its distance counted as rotation of the object rolled over it:
             metres / object radius). Measured within the noise (README), so off.
+        lazy_dynamics: a candidate segment gets CONNECT's kinematic pass when it is
+            drawn and CONNECT's dynamic pass (on the same trajectory and samples, exactly
+            as :func:`reorient.connect.connect` runs it) only once it lies on the chain to
+            a reached goal; a chain segment that fails it takes its node and subtree out
+            of the search, which goes on. Every segment of a returned plan has passed both
+            passes; tree nodes off the chain may carry the kinematic pass only. Off: both
+            passes on every candidate (the search before; the same plan whenever no
+            candidate fails the dynamic pass).
     """
 
     tournament: int = 24
@@ -121,6 +140,7 @@ class GuidedSettings:
     screen: int = 4
     screen_margin: float = 0.0
     screen_plate: bool = False
+    lazy_dynamics: bool = True
 
     def __post_init__(self) -> None:
         if self.tournament < 1:
@@ -170,6 +190,7 @@ class _Tree:
         self.x = np.empty((capacity, 3))
         self.remaining = np.full(capacity, np.inf)
         self.failed = np.zeros(capacity)
+        self.dead = np.zeros(capacity, dtype=bool)
         self.maps: dict[int, tuple[FloatArray, FloatArray]] = {}
         self.R[0], self.x[0] = root.R_base_object, root.p_base_object
 
@@ -182,9 +203,32 @@ class _Tree:
             self.x = np.concatenate((self.x, np.empty_like(self.x)))
             self.remaining = np.concatenate((self.remaining, np.full(n, np.inf)))
             self.failed = np.concatenate((self.failed, np.zeros(n)))
+            self.dead = np.concatenate((self.dead, np.zeros(n, dtype=bool)))
         self.nodes.append(TreeNode(parent, result.end, result))
         self.R[n], self.x[n] = result.end.R_base_object, result.end.p_base_object
         return n
+
+    def kill(self, index: int) -> None:
+        """Take node ``index`` and its subtree out of the search (children follow their
+        parents in index order)."""
+        self.dead[index] = True
+        for k in range(index + 1, len(self.nodes)):
+            if self.dead[self.nodes[k].parent]:
+                self.dead[k] = True
+        self.remaining[: len(self.nodes)][self.dead[: len(self.nodes)]] = np.inf
+
+    def alive(self, chain: tuple[int, ...]) -> tuple[tuple[TreeNode, ...], tuple[int, ...]]:
+        """The tree without its dead nodes, and ``chain`` in its indices."""
+        n = len(self.nodes)
+        if not self.dead[:n].any():
+            return tuple(self.nodes), chain
+        new = np.cumsum(~self.dead[:n]) - 1
+        nodes = tuple(
+            TreeNode(int(new[node.parent]) if node.parent >= 0 else -1, node.config, node.segment)
+            for k, node in enumerate(self.nodes)
+            if not self.dead[k]
+        )
+        return nodes, tuple(int(new[k]) for k in chain)
 
 
 def first_order_map(hand: HandModel, config: Configuration) -> tuple[FloatArray, FloatArray]:
@@ -259,6 +303,9 @@ def guided_search(
     calls = 0
     candidates = 0
 
+    lazy = gs.lazy_dynamics and connect_with.dynamics
+    pending: dict[int, ObjectTrajectory] = {}  # nodes whose dynamic pass has not run yet
+
     def attempt(start: Configuration, R: FloatArray, x: FloatArray) -> ConnectResult:
         nonlocal calls
         calls += 1
@@ -267,11 +314,47 @@ def guided_search(
             failures[result.failure.reason.value] += 1
         return result
 
+    def attempt_kinematic(
+        start: Configuration, R: FloatArray, x: FloatArray
+    ) -> tuple[ConnectResult, ObjectTrajectory]:
+        """CONNECT's kinematic pass only (its first half, exactly as :func:`connect` runs
+        it); the trajectory is kept for the dynamic pass."""
+        nonlocal calls
+        calls += 1
+        trajectory = ObjectTrajectory.between(
+            start.R_base_object, start.p_base_object, R, x, connect_with.segment_time
+        )
+        result = kinematic_pass(hand, start, trajectory, connect_with)
+        if result.failure is not None:
+            failures[result.failure.reason.value] += 1
+        return result, trajectory
+
+    def chain_is_dynamic(goal: int) -> bool:
+        """Run the pending dynamic passes of the chain to ``goal`` (C_init first); True
+        when every segment passes. A failing segment's node and its subtree (the goal
+        with it) leave the search."""
+        for k in chain_to(tree.nodes, goal)[1:]:
+            trajectory = pending.pop(k, None)
+            if trajectory is None:
+                continue
+            node = tree.nodes[k]
+            assert node.segment is not None
+            result = dynamic_pass(hand, node.segment, trajectory, connect_with)
+            if not result.success:
+                assert result.failure is not None
+                failures[result.failure.reason.value] += 1
+                tree.failed[node.parent] += 1.0
+                tree.kill(k)
+                return False
+            tree.nodes[k] = TreeNode(node.parent, node.config, result)
+        return True
+
     def finish(success: bool, direct: bool) -> Plan:
         chain = chain_to(tree.nodes, len(tree.nodes) - 1) if success else (0,)
+        nodes, chain = tree.alive(chain)
         stats = PlanStats(
             candidates=candidates,
-            tree_nodes=len(tree.nodes),
+            tree_nodes=len(nodes),
             intermediate_subgoals=max(len(chain) - 2, 0),
             connect_calls=calls,
             failures=dict(sorted(failures.items())),
@@ -279,7 +362,7 @@ def guided_search(
             wall_time_s=time.perf_counter() - started,
             goal_blockers=dict(sorted(blockers.items())),
         )
-        return Plan(success, task, tuple(tree.nodes), chain, stats, seed)
+        return Plan(success, task, nodes, chain, stats, seed)
 
     def try_goal(index: int) -> bool:
         """CONNECT(node, goal); True when it passed (the goal joined the tree), else the
@@ -338,22 +421,31 @@ def guided_search(
         return finish(True, True)
     while candidates < params.max_candidates:
         n = len(tree.nodes)
-        if gs.tournament > 1:
-            drawn = rng.integers(n, size=gs.tournament)
-            score = tree.remaining[drawn] * (1.0 + gs.failure_penalty * tree.failed[drawn])
-            index = int(drawn[np.argmin(score)])
-        else:
-            index = int(rng.integers(n))
+        index = -1
+        while index < 0 or tree.dead[index]:  # (dead nodes only after a failed chain)
+            if gs.tournament > 1:
+                drawn = rng.integers(n, size=gs.tournament)
+                score = tree.remaining[drawn] * (1.0 + gs.failure_penalty * tree.failed[drawn])
+                index = int(drawn[np.argmin(score)])
+            else:
+                index = int(rng.integers(n))
         near = tree.nodes[index].config
         R_new, x_new = draw_candidate(index, near)
         candidates += 1
-        result = attempt(near, R_new, x_new)
+        if lazy:
+            result, trajectory = attempt_kinematic(near, R_new, x_new)
+        else:
+            result = attempt(near, R_new, x_new)
         if not result.success:
             tree.failed[index] += 1.0
-        if result.success and result.end is not None and try_goal(tree.add(index, result)):
-            if progress is not None:
-                progress(candidates, len(tree.nodes), calls)
-            return finish(True, False)
+        elif result.end is not None:
+            child = tree.add(index, result)
+            if lazy:
+                pending[child] = trajectory
+            if try_goal(child) and chain_is_dynamic(len(tree.nodes) - 1):
+                if progress is not None:
+                    progress(candidates, len(tree.nodes), calls)
+                return finish(True, False)
         if progress is not None:
             progress(candidates, len(tree.nodes), calls)
     return finish(False, False)
