@@ -1,7 +1,8 @@
 """The "any hand" targets (issue 12) on Menagerie's Allegro hand: grasp, plan, validate, simulate.
 
     .venv/bin/python benchmarks/bench_any_hand.py [--axes 8] [--angle 30] [--seed 0]
-        [--max-candidates 2000] [--nullspace-gains 1] [--no-simulate] [--json OUT.json]
+        [--max-candidates 2000] [--nullspace-gains 1] [--strategy paper] [--no-simulate]
+        [--json OUT.json]
 
 For each object (the scene's ellipsoid, and a sphere of radius 0.035 m and 0.1 kg in its
 place): ``reorient grasp`` synthesizes a grasp (seed ``--seed``); then goals of ``--angle``
@@ -24,6 +25,7 @@ import statistics
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -33,7 +35,8 @@ from reorient import cli
 from reorient.connect import PLAN_FRICTION_MARGIN, ConnectSettings
 from reorient.hand_model import HandModel
 from reorient.plan_file import plan_from_dict, plan_to_dict
-from reorient.subgoal_planner import PlannerParameters, generate_subgoal, paper_task
+from reorient.strategies import plan as plan_task
+from reorient.subgoal_planner import STRATEGY_NAMES, PlannerParameters, paper_task
 from reorient.validation import validate_plan_file
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
@@ -77,7 +80,8 @@ def run_object(
         )
         task = paper_task(hand, goal_axis=axis, goal_angle=math.radians(args.angle),
                           parameters=parameters)  # fmt: skip
-        plan = generate_subgoal(task, np.random.default_rng(args.seed), seed=args.seed)
+        task = replace(task, parameters=replace(task.parameters, strategy=args.strategy))
+        plan = plan_task(task, np.random.default_rng(args.seed), seed=args.seed)
         row: dict[str, Any] = {"axis": axis.tolist(), "success": plan.success,
                                "candidates": plan.stats.candidates,
                                "wall_time_s": plan.stats.wall_time_s,
@@ -123,6 +127,8 @@ def main() -> None:
     parser.add_argument("--max-candidates", type=int, default=2000)
     parser.add_argument("--nullspace-gains", default="1",
                         help="comma-separated null-space gains, each run on the same goals")
+    parser.add_argument("--strategy", choices=STRATEGY_NAMES, default="paper",
+                        help="search strategy (default: paper, the issue's target run)")
     parser.add_argument("--no-simulate", dest="simulate", action="store_false")
     parser.add_argument("--json", type=Path, default=None)
     args = parser.parse_args()
@@ -133,7 +139,8 @@ def main() -> None:
         results = [run_object(label, extra, args, Path(tmp), gain)
                    for label, extra in OBJECTS.items() for gain in gains]  # fmt: skip
     print(f"Allegro right hand, {args.angle:g} deg goals about {args.axes} Haar-uniform axes, "
-          f"<= {args.max_candidates} candidates, seed {args.seed}")  # fmt: skip
+          f"<= {args.max_candidates} candidates, seed {args.seed}, "
+          f"strategy {args.strategy}")  # fmt: skip
     print(f"{'object':26}{'gain':>6}{'found':>8}{'median plan':>13}{'valid':>8}"
           f"{'median sim err':>16}{'dropped':>9}{'joint margin':>14}")  # fmt: skip
     for r in results:

@@ -17,7 +17,9 @@ from model_paths import ALLEGRO_SCENE as SCENE  # noqa: E402
 from reorient import cli, so3
 from reorient.configuration import initial_configuration
 from reorient.connect import PLAN_FRICTION_MARGIN, ConnectResult, ConnectSettings, connect
+from reorient.contact_kinematics import NULLSPACE_BAND, nullspace_motion
 from reorient.hand_model import DEFAULT_NULLSPACE_GAIN, HandModel
+from reorient.layouts import N_STATIC
 from reorient.model_io import ModelSource
 from reorient.plan_file import plan_from_dict, plan_to_dict, read_plan, write_plan
 from reorient.subgoal_planner import PlannerParameters, generate_subgoal, paper_task
@@ -84,15 +86,62 @@ def test_rolling_on_capsules_keeps_every_contact_on_both_surfaces(grasp_file: Pa
     assert np.all(s.qd[0] == 0.0) and np.all(s.qd[-1] == 0.0)
 
 
-def _joint_limit_cost(hand: HandModel, q: np.ndarray) -> float:
+def _band_cost(hand: HandModel, q: np.ndarray) -> float:
+    """The null-space motion's joint-limit cost h (nullspace_motion's docstring)."""
     lo, hi = hand.joint_range[:, 0], hand.joint_range[:, 1]
-    return float(np.sum(((q - 0.5 * (lo + hi)) / (0.5 * (hi - lo))) ** 2))
+    r, mid = 0.5 * (hi - lo), 0.5 * (hi + lo)
+    b = 2.0 * NULLSPACE_BAND * r
+    m = r - np.abs(q - mid)
+    return float(np.sum(r * np.clip(b - m, 0.0, None) ** 3 / (3.0 * b**3)))
+
+
+def _margin(hand: HandModel, q: np.ndarray) -> float:
+    lo, hi = hand.joint_range[:, 0], hand.joint_range[:, 1]
+    return float(np.min(np.minimum(q - lo, hi - q)))
+
+
+def test_nullspace_motion_is_the_projected_gradient_of_the_band_cost() -> None:
+    """qd gains (I - J^+ J) z with z = -k s grad h: against a central difference of h, and
+    nothing outside the band (the paper's pseudo-inverse solution there)."""
+    rng = np.random.default_rng(3)
+    nq, k, scale = 6, 1.5, 0.03
+    lo, hi = -rng.uniform(0.5, 1.5, nq), rng.uniform(0.5, 1.5, nq)
+    mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    params = np.zeros(N_STATIC + 3 + 2 * nq)
+    params[N_STATIC], params[N_STATIC + 1] = k, scale
+    params[N_STATIC + 2 : N_STATIC + 2 + nq] = mid
+    params[N_STATIC + 2 + nq : N_STATIC + 2 + 2 * nq] = half
+    params[N_STATIC + 2 + 2 * nq] = NULLSPACE_BAND
+    V = np.array([0.01, 0.0, -0.02, 0.3, -0.1, 0.2])
+    speed = float(np.linalg.norm(V[3:]) + np.linalg.norm(V[:3]) / scale)
+    J = rng.normal(size=(4, nq))
+
+    def h(q: np.ndarray) -> float:
+        b = 2.0 * NULLSPACE_BAND * half
+        m = half - np.abs(q - mid)
+        return float(np.sum(half * np.clip(b - m, 0.0, None) ** 3 / (3.0 * b**3)))
+
+    # near the limits (inside the band) and in the middle (outside it)
+    for q in (lo + 0.1 * (hi - lo) * rng.uniform(0.2, 1.0, nq), mid + 0.05 * (hi - lo)):
+        grad = np.array([(h(q + 1e-6 * e) - h(q - 1e-6 * e)) / 2e-6 for e in np.eye(nq)])
+        z = -k * speed * grad
+        expected = z - np.linalg.pinv(J) @ (J @ z)
+        qd = np.zeros(nq)
+        nullspace_motion(J, params, q, V, qd)
+        np.testing.assert_allclose(qd, expected, rtol=0, atol=1e-7 * (1 + np.abs(z).max()))
+        assert np.abs(J @ qd).max() < 1e-12 * (1 + np.abs(z).max())
+    assert not np.any(qd)  # the middle: no motion
+    qd = np.zeros(nq)
+    nullspace_motion(J, params, lo + 0.01, np.zeros(6), qd)  # the object at rest: none
+    assert not np.any(qd)
 
 
 def test_nullspace_motion_keeps_eq6_and_moves_away_from_joint_limits(grasp_file: Path) -> None:
-    plain = _turn(_hand(grasp_file, 0.0), (0.0, 1.0, 0.0), 15.0)
-    hand = _hand(grasp_file, 5.0)
-    steered = _turn(hand, (0.0, 1.0, 0.0), 15.0)
+    """A 25 deg turn about y brings joints into the band; gain 2 keeps them farther from
+    their limits than the pseudo-inverse solution, on the same object trajectory."""
+    plain = _turn(_hand(grasp_file, 0.0), (0.0, 1.0, 0.0), 25.0)
+    hand = _hand(grasp_file, 2.0)
+    steered = _turn(hand, (0.0, 1.0, 0.0), 25.0)
     assert plain.success and steered.success
     # Both satisfy eq. (6) (the null-space term adds nothing to J_A theta_dot) ...
     assert steered.worst["eq6_residual"] < SETTINGS.residual_tolerance
@@ -100,8 +149,11 @@ def test_nullspace_motion_keeps_eq6_and_moves_away_from_joint_limits(grasp_file:
     assert np.all(steered.samples.qd[0] == 0.0) and np.all(steered.samples.qd[-1] == 0.0)
     # ... but the steered hand ends farther from its joint limits.
     q_plain, q_steered = plain.samples.q[-1], steered.samples.q[-1]
-    assert not np.allclose(q_plain, q_steered)
-    assert _joint_limit_cost(hand, q_steered) < _joint_limit_cost(hand, q_plain)
+    assert _band_cost(hand, q_plain) > 0.0
+    assert _band_cost(hand, q_steered) < 0.8 * _band_cost(hand, q_plain)
+    assert min(_margin(hand, q) for q in steered.samples.q) > min(
+        _margin(hand, q) for q in plain.samples.q
+    )
     # The object follows the same trajectory either way.
     assert np.allclose(plain.samples.R_base_object, steered.samples.R_base_object, atol=1e-12)
 
@@ -131,7 +183,7 @@ def test_a_30_degree_goal_is_planned_on_the_allegro_hand(
     checks = validate_plan_file(read_plan(alone / "plan.json"))
     assert [c.name for c in checks if not c.passed] == []
     assert len(read_plan(alone / "plan.json").model["assets"]) == 11  # the hand's meshes
-    # The null-space gain of a redundant hand is recorded (the default: 0).
+    # The null-space gain of a redundant hand is recorded (the default: 1).
     assert read_plan(alone / "plan.json").task["nullspace_gain"] == DEFAULT_NULLSPACE_GAIN
 
 
@@ -140,7 +192,7 @@ def test_the_null_space_motion_changes_a_redundant_hands_plan_not_the_papers(
 ) -> None:
     """A positive gain moves the Allegro hand's joints (16 joints, 12 rows) but leaves the
     paper's hand (9 joints, 9 rows: no null space) bit for bit as with gain 0."""
-    allegro = _hand(grasp_file)
+    allegro = _hand(grasp_file, 0.0)
     start = initial_configuration(allegro)
     R_goal = start.R_base_object @ so3.exp_map(math.radians(15.0) * np.array([0.0, 1.0, 0.0]))
     pinv = connect(allegro, start, R_goal, start.p_base_object, SETTINGS)

@@ -515,7 +515,12 @@ def condition_kernel(J: FloatArray) -> float:  # pragma: no cover - compiled
 
 #: Columns of a contact's packed surfaces and placements in ``ContactSystem.static``; row 0
 #: continues with the null-space parameters (gain, speed scale, then per joint the range's
-#: middle and 1 / half-range^2).
+#: middle and half-width, then the band fraction).
+
+#: The fraction of each joint's range, from either end, within which the null-space motion
+#: pushes the joint away from its limit (:func:`nullspace_motion`; measured on 45 deg Allegro
+#: goals, README "Your own hand").
+NULLSPACE_BAND = 0.25
 # N_STATIC: see reorient.layouts
 
 
@@ -525,25 +530,42 @@ def nullspace_motion(
 ) -> None:  # pragma: no cover - compiled
     """qd += (I - J^+ J) z: a motion that leaves eq. (6) satisfied (issue 12, item 5).
 
-    ``z = -k s grad h(q)`` descends the joint-limit cost ``h = 1/2 sum ((q - m) / r)^2``
-    (m the middle of each joint's range, r its half-width); ``s = |omega_O| + |v_O| / L``
-    is the object's speed (L the speed scale), so z vanishes where the object rests and
-    every segment still starts and ends at rest. ``params`` = row 0 of the packed static
-    array: ``params[N_STATIC]`` = k, ``[N_STATIC + 1]`` = L, then m and 1 / r^2 per joint.
+    ``z = -k s grad h(q)`` descends the joint-limit cost
+    ``h = sum_j r_j (b_j - m_j)_+^3 / (3 b_j^3)``: ``m_j`` is joint j's distance to the
+    nearer end of its range, ``r_j`` the range's half-width and ``b_j = 2 beta r_j`` the band
+    (``beta``, a fraction of the range) within which the cost acts. Outside the band the
+    motion is the paper's pseudo-inverse solution; inside it pushes the joint away from its
+    limit, up to ``k s / (2 beta)`` at the limit. The cost is C^2, so theta_dot stays C^1 and
+    theta_ddot continuous at the band's edge (CONNECT's Hermite check needs that; a C^1 ramp
+    failed it). ``s = |omega_O| + |v_O| / L`` is the object's speed (L the speed scale),
+    so z vanishes where the object rests and every segment still starts and ends at rest.
+    ``params`` = row 0 of the packed static array: ``params[N_STATIC]`` = k,
+    ``[N_STATIC + 1]`` = L, then per joint the range's middle and half-width (0: no limit),
+    then beta.
     """
     nq = q.shape[0]
     k = params[N_STATIC]
     scale = params[N_STATIC + 1]
+    beta = params[N_STATIC + 2 + 2 * nq]
     speed = math.sqrt(V[3] * V[3] + V[4] * V[4] + V[5] * V[5]) + math.sqrt(
         V[0] * V[0] + V[1] * V[1] + V[2] * V[2]
     ) / scale
     if speed == 0.0:
         return
-    z = np.empty(nq)
+    z = np.zeros(nq)
+    active = False
     for a in range(nq):
         mid = params[N_STATIC + 2 + a]
-        w = params[N_STATIC + 2 + nq + a]
-        z[a] = -k * speed * (q[a] - mid) * w
+        r = params[N_STATIC + 2 + nq + a]
+        if r <= 0.0:
+            continue
+        b = 2.0 * beta * r
+        m = r - abs(q[a] - mid)
+        if m < b:
+            z[a] = -k * speed * math.copysign(r * (b - m) ** 2 / (b * b * b), q[a] - mid)
+            active = True
+    if not active:
+        return
     Jz = J @ z
     correction = np.linalg.lstsq(J, Jz)[0]
     for a in range(nq):
@@ -849,8 +871,10 @@ class ContactSystem:
             lo, hi = hand.joint_range[:, 0], hand.joint_range[:, 1]
             finite = np.isfinite(lo) & np.isfinite(hi) & (hi > lo)
             mid = np.where(finite, 0.5 * (lo + hi), 0.0)
-            inv_r2 = np.where(finite, 1.0 / np.square(0.5 * np.where(finite, hi - lo, 1.0)), 0.0)
-            extra = np.concatenate(([gain, float(hand.object_radius)], mid, inv_r2))
+            half = np.where(finite, 0.5 * np.where(finite, hi - lo, 0.0), 0.0)
+            extra = np.concatenate(
+                ([gain, float(hand.object_radius)], mid, half, [NULLSPACE_BAND])
+            )
             pad = np.zeros((len(contacts), extra.size))
             pad[0] = extra
             self.static = np.hstack((self.static, pad))

@@ -43,11 +43,11 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
 #: Gain of the joint-limit avoiding null-space motion of a redundant hand by default
-#: (:meth:`HandModel.set_nullspace_gain`): 0, the paper's pseudo-inverse solution, which
-#: measured better on the Allegro hand (README, "Your own hand": with gain 1 one goal of 16
-#: fewer was found and the smallest joint-limit margin shrank from 13.6 to 9.1 deg). A hand
-#: without a null space (the paper's: 9 joints, 9 rolling constraints) is unaffected.
-DEFAULT_NULLSPACE_GAIN = 0.0
+#: (:meth:`HandModel.set_nullspace_gain`, :func:`reorient.contact_kinematics.nullspace_motion`):
+#: 1, which found 19 of 32 45 deg goals on the Allegro hand against 15 for the paper's
+#: pseudo-inverse solution (gain 0), with larger joint margins (README, "Your own hand"). A
+#: hand without a null space (the paper's: 9 joints, 9 rolling constraints) is unaffected.
+DEFAULT_NULLSPACE_GAIN = 1.0
 
 #: Bound passed to ``mj_geomDistance`` by :meth:`HandModel.plate_object_distance` [m]: farther
 #: distances are reported as this value.
