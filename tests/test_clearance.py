@@ -266,3 +266,19 @@ def test_prove_by_distance_uses_the_reference_pose_and_restores_the_state(
                                        0.0, active)  # fmt: skip
     assert left == close.sum() and np.array_equal(active, close)
     assert np.array_equal(d.geom_xpos, state_xpos) and np.array_equal(d.geom_xmat, state_xmat)
+
+
+def test_a_joint_of_unbounded_reach_is_never_proven_clear() -> None:
+    """A lever of inf (an unlimited slide joint up the chain) makes the geom's motion
+    unbounded as soon as that joint moves, and contributes nothing while it rests."""
+    levers = np.array([[math.inf, 0.1, 0.0, 0.0]])
+    xpos, xaxis = np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0]])
+    xanchor = np.array([[0.0, 0.0, 0.0], [0.05, 0.0, 0.0]])
+    out = np.empty(1)
+    args = (levers, xpos, np.array([0.01]), xanchor, xaxis, np.array([0, 1]), np.ones(2))
+    clearance.motion_bounds(*args, np.array([1e-3, 0.01]), 0.0, 0.0, out)
+    assert out[0] == math.inf
+    clearance.motion_bounds(*args, np.array([0.0, 0.01]), 0.0, 0.0, out)
+    # joint 1 alone: its axis is 0.05 m from the centre, plus the centre's own motion bound
+    # (0.1 x 0.01) and the turn of the geom's radius
+    assert out[0] == pytest.approx(0.01 * (0.05 + 0.001) + 0.01 * 0.01)

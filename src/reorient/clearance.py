@@ -211,11 +211,13 @@ def motion_bounds(
         e = 0.0
         turned = 0.0
         for k in range(nq):
-            if levers[g, k] != 0.0:
+            if levers[g, k] != 0.0 and deviation[k] != 0.0:  # (an infinite lever times 0)
                 e += levers[g, k] * deviation[k]
                 turned += hinge[k] * deviation[k]
         m = 0.0
-        if e > 0.0:
+        if not e < math.inf:
+            m = math.inf  # moved by a joint of unbounded reach: never proven clear
+        elif e > 0.0:
             centre = 0.0
             for k in range(nq):
                 if levers[g, k] == 0.0:
@@ -233,7 +235,7 @@ def motion_bounds(
                 centre += deviation[k] * (rho + e)
             m = min(centre, e) + turned * geom_rbound[g]
         if levers[g, nq] != 0.0:
-            m += travel + levers[g, nq + 1] * turn
+            m += travel + (levers[g, nq + 1] * turn if turn != 0.0 else 0.0)
         out[g] = m
 
 
