@@ -289,6 +289,9 @@ def prove_by_distance(
             continue
         g1, g2 = pairs[k, 0], pairs[k, 1]
         clear = motion[g1] + motion[g2] + margin + PROOF_SLACK
+        if not clear < math.inf:  # unbounded motion (or NaN): nothing to prove with
+            left += 1
+            continue
         if not at_state:
             for i in range(2):
                 g = g1 if i == 0 else g2
