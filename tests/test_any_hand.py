@@ -86,13 +86,16 @@ def test_rolling_on_capsules_keeps_every_contact_on_both_surfaces(grasp_file: Pa
     assert np.all(s.qd[0] == 0.0) and np.all(s.qd[-1] == 0.0)
 
 
-def _band_cost(hand: HandModel, q: np.ndarray) -> float:
+def _band_cost_in(q: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
     """The null-space motion's joint-limit cost h (nullspace_motion's docstring)."""
-    lo, hi = hand.joint_range[:, 0], hand.joint_range[:, 1]
     r, mid = 0.5 * (hi - lo), 0.5 * (hi + lo)
     b = 2.0 * NULLSPACE_BAND * r
     m = r - np.abs(q - mid)
     return float(np.sum(r * np.clip(b - m, 0.0, None) ** 3 / (3.0 * b**3)))
+
+
+def _band_cost(hand: HandModel, q: np.ndarray) -> float:
+    return _band_cost_in(q, hand.joint_range[:, 0], hand.joint_range[:, 1])
 
 
 def _margin(hand: HandModel, q: np.ndarray) -> float:
@@ -117,9 +120,7 @@ def test_nullspace_motion_is_the_projected_gradient_of_the_band_cost() -> None:
     J = rng.normal(size=(4, nq))
 
     def h(q: np.ndarray) -> float:
-        b = 2.0 * NULLSPACE_BAND * half
-        m = half - np.abs(q - mid)
-        return float(np.sum(half * np.clip(b - m, 0.0, None) ** 3 / (3.0 * b**3)))
+        return _band_cost_in(q, lo, hi)
 
     # near the limits (inside the band) and in the middle (outside it)
     for q in (lo + 0.1 * (hi - lo) * rng.uniform(0.2, 1.0, nq), mid + 0.05 * (hi - lo)):

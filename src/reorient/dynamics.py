@@ -279,15 +279,15 @@ def dynamic_pass(
     over = np.flatnonzero((ratio > 1.0).any(axis=1))
     # q = integral of qd between samples (the cubic Hermite rule, as validate checks it)
     h = np.diff(s.t)[:, None]
-    hermite = np.abs(s.q[1:] - s.q[:-1] - 0.5 * h * (qd[1:] + qd[:-1])
-                     - h * h * (qdd[:-1] - qdd[1:]) / 12.0).max(axis=1, initial=0.0)  # fmt: skip
+    rule = np.abs(s.q[1:] - s.q[:-1] - 0.5 * h * (qd[1:] + qd[:-1])
+                  - h * h * (qdd[:-1] - qdd[1:]) / 12.0)  # fmt: skip
+    hermite = rule.max(axis=1, initial=0.0)
     unresolved = np.flatnonzero(hermite > settings.hermite_tolerance)
     failure: Failure | None = None
     last = count
     if unresolved.size and int(unresolved[0]) + 1 < min(count, over[0] if over.size else n):
         k = int(unresolved[0])
-        j = int(np.argmax(np.abs(s.q[k + 1] - s.q[k] - 0.5 * h[k] * (qd[k + 1] + qd[k])
-                                 - h[k] * h[k] * (qdd[k] - qdd[k + 1]) / 12.0)))  # fmt: skip
+        j = int(np.argmax(rule[k]))
         failure = Failure(
             FailureReason.UNRESOLVED_STEP,
             float(s.t[k + 1]),

@@ -213,36 +213,41 @@ def hermite(q0: float, v0: float, q1: float, v1: float, h: float, s: float) -> f
 
 
 @njit(cache=True)
+def hermite_extrema(
+    q0: float, v0: float, q1: float, v1: float, h: float
+) -> tuple[float, float]:  # pragma: no cover - compiled
+    """The stationary points s of the Hermite interpolant, (-1, -1) where there are none.
+
+    The roots of its derivative ``a s^2 + b s + c`` with ``a = 6 (q0 - q1) + 3 h (v0 + v1)``,
+    ``b = -6 (q0 - q1) - h (4 v0 + 2 v1)``, ``c = h v0`` (the smaller first when
+    quadratic); callers keep those in their interval.
+    """
+    a = 6.0 * (q0 - q1) + 3.0 * h * (v0 + v1)
+    b = -6.0 * (q0 - q1) - h * (4.0 * v0 + 2.0 * v1)
+    c = h * v0
+    if abs(a) < 1e-300:
+        if abs(b) > 1e-300:
+            return -c / b, -1.0
+        return -1.0, -1.0
+    disc = b * b - 4.0 * a * c
+    if disc < 0.0:
+        return -1.0, -1.0
+    r = math.sqrt(disc)
+    return (-b - r) / (2.0 * a), (-b + r) / (2.0 * a)
+
+
+@njit(cache=True)
 def hermite_range_excess(
     q0: float, v0: float, q1: float, v1: float, h: float, lo: float, hi: float
 ) -> tuple[float, float]:  # pragma: no cover - compiled
     """Largest ``max(lo - q(s), q(s) - hi)`` of the Hermite interpolant over s in (0, 1).
 
-    Exact: the extrema of the cubic are the roots of its derivative
-    ``a s^2 + b s + c`` with ``a = 6 (q0 - q1) + 3 h (v0 + v1)``,
-    ``b = -6 (q0 - q1) - h (4 v0 + 2 v1)``, ``c = h v0``. Returns ``(excess, s)``
-    (``-inf, 0`` when the cubic has no interior extremum).
+    Exact: the extrema of the cubic are at its stationary points (:func:`hermite_extrema`).
+    Returns ``(excess, s)`` (``-inf, 0`` when the cubic has no interior extremum).
     """
-    a = 6.0 * (q0 - q1) + 3.0 * h * (v0 + v1)
-    b = -6.0 * (q0 - q1) - h * (4.0 * v0 + 2.0 * v1)
-    c = h * v0
     best = -np.inf
     s_best = 0.0
-    roots = np.empty(2)
-    count = 0
-    if abs(a) < 1e-300:
-        if abs(b) > 1e-300:
-            roots[0] = -c / b
-            count = 1
-    else:
-        disc = b * b - 4.0 * a * c
-        if disc >= 0.0:
-            r = math.sqrt(disc)
-            roots[0] = (-b - r) / (2.0 * a)
-            roots[1] = (-b + r) / (2.0 * a)
-            count = 2
-    for m in range(count):
-        s = roots[m]
+    for s in hermite_extrema(q0, v0, q1, v1, h):
         if 0.0 < s < 1.0:
             q = hermite(q0, v0, q1, v1, h, s)
             e = max(lo - q, q - hi)
@@ -258,27 +263,13 @@ def hermite_deviation(
 ) -> float:  # pragma: no cover - compiled
     """Largest ``|q(s) - ref|`` of the Hermite interpolant over s in [s_lo, s_hi].
 
-    At the interval's ends or at an interior extremum of the cubic (the roots of its
-    derivative, as in :func:`hermite_range_excess`).
+    At the interval's ends or at a stationary point inside it (:func:`hermite_extrema`).
     """
-    a = 6.0 * (q0 - q1) + 3.0 * h * (v0 + v1)
-    b = -6.0 * (q0 - q1) - h * (4.0 * v0 + 2.0 * v1)
-    c = h * v0
     best = max(abs(hermite(q0, v0, q1, v1, h, s_lo) - ref),
                abs(hermite(q0, v0, q1, v1, h, s_hi) - ref))  # fmt: skip
-    r0 = r1 = -1.0
-    if abs(a) < 1e-300:
-        if abs(b) > 1e-300:
-            r0 = -c / b
-    else:
-        disc = b * b - 4.0 * a * c
-        if disc >= 0.0:
-            r = math.sqrt(disc)
-            r0 = (-b - r) / (2.0 * a)
-            r1 = (-b + r) / (2.0 * a)
-    for root in (r0, r1):
-        if s_lo < root < s_hi:
-            best = max(best, abs(hermite(q0, v0, q1, v1, h, root) - ref))
+    for s in hermite_extrema(q0, v0, q1, v1, h):
+        if s_lo < s < s_hi:
+            best = max(best, abs(hermite(q0, v0, q1, v1, h, s) - ref))
     return best
 
 
