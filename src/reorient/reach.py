@@ -202,13 +202,39 @@ def _quantile(values: list[float], q: float) -> float:
     return float(np.quantile(np.asarray(values), q))
 
 
+#: The candidate limits of the success profile (those below the run's limit, and its own).
+BUDGET_LADDER = (100, 250, 500, 1000, 2000, 5000, 10_000, 20_000, 50_000, 100_000)
+
+
+def budget_ladder(max_candidates: int) -> tuple[int, ...]:
+    """The limits at which a run with limit ``max_candidates`` gives the success profile:
+    the :data:`BUDGET_LADDER` entries below it, then ``max_candidates`` itself."""
+    return tuple(b for b in BUDGET_LADDER if b < max_candidates) + (max_candidates,)
+
+
+def found_within(rows: list[dict[str, Any]], limit: int) -> int:
+    """How many of ``rows`` would be found with the candidate limit ``limit``.
+
+    Exact for any limit up to the rows' own: the limit only ends a search (the loop stops
+    when the count of candidates reaches it), so a search with a larger limit is the same
+    search, candidate for candidate, and finds its plan at the same count.
+    """
+    if any(limit > r["max_candidates"] for r in rows):
+        raise ReorientError(
+            f"limit {limit} is above a row's own candidate limit; a run at that limit is needed"
+        )
+    return sum(1 for r in rows if r["success"] and r["candidates"] <= limit)
+
+
 def summarize_reach(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """One summary per (strategy, angle), in the rows' order.
 
     Each: strategy, angle_deg, plans, found, success_rate, median and p90 wall time of all
     plans [s], median candidates and median intermediate subgoals of the found plans,
-    all_valid (None when not validated), and the most frequent cause of failed goal
-    attempts over the unsuccessful searches.
+    all_valid (None when not validated), the most frequent cause of failed goal
+    attempts over the unsuccessful searches, and ``found_within``: ``[limit, found]``
+    pairs, the plans found with each smaller candidate limit of :func:`budget_ladder`
+    (exact, :func:`found_within`).
     """
     groups: dict[tuple[str, float], list[dict[str, Any]]] = {}
     for r in rows:
@@ -238,6 +264,10 @@ def summarize_reach(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "median_subgoals": _quantile([r["intermediate_subgoals"] for r in found], 0.5),
             "all_valid": all(checked) if checked else None,
             "failed_goal_attempts_blocked_by": blockers.most_common(1)[0][0] if blockers else None,
+            "found_within": [
+                [limit, found_within(group, limit)]
+                for limit in budget_ladder(min(r["max_candidates"] for r in group))
+            ],
         })  # fmt: skip
     return out
 
@@ -267,21 +297,41 @@ def format_reach_table(summaries: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def format_budget_table(summaries: list[dict[str, Any]]) -> str:
+    """Success against the candidate limit: one line per (strategy, angle), one column per
+    limit of the ladder (empty when the run's limit is the ladder's first entry)."""
+    limits = sorted({limit for s in summaries for limit, _ in s["found_within"]})
+    if len(limits) < 2:
+        return ""
+    header = f"{'found within N candidates':26}" + "".join(f"{n:>9}" for n in limits)
+    lines = [header, "-" * len(header)]
+    for s in summaries:
+        cells = dict((limit, found) for limit, found in s["found_within"])
+        line = f"{s['strategy']:10}{s['angle_deg']:>5g} deg{'':8}"
+        for limit in limits:
+            found = cells.get(limit)
+            line += f"{'-':>9}" if found is None else f"{100 * found / s['plans']:>7.1f} %"
+        lines.append(line)
+    return "\n".join(lines)
+
+
 def reach_figure_png(rows: list[dict[str, Any]]) -> bytes:
     """The reach figure as PNG bytes.
 
-    Left: success rate against goal angle, one line per strategy. Right, one panel per
-    strategy: the goal axes on the sphere (equal-area azimuthal views of the upper and
-    lower hemispheres side by side), each axis coloured by the fraction of its plans
-    (over angles and seeds) that were found, so the regions of failure show.
+    Left: success rate against goal angle, one line per strategy. Next: the plans found
+    against the candidate limit (exact up to the run's limit, :func:`found_within`), one
+    step curve per strategy and angle. Right, one panel per strategy: the goal axes on
+    the sphere (equal-area azimuthal views of the upper and lower hemispheres side by
+    side), each axis coloured by the fraction of its plans (over angles and seeds) that
+    were found, so the regions of failure show.
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     strategies = list(dict.fromkeys(r["strategy"] for r in rows))
-    fig = Figure(figsize=(4.5 + 4.5 * len(strategies), 4.2), dpi=100, layout="constrained")
+    fig = Figure(figsize=(9.0 + 4.5 * len(strategies), 4.2), dpi=100, layout="constrained")
     FigureCanvasAgg(fig)
-    axes = fig.subplots(1, 1 + len(strategies), squeeze=False)[0]
+    axes = fig.subplots(1, 2 + len(strategies), squeeze=False)[0]
     ax = axes[0]
     for strategy in strategies:
         summary = [s for s in summarize_reach(rows) if s["strategy"] == strategy]
@@ -293,9 +343,28 @@ def reach_figure_png(rows: list[dict[str, Any]]) -> bytes:
     ax.set_ylim(-3, 103)
     ax.grid(alpha=0.3)
     ax.legend()
-    ax.set_title(f"success within {rows[0]['max_candidates']} candidates", fontsize=10)
+    limit = min(r["max_candidates"] for r in rows)
+    ax.set_title(f"success within {limit} candidates", fontsize=10)
+    ax = axes[1]
+    groups: dict[tuple[str, float], list[dict[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault((r["strategy"], r["angle_deg"]), []).append(r)
+    for (strategy, angle), group in sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][1])):
+        counts = sorted(r["candidates"] for r in group if r["success"])
+        steps = [1, *counts, limit]
+        found = [0, *range(1, len(counts) + 1), len(counts)]
+        ax.step(steps, [100 * f / len(group) for f in found], where="post",
+                label=f"{strategy} {angle:g} deg")  # fmt: skip
+    ax.set_xscale("log")
+    ax.set_xlim(1, limit)
+    ax.set_ylim(-3, 103)
+    ax.set_xlabel("candidate limit")
+    ax.set_ylabel("plans found [%]")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
+    ax.set_title("success against the candidate limit", fontsize=10)
     t = np.linspace(0.0, 2.0 * math.pi, 181)
-    for ax, strategy in zip(axes[1:], strategies, strict=True):
+    for ax, strategy in zip(axes[2:], strategies, strict=True):
         by_axis: dict[int, list[bool]] = {}
         where: dict[int, list[float]] = {}
         for r in rows:

@@ -19,6 +19,7 @@ from reorient.hand_model import HandModel
 from reorient.reach import (
     AXES_SEED,
     DEFAULT_ANGLES_DEG,
+    format_budget_table,
     format_reach_table,
     make_items,
     reach_figure_png,
@@ -83,6 +84,9 @@ def run(args: argparse.Namespace) -> int:
     elapsed = time.perf_counter() - started
     summaries = summarize_reach(rows)
     print(format_reach_table(summaries))
+    budget = format_budget_table(summaries)
+    if budget:
+        print(budget)
     print(
         f"({args.axes} goal axes from seed {AXES_SEED}, planner seeds 0..{args.seeds - 1}, "
         f"limit {args.max_candidates} candidates; {len(rows)} plans in {elapsed:.1f} s on "
