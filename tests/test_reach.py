@@ -11,6 +11,7 @@ import pytest
 from scipy import stats as scipy_stats
 
 from cli_helpers import run_cli
+from reorient.errors import ReorientError
 from reorient.plan_file import plan_from_dict, plan_to_dict, read_plan
 from reorient.reach import (
     AXES_SEED,
@@ -24,7 +25,6 @@ from reorient.reach import (
     run_reach,
     summarize_reach,
 )
-from reorient.errors import ReorientError
 from reorient.strategies import DEFAULT_STRATEGY
 from reorient.subgoal_planner import Plan
 from reorient.validation import validate_plan_file
