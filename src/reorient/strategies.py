@@ -133,6 +133,12 @@ class GuidedSettings:
             passes; tree nodes off the chain may carry the kinematic pass only. Off: both
             passes on every candidate (the search before; the same plan whenever no
             candidate fails the dynamic pass).
+        stage_angle: the largest step [rad] between *stage goals* (module docstring): a
+            goal farther from C_init than this (its rotation angle plus ``phi_max /
+            r_max`` times its distance) is reached through ``ceil(distance /
+            stage_angle)`` equally spaced poses on the straight path to it, one tree per
+            stage, each grown from the configuration the stage before reached; ``inf``:
+            one tree for the whole goal (the search before).
     """
 
     tournament: int = 24
@@ -141,6 +147,7 @@ class GuidedSettings:
     screen_margin: float = 0.0
     screen_plate: bool = False
     lazy_dynamics: bool = True
+    stage_angle: float = math.radians(10.0)
 
     def __post_init__(self) -> None:
         if self.tournament < 1:
@@ -151,6 +158,10 @@ class GuidedSettings:
             raise ReorientError(f"screen must be >= 1 poses per candidate, got {self.screen}")
         if math.isnan(self.screen_margin):
             raise ReorientError("screen_margin must be a number or inf, got nan")
+        if not self.stage_angle > 0.0:
+            raise ReorientError(
+                f"stage_angle must be > 0 rad (inf: one stage), got {self.stage_angle!r}"
+            )
 
 
 def plan(
@@ -231,6 +242,39 @@ class _Tree:
         return nodes, tuple(int(new[k]) for k in chain)
 
 
+def stage_goals(
+    start: Configuration,
+    R_goal: FloatArray,
+    x_goal: FloatArray,
+    stage_angle: float,
+    weight: float,
+) -> list[tuple[FloatArray, FloatArray]]:
+    """The stage goals on the straight path from C_init's pose to the goal's.
+
+    Args:
+        start: C_init.
+        R_goal, x_goal: the goal pose.
+        stage_angle: the largest step between stage goals [rad] (``inf``: one stage).
+        weight: metres counted as rotation, phi_max / r_max [rad/m].
+
+    Returns:
+        ``n = ceil(distance / stage_angle)`` poses (at least one), where distance is the
+        goal's rotation angle from C_init plus ``weight`` times its distance: pose i is
+        ``R_init exp((i / n) log(R_init^T R_goal))``, ``x_init + (i / n) (x_goal - x_init)``
+        (the path a direct CONNECT would follow), and the last is the goal itself.
+    """
+    rotvec = so3.log_map(start.R_base_object.T @ R_goal)
+    dx = np.asarray(x_goal, dtype=np.float64) - start.p_base_object
+    distance = float(np.linalg.norm(rotvec)) + weight * float(np.linalg.norm(dx))
+    n = 1 if math.isinf(stage_angle) else max(1, math.ceil(distance / stage_angle - 1e-9))
+    poses = [
+        (start.R_base_object @ so3.exp_map((i / n) * rotvec), start.p_base_object + (i / n) * dx)
+        for i in range(1, n)
+    ]
+    poses.append((np.asarray(R_goal, dtype=np.float64), np.asarray(x_goal, dtype=np.float64)))
+    return poses
+
+
 def first_order_map(hand: HandModel, config: Configuration) -> tuple[FloatArray, FloatArray]:
     """d theta / d(x, rotation) and d eta / d(x, rotation) at ``config`` (eqs. (4), (6)).
 
@@ -294,10 +338,17 @@ def guided_search(
     started = time.perf_counter()
     failures: Counter[str] = Counter()
     blockers: Counter[str] = Counter()
-    tree = _Tree(task.start, 256)
-    goal_R = np.asarray(task.R_base_goal, dtype=np.float64)
-    goal_x = np.asarray(task.p_base_goal, dtype=np.float64)
+    final_R = np.asarray(task.R_base_goal, dtype=np.float64)
+    final_x = np.asarray(task.p_base_goal, dtype=np.float64)
     weight = params.phi_max / params.r_max if params.r_max > 0.0 else 0.0
+    stages = stage_goals(task.start, final_R, final_x, gs.stage_angle, weight)
+    # The stage being searched: its tree and goal (the closures below read these).
+    tree = _Tree(task.start, 256)
+    goal_R, goal_x = final_R, final_x
+    # The stages searched so far, as one tree (each stage's root is the node the stage
+    # before reached) and the chain through them.
+    all_nodes: list[TreeNode] = []
+    all_chain: list[int] = []
     lo, hi = hand.joint_range[:, 0], hand.joint_range[:, 1]
     radius = float(hand.object_radius)
     calls = 0
@@ -349,9 +400,27 @@ def guided_search(
             tree.nodes[k] = TreeNode(node.parent, node.config, result)
         return True
 
-    def finish(success: bool, direct: bool) -> Plan:
+    def absorb(success: bool) -> None:
+        """Append the stage's tree (its live nodes) to the whole tree and, when the stage
+        goal was reached, its chain to the whole chain."""
         chain = chain_to(tree.nodes, len(tree.nodes) - 1) if success else (0,)
         nodes, chain = tree.alive(chain)
+        if not all_nodes:
+            all_nodes.extend(nodes)
+            all_chain.extend(chain)
+            return
+        root, offset = all_chain[-1], len(all_nodes) - 1
+
+        def index(k: int) -> int:
+            return root if k == 0 else offset + k
+
+        all_nodes.extend(TreeNode(index(n.parent), n.config, n.segment) for n in nodes[1:])
+        if success:
+            all_chain.extend(index(k) for k in chain[1:])
+
+    def finish(success: bool, direct: bool) -> Plan:
+        nodes = tuple(all_nodes)
+        chain = tuple(all_chain) if success else (0,)
         stats = PlanStats(
             candidates=candidates,
             tree_nodes=len(nodes),
@@ -417,9 +486,20 @@ def guided_search(
                 break
         return R_new, x_new
 
-    if try_goal(0):
-        return finish(True, True)
-    while candidates < params.max_candidates:
+    def grow() -> bool:
+        """Grow the stage's tree until it reaches the stage goal (True) or the candidate
+        limit (False)."""
+        if try_goal(0):
+            return True
+        while candidates < params.max_candidates:
+            if search_stage():
+                return True
+        return False
+
+    def search_stage() -> bool:
+        """One candidate: choose a node, draw, CONNECT; True when the stage goal was
+        reached through it."""
+        nonlocal candidates
         n = len(tree.nodes)
         index = -1
         while index < 0 or tree.dead[index]:  # (dead nodes only after a failed chain)
@@ -443,12 +523,29 @@ def guided_search(
             if lazy:
                 pending[child] = trajectory
             if try_goal(child) and chain_is_dynamic(len(tree.nodes) - 1):
-                if progress is not None:
-                    progress(candidates, len(tree.nodes), calls)
-                return finish(True, False)
+                report()
+                return True
+        report()
+        return False
+
+    def report() -> None:
         if progress is not None:
-            progress(candidates, len(tree.nodes), calls)
-    return finish(False, False)
+            progress(candidates, len(all_nodes) + len(tree.nodes) - min(len(all_nodes), 1), calls)
+
+    if len(stages) > 1 and try_goal(0):  # C_init straight to the goal first
+        absorb(True)
+        return finish(True, True)
+    start = task.start
+    for stage in stages:
+        goal_R, goal_x = stage
+        if len(stages) > 1:
+            tree, pending = _Tree(start, 256), {}
+        reached = grow()
+        absorb(reached)
+        if not reached:
+            return finish(False, False)
+        start = tree.nodes[-1].config
+    return finish(True, len(stages) == 1 and len(all_chain) == 2)
 
 
 def best_of(
