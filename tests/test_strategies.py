@@ -20,7 +20,16 @@ from reorient.errors import ReorientError
 from reorient.hand_model import HandModel
 from reorient.plan_file import plan_from_dict, plan_to_dict
 from reorient.shortcut import COSTS, plan_costs, segment_torque_cost, shortcut_plan
-from reorient.strategies import GuidedSettings, best_of, default_sampler, first_order_map, plan
+from reorient.configuration import initial_configuration
+from reorient.reach import goal_axes
+from reorient.strategies import (
+    GuidedSettings,
+    best_of,
+    default_sampler,
+    first_order_map,
+    plan,
+    stage_goals,
+)
 from reorient.subgoal_planner import (
     Plan,
     PlannerParameters,
@@ -124,6 +133,9 @@ def test_bad_guided_settings_are_refused() -> None:
         GuidedSettings(tournament=0)
     with pytest.raises(ReorientError, match="screen must be >= 1 poses per candidate, got 0"):
         GuidedSettings(screen=0)
+    for bad in (0.0, -0.1, math.nan):
+        with pytest.raises(ReorientError, match="stage_angle must be > 0 rad"):
+            GuidedSettings(stage_angle=bad)
 
 
 # ---------------------------------------------------------------- the guided strategy
@@ -254,6 +266,64 @@ def test_screening_finds_plans_the_unscreened_search_misses(
     assert plan_hash(again) == plan_hash(found)
 
 
+# ---------------------------------------------------------------- stage goals
+
+
+def test_stage_goals_are_equally_spaced_on_the_direct_path(hand: HandModel) -> None:
+    start = initial_configuration(hand)
+    R0, x0 = start.R_base_object, start.p_base_object
+    axis = np.array([1.0, 2.0, -2.0]) / 3.0
+    R_goal = R0 @ so3.equivalent_axis_matrix(axis, math.radians(45.0))
+    x_goal = x0 + np.array([0.004, 0.0, 0.0])
+    weight = math.radians(30.0) / 0.03  # 4 mm count as 4 deg: 49 deg in all
+    poses = stage_goals(start, R_goal, x_goal, math.radians(10.0), weight)
+    assert len(poses) == 5
+    assert np.array_equal(poses[-1][0], R_goal)
+    assert np.array_equal(poses[-1][1], x_goal)
+    for i, (R, x) in enumerate(poses, start=1):
+        so3.validate_rotation(R, "stage")
+        rotvec = so3.log_map(R0.T @ R)  # on the geodesic: the goal's axis, i/5 of its angle
+        np.testing.assert_allclose(rotvec, (i / 5) * math.radians(45.0) * axis, atol=1e-12)
+        np.testing.assert_allclose(x, x0 + (i / 5) * (x_goal - x0), atol=1e-15)
+    # One stage: within a stage angle, an exact multiple of it, or an infinite stage angle.
+    assert len(stage_goals(start, R_goal, x_goal, math.radians(50.0), weight)) == 1
+    assert len(stage_goals(start, R_goal, x_goal, math.inf, weight)) == 1
+    R30 = R0 @ so3.equivalent_axis_matrix(axis, math.radians(30.0))
+    assert len(stage_goals(start, R30, x0, math.radians(10.0), weight)) == 3
+
+
+def test_a_staged_plan_reaches_every_stage_goal_and_is_valid(hand: HandModel) -> None:
+    task = goal_task(hand, tuple(goal_axes(32)[16]), 60.0, "guided", 1000)  # type: ignore[arg-type]
+    found = plan(task, np.random.default_rng(0))
+    assert found.success, found.stats
+    weight = task.parameters.phi_max / task.parameters.r_max
+    poses = stage_goals(task.start, task.R_base_goal, task.p_base_goal, math.radians(10.0), weight)
+    assert len(poses) == 6
+    on_chain = [found.tree[k].config for k in found.chain]
+    reached = [
+        next(i for i, c in enumerate(on_chain)
+             if so3.geodesic_angle(c.R_base_object, R) < 1e-9
+             and float(np.linalg.norm(c.p_base_object - x)) < 1e-12)  # fmt: skip
+        for R, x in poses
+    ]
+    assert reached == sorted(reached) and reached[-1] == len(on_chain) - 1
+    # One tree of all the stages: parents first, the chain linked through them.
+    assert all(n.parent < k for k, n in enumerate(found.tree))
+    assert all(found.tree[b].parent == a for a, b in zip(found.chain, found.chain[1:]))
+    assert all_checks_pass(found) == []
+    assert plan_hash(plan(task, np.random.default_rng(0))) == plan_hash(found)
+
+
+def test_stages_find_a_plan_the_one_tree_search_misses(hand: HandModel) -> None:
+    """Axis 16 of ``reorient reach`` at 60 deg: the one-tree search misses it within 2000
+    candidates for seeds 0-2; in stages of 10 deg seed 0 finds it at 835."""
+    task = goal_task(hand, tuple(goal_axes(32)[16]), 60.0, "guided", 1000)  # type: ignore[arg-type]
+    one_tree = plan(task, np.random.default_rng(0), guided=GuidedSettings(stage_angle=math.inf))
+    assert not one_tree.success and one_tree.stats.candidates == 1000
+    staged = plan(task, np.random.default_rng(0))
+    assert staged.success and staged.stats.candidates <= 1000
+
+
 # ---------------------------------------------------------------- costs and shortcutting
 
 
@@ -362,9 +432,9 @@ def test_best_of_one_is_the_plain_search(hand: HandModel) -> None:
 # ---------------------------------------------------------------- the deferred dynamic pass
 
 
-@pytest.mark.parametrize("seed", [1, 2])
+@pytest.mark.parametrize("seed", [1, 3])
 def test_deferred_dynamics_gives_the_plan_of_full_connect_calls(hand: HandModel, seed: int) -> None:
-    """Seeds 1 and 2 of the paper's task: no candidate fails CONNECT's dynamic pass, so
+    """Seeds 1 and 3 of the paper's task: no candidate fails CONNECT's dynamic pass, so
     running it only on the chain (the default) gives the very same plan, bit for bit
     (torques and contact forces included), as running it on every candidate."""
     task = goal_task(hand, (-0.5, 0.5, math.sqrt(0.5)), 30.0, "guided", 1000)
@@ -407,9 +477,9 @@ def test_a_killed_node_leaves_the_tree_with_its_subtree(hand: HandModel) -> None
 def test_a_chain_whose_dynamic_pass_fails_is_dropped_and_the_search_goes_on(
     hand: HandModel, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """Segments of 0.175 s (fast enough for the torque limits to bind): the chains of two
-    found goals fail CONNECT's dynamic pass and leave the tree; the third is the plan,
-    and it passes every check of ``validate``."""
+    """Segments of 0.175 s (fast enough for the torque limits to bind): the chain of a
+    reached (stage) goal fails CONNECT's dynamic pass and leaves the tree; the search goes
+    on to a plan, and it passes every check of ``validate``."""
     import reorient.strategies as strategies
 
     outcomes: list[bool] = []
@@ -425,9 +495,9 @@ def test_a_chain_whose_dynamic_pass_fails_is_dropped_and_the_search_goes_on(
         max_candidates=200, sampler="haar", strategy="guided", segment_time=0.175
     )
     task = paper_task(hand, goal_angle=math.radians(30.0), parameters=params)
-    found = plan(task, np.random.default_rng(2))
+    found = plan(task, np.random.default_rng(5))
     assert found.success, found.stats
-    assert outcomes.count(False) == 2 and outcomes[-1]
+    assert outcomes.count(False) == 1 and outcomes[-1]
     assert all(n.segment is None or n.segment.success for n in found.tree)
     assert all(n.parent < k for k, n in enumerate(found.tree))
     for segment in found.segments:
