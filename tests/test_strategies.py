@@ -15,13 +15,13 @@ import numpy as np
 import pytest
 
 from reorient import so3
+from reorient.configuration import initial_configuration
 from reorient.connect import ConnectResult, connect
 from reorient.errors import ReorientError
 from reorient.hand_model import HandModel
 from reorient.plan_file import plan_from_dict, plan_to_dict
-from reorient.shortcut import COSTS, plan_costs, segment_torque_cost, shortcut_plan
-from reorient.configuration import initial_configuration
 from reorient.reach import goal_axes
+from reorient.shortcut import COSTS, plan_costs, segment_torque_cost, shortcut_plan
 from reorient.strategies import (
     GuidedSettings,
     best_of,
@@ -309,7 +309,8 @@ def test_a_staged_plan_reaches_every_stage_goal_and_is_valid(hand: HandModel) ->
     assert reached == sorted(reached) and reached[-1] == len(on_chain) - 1
     # One tree of all the stages: parents first, the chain linked through them.
     assert all(n.parent < k for k, n in enumerate(found.tree))
-    assert all(found.tree[b].parent == a for a, b in zip(found.chain, found.chain[1:]))
+    links = zip(found.chain[:-1], found.chain[1:], strict=True)
+    assert all(found.tree[b].parent == a for a, b in links)
     assert all_checks_pass(found) == []
     assert plan_hash(plan(task, np.random.default_rng(0))) == plan_hash(found)
 
