@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +26,7 @@ from reorient.reach import (
     run_reach,
     summarize_reach,
 )
-from reorient.strategies import DEFAULT_STRATEGY
+from reorient.strategies import DEFAULT_STRATEGY, GuidedSettings
 from reorient.subgoal_planner import Plan
 from reorient.validation import validate_plan_file
 
@@ -167,6 +168,35 @@ def test_reach_cli_prints_the_table_and_writes_json_and_figure(
     assert fig.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_reach_cli_stage_angle_reaches_the_guided_searches(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--stage-angle`` sets the guided strategy's stage goals (recorded per row) and
+    gives the same rows as the API with those settings; ``inf`` is one tree."""
+    rows = {}
+    for value in ("inf", "5"):
+        out = tmp_path / f"reach_{value}.json"
+        argv = ["reach", "--angles", "30", "--axes", "2", "--max-candidates", "150",
+                "--strategy", "paper,guided", "--stage-angle", value,
+                "--json", str(out)]  # fmt: skip
+        code, _, err = run_cli(argv, capsys)
+        assert code == 0, err
+        rows[value] = json.loads(out.read_text())["plans"]
+    for value, degrees in (("inf", math.inf), ("5", 5.0)):
+        assert [p["stage_angle_deg"] for p in rows[value]] == [None, None, degrees, degrees]
+        items = make_items([30.0], 2, 1, ["guided"], "haar", 150)
+        guided = GuidedSettings(stage_angle=math.radians(degrees))
+        api = run_reach([replace(i, guided=guided) for i in items], jobs=1)
+        timing = ("wall_time_s", "cpu_time_s")
+        assert [{k: v for k, v in r.items() if k not in timing} for r in api] == [
+            {k: v for k, v in r.items() if k not in timing} for r in rows[value][2:]
+        ]
+    # Six stages of 5 deg: every found plan passes the five stage goals between C_init and
+    # the goal (one tree found these goals with 6 and 4 subgoals).
+    assert [r["intermediate_subgoals"] for r in rows["inf"][2:]] == [6, 4]
+    assert all(r["success"] and r["intermediate_subgoals"] >= 5 for r in rows["5"][2:])
+
+
 @pytest.mark.parametrize(
     ("argv", "words"),
     [
@@ -178,6 +208,9 @@ def test_reach_cli_prints_the_table_and_writes_json_and_figure(
         (["reach", "--strategy", "rrt"], ["--strategy", "rrt", "paper, guided"]),
         (["reach", "--max-candidates", "0"], ["--max-candidates"]),
         (["reach", "--plot", "fig.jpg"], ["--plot", ".png"]),
+        (["reach", "--stage-angle", "0"], ["--stage-angle", "> 0 degrees or inf"]),
+        (["reach", "--stage-angle", "-5"], ["--stage-angle", "> 0 degrees or inf"]),
+        (["reach", "--stage-angle", "nan"], ["--stage-angle"]),
         (["plan", "--strategy", "rrt"], ["--strategy", "rrt"]),
         (["plan", "--cost", "energy"], ["--cost", "energy"]),
         (["plan", "--best-of", "0"], ["--best-of"]),

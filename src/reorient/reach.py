@@ -131,7 +131,8 @@ def plan_reach_item(item: ReachItem) -> dict[str, Any]:
     time of the search, which a shared machine inflates less than the wall time),
     candidates, connect_calls,
     intermediate_subgoals (None when not found), tree_nodes, failures, goal_blockers,
-    top_blocker (the most frequent cause of failed goal attempts), valid (None unless
+    top_blocker (the most frequent cause of failed goal attempts), stage_angle_deg (the
+    guided strategy's stage angle, None for another strategy), valid (None unless
     validated).
     """
     from reorient.strategies import plan
@@ -164,6 +165,10 @@ def plan_reach_item(item: ReachItem) -> dict[str, Any]:
         "failures": s.failures,
         "goal_blockers": s.goal_blockers,
         "top_blocker": blockers.most_common(1)[0][0] if blockers else None,
+        "stage_angle_deg": (
+            math.degrees((item.guided or GuidedSettings()).stage_angle)
+            if item.strategy == "guided" else None
+        ),
         "valid": None,
     }
     if found.success and item.validate:
@@ -350,10 +355,10 @@ def reach_figure_png(rows: list[dict[str, Any]]) -> bytes:
     for r in rows:
         groups.setdefault((r["strategy"], r["angle_deg"]), []).append(r)
     for (strategy, angle), group in sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][1])):
-        counts = sorted(r["candidates"] for r in group if r["success"])
-        steps = [1, *counts, limit]
-        found = [0, *range(1, len(counts) + 1), len(counts)]
-        ax.step(steps, [100 * f / len(group) for f in found], where="post",
+        counts = np.array(sorted(r["candidates"] for r in group if r["success"]), dtype=float)
+        limits = np.unique(np.concatenate(([1.0, float(limit)], np.maximum(counts, 1.0))))
+        found = np.searchsorted(counts, limits, side="right")  # plans found within each
+        ax.step(limits, 100.0 * found / len(group), where="post",
                 label=f"{strategy} {angle:g} deg")  # fmt: skip
     ax.set_xscale("log")
     ax.set_xlim(1, limit)

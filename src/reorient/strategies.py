@@ -43,6 +43,19 @@
   search goes on. The plans are exactly as valid; a search takes about a fifth less CPU
   (README, section Reach).
 
+  Stage goals (``stage_angle``, 10 deg): a goal farther from C_init than the stage angle
+  (rotation angle plus ``phi_max / r_max`` times the distance) is reached through
+  ``n = ceil(distance / stage_angle)`` equally spaced poses on the straight path to it
+  (:func:`stage_goals`; the last is the goal). After the direct CONNECT(C_init, goal)
+  fails, one tree is grown (as above) from C_init to the first stage goal, the next from
+  the configuration it reached to the second, and so on, within the one candidate limit;
+  the plan is the chain through all the stages, and the plan's tree holds every stage's
+  tree (a stage's root is the node the stage before reached). One tree for a far goal
+  must find a node whose straight goal attempt over the last tens of degrees keeps every
+  joint in range; a stage's tree only has to carry the object one stage further. On
+  ``reorient reach --axes 32 --seeds 3`` it finds 99 % of the 45 deg and 100 % of the
+  60 deg goals within 2000 candidates, against 92 % and 57 % for one tree (README).
+
   Ideas measured with ``reorient reach`` and not kept (README, section Reach): goal
   bias (a fraction of candidates steered from the nearest node towards a target near the
   goal), extension on failure (a rest-to-rest CONNECT to the pose shortly before a failed

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import math
 import time
 from pathlib import Path
 from typing import Any
@@ -27,7 +29,7 @@ from reorient.reach import (
     summarize_reach,
 )
 from reorient.sampling import ROTATION_METHODS
-from reorient.strategies import default_sampler
+from reorient.strategies import GuidedSettings, default_sampler
 from reorient.subgoal_planner import DEFAULT_MAX_CANDIDATES, STRATEGY_NAMES
 
 
@@ -42,6 +44,16 @@ def angle_list(text: str) -> list[float]:
             )
         values.append(value)
     return values
+
+
+def stage_angle(text: str) -> float:
+    """``--stage-angle``: degrees > 0, or ``inf`` for one tree per goal."""
+    if text.strip().lower() in ("inf", "infinity"):
+        return math.inf
+    value = _args.finite_float(text)
+    if value <= 0.0:
+        raise argparse.ArgumentTypeError(f"must be > 0 degrees or inf, got {value:g}")
+    return value
 
 
 def strategy_list(text: str) -> list[str]:
@@ -69,6 +81,10 @@ def run(args: argparse.Namespace) -> int:
             make_items(args.angles, args.axes, args.seeds, [strategy], sampler,
                        args.max_candidates, args.validate)  # fmt: skip
         )
+    if args.stage_angle is not None:
+        guided = GuidedSettings(stage_angle=math.radians(args.stage_angle))
+        items = [dataclasses.replace(i, guided=guided) if i.strategy == "guided" else i
+                 for i in items]  # fmt: skip
     hand = HandModel.default()
     with_compile_notice(lambda: warm_up(hand, initial_configuration(hand)))
     progress = ProgressLine()
@@ -156,6 +172,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         choices=ROTATION_METHODS,
         default=None,
         help="orientation sampler (default: each strategy's own, see reorient plan --help)",
+    )
+    parser.add_argument(
+        "--stage-angle",
+        type=stage_angle,
+        default=None,
+        metavar="DEG",
+        help="largest step between the guided strategy's stage goals (default 10; inf: one "
+        "tree for the whole goal, the search before the stage goals)",
     )
     parser.add_argument("--jobs", type=_args.positive_int, default=1, help="processes")
     parser.add_argument(
