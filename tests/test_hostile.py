@@ -581,11 +581,19 @@ def _caught_signals(pid: int) -> int:
     return 0
 
 
+def _default_sigint() -> None:
+    """In the child before exec: SIGINT back to its default, so that Python installs its
+    KeyboardInterrupt handler even when the tests run in a background job (whose shell
+    ignores SIGINT, which children inherit)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start_and_wait_for_handlers(argv: list[str], cwd: Path) -> subprocess.Popen[str]:
     """Start the CLI and wait until its main() has installed its SIGTERM handler."""
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     proc = subprocess.Popen([*REORIENT, *argv], cwd=cwd, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env)  # fmt: skip
+                            stderr=subprocess.PIPE, text=True, env=env,
+                            preexec_fn=_default_sigint)  # fmt: skip
     bit = 1 << (signal.SIGTERM - 1)
     while proc.poll() is None and not _caught_signals(proc.pid) & bit:
         time.sleep(0.002)
@@ -631,7 +639,7 @@ def test_signal_before_the_package_is_imported_gives_one_line(
     source = (f"import os, _reorient_entry; os.kill(os.getpid(), {int(sig)}); "
               "import time; time.sleep(5); import reorient.cli")  # fmt: skip
     proc = subprocess.run([sys.executable, "-c", source], cwd=tmp_path, capture_output=True,
-                          text=True, timeout=60)  # fmt: skip
+                          text=True, timeout=60, preexec_fn=_default_sigint)  # fmt: skip
     assert proc.returncode == code, proc.stderr
     _one_line(proc.stderr, word)
     assert list(tmp_path.iterdir()) == []
@@ -653,7 +661,7 @@ def test_launcher_keeps_an_ignored_sigint_and_the_library_installs_nothing() -> 
          "import signal, reorient, reorient.cli; "
          "print(signal.getsignal(signal.SIGINT) is signal.default_int_handler, "
          "signal.getsignal(signal.SIGTERM) is signal.SIG_DFL)"],
-        capture_output=True, text=True, timeout=60,
+        capture_output=True, text=True, timeout=60, preexec_fn=_default_sigint,
     )  # fmt: skip
     assert library.stdout.split() == ["True", "True"], library.stderr
 
