@@ -152,6 +152,29 @@ def test_plan_options_reach_the_task(
     np.testing.assert_allclose(R, expected, atol=1e-12)
 
 
+def test_plan_stage_angle_reaches_the_search_and_the_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--stage-angle 5`` on a 30 deg goal: six stage goals, every one on the plan (its
+    file records them in ``stats.stages``, and it validates); ``inf``: one tree."""
+    stages = {}
+    for value in ("5", "inf"):
+        out = tmp_path / f"plan_{value}.json"
+        code, stdout, err = _run(
+            ["plan", "--seed", "0", "--goal-axis", "1", "0", "0", "--goal-angle", "30",
+             "--strategy", "guided", "--stage-angle", value, "--no-shortcut", "--out", str(out)],
+            capsys,
+        )  # fmt: skip
+        assert code == 0, err
+        data = json.loads(out.read_text())
+        stages[value] = data["stats"]["stages"]
+        if value == "5":
+            assert "stage goals           6" in stdout
+            assert data["stats"]["intermediate_subgoals"] >= 5
+            assert _run(["validate", str(out)], capsys)[0] == 0
+    assert stages == {"5": 6, "inf": 1}
+
+
 # ---------------------------------------------------------------- reorient plan: not found
 
 
@@ -231,6 +254,10 @@ BAD_OPTIONS: list[tuple[str, list[str], tuple[str, ...]]] = [
     ("object-unknown", ["--object", "cube"], ("cube", "object")),
     ("keyframe-unknown", ["--keyframe", "grasp"], ("grasp", "init")),
     ("torque-limit-negative", ["--torque-limit", "-1"], ("torque-limit",)),
+    ("stage-angle-0", ["--stage-angle", "0"], ("stage-angle", "> 0 degrees or inf")),
+    ("stage-angle-text", ["--stage-angle", "ten"], ("stage-angle",)),
+    ("stage-angle-paper", ["--strategy", "paper", "--stage-angle", "5"],
+     ("--stage-angle", "--strategy guided", "paper")),
 ]
 
 

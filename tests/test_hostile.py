@@ -414,6 +414,8 @@ MALFORMED: list[Any] = [
                  id="stats-failure-count-list"),
     pytest.param(lambda d: d["stats"].update(tree_nodes=1), "stats.tree_nodes",
                  id="stats-tree-nodes-inconsistent"),
+    pytest.param(lambda d: d["stats"].update(stages=0), "stats.stages", id="stats-no-stage"),
+    pytest.param(lambda d: d["stats"].update(stages="six"), "stats.stages", id="stats-stages-text"),
     pytest.param(lambda d: d["trajectory"]["segment"].__setitem__(3, 0.5),
                  "trajectory.segment[3]", id="segment-fraction"),
     pytest.param(lambda d: d["trajectory"]["segment"].__setitem__(3, 10**12),

@@ -36,7 +36,7 @@ STATS_KEYS = {"candidates", "tree_nodes", "intermediate_subgoals", "connect_call
 #: Fields added after version 1 was fixed (issues 11 and 13): written always, optional on
 #: reading (older files lack them).
 OPTIONAL_TASK_KEYS = {"strategy", "friction_margin", "min_normal_force_N", "integration_steps"}
-OPTIONAL_STATS_KEYS = {"goal_blockers", "cost_before", "cost_after", "searches",
+OPTIONAL_STATS_KEYS = {"goal_blockers", "cost_before", "cost_after", "searches", "stages",
                        "min_friction_margin"}  # fmt: skip
 TRAJECTORY_KEYS = {"t", "segment", "object_quat", "object_pos", "q", "qd", "qdd",
                    "contact_points", "contact_forces", "torques"}  # fmt: skip

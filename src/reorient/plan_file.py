@@ -11,7 +11,7 @@ The schema (every field is written; SI units, radians except fields ending in ``
                optional "nullspace_gain" (redundant hands only)},
       "stats": {"candidates", "tree_nodes", "intermediate_subgoals", "connect_calls",
                 "failures", "direct_connection", "wall_time_s", "goal_blockers",
-                "cost_before", "cost_after", "searches", "min_friction_margin"},
+                "cost_before", "cost_after", "searches", "stages", "min_friction_margin"},
       "subgoals": [{"R", "x", "q"}, ...],          # the plan's chain, C_init first, goal last
       "tree": [{"parent", "R", "x", "q"}, ...],     # every node, parent -1 for C_init
       "trajectory": {"t", "segment", "object_quat", "object_pos", "q", "qd", "qdd",
@@ -35,7 +35,9 @@ Reading is the other way round: a plan file is untrusted data, checked field by 
 :mod:`reorient.plan_schema` before any command uses it.
 
 ``task.strategy`` and the stats from ``goal_blockers`` on were added later, without a new
-version: files without them still read (the strategy is then "paper"). ``cost_before`` and
+version: files without them still read (the strategy is then "paper"). ``stats.stages``
+counts the guided search's stage goals, the goal included (1 for one tree and for the
+paper's strategy; absent from older files). ``cost_before`` and
 ``cost_after`` map "duration" [s], "torque" [N^2 m^2 s] and "subgoals" to the plan's costs
 as found and after shortcutting (empty objects when not computed).
 
@@ -161,6 +163,7 @@ def plan_to_dict(plan: Plan, *, timing: bool = True) -> dict[str, Any]:
             "cost_before": dict(stats.cost_before),
             "cost_after": dict(stats.cost_after),
             "searches": stats.searches,
+            "stages": stats.stages,
             "min_friction_margin": min_friction_margin(plan),
         },
         "subgoals": [_node(c.R_base_object, c.p_base_object, c.q) for c in chain_nodes],

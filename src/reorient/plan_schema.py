@@ -608,6 +608,8 @@ def check_plan_dict(data: Any, name: str = "plan", *, check_model: bool = True) 
         r.string(reason, "stats.failures key")
         r.integer(count, f"stats.failures[{reason!r:.40}]", 0, big)
     r.boolean(stats["direct_connection"], "stats.direct_connection")
+    if "stages" in stats:
+        r.integer(stats["stages"], "stats.stages", 1, big)
     wall = stats["wall_time_s"]
     if wall is not None:
         r.number(wall, "stats.wall_time_s", Bound("wall_time_s", 0.0, 1e9, "s"))

@@ -443,6 +443,7 @@ def guided_search(
             direct_connection=direct,
             wall_time_s=time.perf_counter() - started,
             goal_blockers=dict(sorted(blockers.items())),
+            stages=len(stages),
         )
         return Plan(success, task, nodes, chain, stats, seed)
 
@@ -569,6 +570,7 @@ def best_of(
     shortcut: bool = True,
     progress: ProgressCallback | None = None,
     seed: int | None = None,
+    guided: GuidedSettings | None = None,
 ) -> Plan:
     """The least-cost plan of ``searches`` independent searches, each shortcut first.
 
@@ -584,6 +586,7 @@ def best_of(
         shortcut: shortcut every found plan before comparing.
         progress: passed to each search.
         seed: recorded in the plan.
+        guided: settings of the ``guided`` strategy (its defaults when None).
 
     Returns:
         The best found plan (ties: the earliest search), its stats with ``searches``,
@@ -596,13 +599,13 @@ def best_of(
     if searches < 1:
         raise ReorientError(f"best-of needs >= 1 searches, got {searches}")
     if searches == 1 and not shortcut:
-        return plan(task, rng, progress, seed)
+        return plan(task, rng, progress, seed, guided)
     generators = [rng] if searches == 1 else rng.spawn(searches)
     best: Plan | None = None
     last: Plan | None = None
     extra_time = 0.0
     for generator in generators:
-        found = plan(task, generator, progress, seed)
+        found = plan(task, generator, progress, seed, guided)
         last = found
         if not found.success:
             continue

@@ -145,6 +145,9 @@ class PlanStats:
             :func:`reorient.shortcut.plan_costs`); empty when not computed.
         cost_after: its costs after shortcutting; empty when not shortcut.
         searches: independent searches made (``--best-of``); this plan is the best.
+        stages: the stage goals the search went through, the goal included (the guided
+            strategy's, :func:`reorient.strategies.stage_goals`); 1 for one tree and for
+            the paper's strategy.
         shortcut_time_s: wall-clock time of shortcutting and choosing the best [s] (not
             written to plan files, which differ only in wall_time_s).
     """
@@ -161,6 +164,7 @@ class PlanStats:
     cost_after: dict[str, float] = field(default_factory=dict)
     searches: int = 1
     shortcut_time_s: float = 0.0
+    stages: int = 1
 
 
 @dataclass(frozen=True)

@@ -70,6 +70,16 @@ def nonnegative_float(text: str) -> float:
     return value
 
 
+def stage_angle(text: str) -> float:
+    """``--stage-angle``: degrees > 0, or ``inf`` for one tree per goal."""
+    if text.strip().lower() in ("inf", "infinity"):
+        return math.inf
+    value = finite_float(text)
+    if value <= 0.0:
+        raise argparse.ArgumentTypeError(f"must be > 0 degrees or inf, got {value:g}")
+    return value
+
+
 def positive_float(text: str) -> float:
     """A finite float > 0."""
     value = finite_float(text)

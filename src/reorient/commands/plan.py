@@ -15,12 +15,13 @@ from reorient.atomic_io import check_writable
 from reorient.commands import _args
 from reorient.commands._progress import ProgressLine, with_compile_notice
 from reorient.connect import PLAN_FRICTION_MARGIN, ConnectSettings, warm_up
+from reorient.errors import ReorientError
 from reorient.hand_model import DEFAULT_NULLSPACE_GAIN, HandModel
 from reorient.plan_file import min_friction_margin, write_plan
 from reorient.plan_schema import check_model_values
 from reorient.sampling import ROTATION_METHODS
 from reorient.shortcut import COSTS
-from reorient.strategies import DEFAULT_STRATEGY, best_of, default_sampler
+from reorient.strategies import DEFAULT_STRATEGY, GuidedSettings, best_of, default_sampler
 from reorient.subgoal_planner import (
     DEFAULT_MAX_CANDIDATES,
     PAPER_GOAL_ANGLE,
@@ -163,6 +164,14 @@ def add_strategy_arguments(parser: argparse.ArgumentParser, default: str) -> Non
         "torques) or subgoals (default duration)",
     )
     parser.add_argument(
+        "--stage-angle",
+        type=_args.stage_angle,
+        default=None,
+        metavar="DEG",
+        help="guided strategy: largest step between its stage goals on the way to the goal "
+        "(default 10; inf: one tree for the whole goal; 5 finds more goals beyond 60 deg)",
+    )
+    parser.add_argument(
         "--no-shortcut",
         action="store_true",
         help="keep the plan as found (by default found plans are shortcut, except for "
@@ -211,6 +220,16 @@ def connect_settings_from_args(args: argparse.Namespace) -> ConnectSettings:
         friction_margin=getattr(args, "friction_margin", PLAN_FRICTION_MARGIN),
         normal_force_ratio=getattr(args, "normal_force_ratio", 0.0),
     )
+
+
+def guided_settings_from_args(args: argparse.Namespace) -> GuidedSettings | None:
+    """The guided strategy's settings of ``--stage-angle`` (None: its defaults)."""
+    value = getattr(args, "stage_angle", None)
+    if value is None:
+        return None
+    if args.strategy != "guided":
+        raise ReorientError(f"--stage-angle is a setting of --strategy guided, not {args.strategy}")
+    return GuidedSettings(stage_angle=math.radians(value))
 
 
 def wants_shortcut(args: argparse.Namespace) -> bool:
@@ -281,6 +300,8 @@ def summary(plan: Plan, out: Path | None) -> str:
     ]
     if s.searches > 1:
         lines.append(f"  searches (best of)    {s.searches}")
+    if s.stages > 1:
+        lines.append(f"  stage goals           {s.stages} (the goal included)")
     if s.cost_before and s.cost_after:
         for key in s.cost_before:
             lines.append(
@@ -304,6 +325,7 @@ def summary(plan: Plan, out: Path | None) -> str:
 
 def plan_once(args: argparse.Namespace, out: Path | None) -> Plan:
     """Plan the task described by ``args`` (and write it to ``out``)."""
+    guided = guided_settings_from_args(args)
     hand = load_model(args.model, args)
     task = paper_task(
         hand, np.asarray(args.goal_axis), math.radians(args.goal_angle), parameters_from_args(args)
@@ -318,7 +340,7 @@ def plan_once(args: argparse.Namespace, out: Path | None) -> Plan:
     try:
         rng = np.random.default_rng(args.seed)
         plan = best_of(task, rng, args.best_of, args.cost, wants_shortcut(args), report,
-                       seed=args.seed)  # fmt: skip
+                       seed=args.seed, guided=guided)  # fmt: skip
     finally:
         progress.close()
     if out is not None:

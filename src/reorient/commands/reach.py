@@ -46,16 +46,6 @@ def angle_list(text: str) -> list[float]:
     return values
 
 
-def stage_angle(text: str) -> float:
-    """``--stage-angle``: degrees > 0, or ``inf`` for one tree per goal."""
-    if text.strip().lower() in ("inf", "infinity"):
-        return math.inf
-    value = _args.finite_float(text)
-    if value <= 0.0:
-        raise argparse.ArgumentTypeError(f"must be > 0 degrees or inf, got {value:g}")
-    return value
-
-
 def strategy_list(text: str) -> list[str]:
     """Comma-separated strategy names."""
     names = [p.strip() for p in text.split(",")]
@@ -175,7 +165,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     )
     parser.add_argument(
         "--stage-angle",
-        type=stage_angle,
+        type=_args.stage_angle,
         default=None,
         metavar="DEG",
         help="largest step between the guided strategy's stage goals (default 10; inf: one "
