@@ -231,6 +231,16 @@ def found_within(rows: list[dict[str, Any]], limit: int) -> int:
     return sum(1 for r in rows if r["success"] and r["candidates"] <= limit)
 
 
+def _by_strategy_and_angle(
+    rows: list[dict[str, Any]],
+) -> dict[tuple[str, float], list[dict[str, Any]]]:
+    """The rows grouped by (strategy, angle), in the rows' order."""
+    groups: dict[tuple[str, float], list[dict[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault((r["strategy"], r["angle_deg"]), []).append(r)
+    return groups
+
+
 def summarize_reach(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """One summary per (strategy, angle), in the rows' order.
 
@@ -241,11 +251,8 @@ def summarize_reach(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     pairs, the plans found with each smaller candidate limit of :func:`budget_ladder`
     (exact, :func:`found_within`).
     """
-    groups: dict[tuple[str, float], list[dict[str, Any]]] = {}
-    for r in rows:
-        groups.setdefault((r["strategy"], r["angle_deg"]), []).append(r)
     out = []
-    for (strategy, angle), group in groups.items():
+    for (strategy, angle), group in _by_strategy_and_angle(rows).items():
         found = [r for r in group if r["success"]]
         times = [r["wall_time_s"] for r in group]
         checked = [r["valid"] for r in found if r["valid"] is not None]
@@ -311,7 +318,7 @@ def format_budget_table(summaries: list[dict[str, Any]]) -> str:
     header = f"{'found within N candidates':26}" + "".join(f"{n:>9}" for n in limits)
     lines = [header, "-" * len(header)]
     for s in summaries:
-        cells = dict((limit, found) for limit, found in s["found_within"])
+        cells = dict(s["found_within"])
         line = f"{s['strategy']:10}{s['angle_deg']:>5g} deg{'':8}"
         for limit in limits:
             found = cells.get(limit)
@@ -351,10 +358,7 @@ def reach_figure_png(rows: list[dict[str, Any]]) -> bytes:
     limit = min(r["max_candidates"] for r in rows)
     ax.set_title(f"success within {limit} candidates", fontsize=10)
     ax = axes[1]
-    groups: dict[tuple[str, float], list[dict[str, Any]]] = {}
-    for r in rows:
-        groups.setdefault((r["strategy"], r["angle_deg"]), []).append(r)
-    for (strategy, angle), group in sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][1])):
+    for (strategy, angle), group in sorted(_by_strategy_and_angle(rows).items()):
         counts = np.array(sorted(r["candidates"] for r in group if r["success"]), dtype=float)
         limits = np.unique(np.concatenate(([1.0, float(limit)], np.maximum(counts, 1.0))))
         found = np.searchsorted(counts, limits, side="right")  # plans found within each

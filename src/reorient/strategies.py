@@ -359,9 +359,9 @@ def guided_search(
     tree = _Tree(task.start, 256)
     goal_R, goal_x = final_R, final_x
     # The stages searched so far, as one tree (each stage's root is the node the stage
-    # before reached) and the chain through them.
-    all_nodes: list[TreeNode] = []
-    all_chain: list[int] = []
+    # before reached; C_init is the first) and the chain through them.
+    all_nodes = [TreeNode(-1, task.start, None)]
+    all_chain = [0]
     lo, hi = hand.joint_range[:, 0], hand.joint_range[:, 1]
     radius = float(hand.object_radius)
     calls = 0
@@ -418,10 +418,6 @@ def guided_search(
         goal was reached, its chain to the whole chain."""
         chain = chain_to(tree.nodes, len(tree.nodes) - 1) if success else (0,)
         nodes, chain = tree.alive(chain)
-        if not all_nodes:
-            all_nodes.extend(nodes)
-            all_chain.extend(chain)
-            return
         root, offset = all_chain[-1], len(all_nodes) - 1
 
         def index(k: int) -> int:
@@ -544,21 +540,19 @@ def guided_search(
 
     def report() -> None:
         if progress is not None:
-            progress(candidates, len(all_nodes) + len(tree.nodes) - min(len(all_nodes), 1), calls)
+            progress(candidates, len(all_nodes) + len(tree.nodes) - 1, calls)
 
     if len(stages) > 1 and try_goal(0):  # C_init straight to the goal first
         absorb(True)
         return finish(True, True)
-    start = task.start
     for stage in stages:
         goal_R, goal_x = stage
         if len(stages) > 1:
-            tree, pending = _Tree(start, 256), {}
+            tree, pending = _Tree(all_nodes[all_chain[-1]].config, 256), {}
         reached = grow()
         absorb(reached)
         if not reached:
             return finish(False, False)
-        start = tree.nodes[-1].config
     return finish(True, len(stages) == 1 and len(all_chain) == 2)
 
 
