@@ -9,11 +9,16 @@ from __future__ import annotations
 
 import hashlib
 import math
+import subprocess
+import sys
 from dataclasses import replace
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
+import paper_reference
 from reorient import so3
 from reorient.configuration import initial_configuration
 from reorient.connect import ConnectResult, connect
@@ -40,36 +45,22 @@ from reorient.subgoal_planner import (
 )
 from reorient.validation import validate_plan_file
 
-#: sha256 (first 16 hex digits) of every tree node's (parent, R, x, q, eta), every plan
-#: segment's samples (t, q, qd, eta, torques, forces) and the chain, for the paper's task
-#: with the paper's strategy and default parameters, seeds 0-5: recorded before the
-#: strategies were added (commit 651fec3), so the paper's plans are unchanged bit for bit.
-PAPER_PLAN_HASHES = {
-    0: "c9b568189c03c296",
-    1: "6f0f2094eeef142b",
-    2: "59349f5752301770",
-    3: "14de7de3c33c7a86",
-    4: "34c2d887dd127914",
-    5: "2ad9411e0b6544a0",
-}
-#: Candidate counts of those plans (the same record).
+#: Candidate counts of the paper's plans, seeds 0-5 (recorded at commit 651fec3, before the
+#: strategies were added; the reference file holds the rest of each plan).
 PAPER_PLAN_CANDIDATES = {0: 383, 1: 1366, 2: 194, 3: 437, 4: 87, 5: 798}
 
 
 def plan_hash(found: Plan) -> str:
-    """The hash of :data:`PAPER_PLAN_HASHES` of one plan."""
+    """SHA-256 of every float64 state array of a plan, in its exact bytes, and the chain:
+    equal for equal plans on one machine (not across CPUs, see tests/paper_reference.py)."""
     h = hashlib.sha256()
     for node in found.tree:
         h.update(np.int64(node.parent).tobytes())
-        for a in (node.config.R_base_object, node.config.p_base_object, node.config.q,
-                  node.config.eta):  # fmt: skip
-            h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
-    for seg in found.segments:
-        s = seg.samples
-        for a in (s.t, s.q, s.qd, s.eta, s.torques, s.forces_base):
-            h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
+    for name, value in sorted(paper_reference.states(found).items()):
+        h.update(name.encode())
+        h.update(np.ascontiguousarray(value, dtype=np.float64).tobytes())
     h.update(np.asarray(found.chain, dtype=np.int64).tobytes())
-    return h.hexdigest()[:16]
+    return h.hexdigest()
 
 
 def all_checks_pass(found: Plan) -> list[tuple[str, float, float]]:
@@ -90,27 +81,74 @@ def goal_task(hand: HandModel, axis: tuple[float, float, float], angle_deg: floa
 # ---------------------------------------------------------------- the paper's strategy
 
 
-@pytest.mark.parametrize("seed", sorted(PAPER_PLAN_HASHES))
-def test_paper_strategy_gives_the_recorded_plans_bit_for_bit(hand: HandModel, seed: int) -> None:
+@pytest.fixture(scope="module")
+def reference() -> dict[str, Any]:
+    return paper_reference.load_reference()
+
+
+@pytest.mark.parametrize("seed", paper_reference.SEEDS)
+def test_paper_strategy_gives_the_recorded_plans(
+    hand: HandModel, reference: dict[str, Any], seed: int
+) -> None:
+    """The paper's search is the recorded one, decision for decision (every CONNECT call's
+    outcome and failure reason, every tree parent, the chain), and its states are the
+    recorded ones within the cross-CPU tolerance of tests/paper_reference.py."""
     task = paper_task(hand)
     assert task.parameters.strategy == "paper"
-    found = plan(task, np.random.default_rng(seed), seed=seed)
+    found, log = paper_reference.paper_plan(hand, seed)
     assert found.success
     assert found.stats.candidates == PAPER_PLAN_CANDIDATES[seed]
-    assert plan_hash(found) == PAPER_PLAN_HASHES[seed]
+    wanted = reference["seeds"][str(seed)]
+    assert paper_reference.decisions(found, log) == wanted["decisions"]
+    assert paper_reference.state_mismatches(found, wanted) == []
 
 
-def test_the_hash_sees_a_changed_state(paper_plan: Plan) -> None:
-    """The recorded hashes would catch a change in one sample of one joint."""
-    index = paper_plan.chain[1]
-    node = paper_plan.tree[index]
+def test_the_reference_sees_a_changed_state(hand: HandModel, reference: dict[str, Any]) -> None:
+    """A change of one joint angle at one sample beyond the tolerance is caught, and so is a
+    changed decision; a change within the tolerance (one ulp) is not."""
+    found, log = paper_reference.paper_plan(hand, 4)
+    wanted = reference["seeds"]["4"]
+    index = found.chain[1]
+    node = found.tree[index]
     assert node.segment is not None
+
+    def with_q(q: np.ndarray) -> Plan:
+        assert node.segment is not None
+        segment = replace(node.segment, samples=replace(node.segment.samples, q=q))
+        tree = list(found.tree)
+        tree[index] = replace(node, segment=segment)
+        return replace(found, tree=tuple(tree))
+
     q = node.segment.samples.q.copy()
-    q[3, 2] = np.nextafter(q[3, 2], np.inf)  # one ulp
-    segment = replace(node.segment, samples=replace(node.segment.samples, q=q))
-    tree = list(paper_plan.tree)
-    tree[index] = replace(node, segment=segment)
-    assert plan_hash(replace(paper_plan, tree=tuple(tree))) != plan_hash(paper_plan)
+    n = q.size
+    scale = float(np.max(np.abs(q)))
+    q[3, 2] = np.nextafter(q[3, 2], np.inf)
+    assert paper_reference.state_mismatches(with_q(q), wanted) == []
+    q[3, 2] += 2.0 * n * paper_reference.RTOL * scale
+    assert paper_reference.state_mismatches(with_q(q), wanted) != []
+    changed = log[:5] + ("." if log[5] != "." else "c") + log[6:]
+    assert paper_reference.decisions(found, changed) != wanted["decisions"]
+
+
+def test_same_seed_same_bytes_in_two_processes(hand: HandModel) -> None:
+    """On one machine a seed gives the same plan bit for bit, in this process (twice) and
+    in a fresh interpreter."""
+    seed = 4
+    here = plan_hash(paper_reference.paper_plan(hand, seed)[0])
+    assert plan_hash(paper_reference.paper_plan(hand, seed)[0]) == here
+    script = (
+        "import sys; sys.path.insert(0, sys.argv[1]);"
+        "import paper_reference, test_strategies;"
+        "from reorient.hand_model import HandModel;"
+        "print(test_strategies.plan_hash("
+        "paper_reference.paper_plan(HandModel.default(), int(sys.argv[2]))[0]))"
+    )
+    tests = str(Path(__file__).parent)
+    out = subprocess.run(
+        [sys.executable, "-c", script, tests, str(seed)],
+        capture_output=True, text=True, check=True, timeout=600,
+    )  # fmt: skip
+    assert out.stdout.strip() == here
 
 
 def test_generate_subgoal_refuses_another_strategy(paper_task: Task) -> None:
