@@ -4,7 +4,7 @@ interpenetrating, plus the optimality conditions of the result itself.
 
 Tolerances: MuJoCo's convex solver stops at about ``ccd_tolerance`` (1e-12 in the model
 below; observed errors up to 1.1e-11 m, so the distances are compared to 1e-10 m and,
-for separated bodies, ours must be the smaller); its witness points are then accurate to about
+for separated bodies, ours must be the smaller, to that tolerance); its witness points are then accurate to about
 ``sqrt(rho ccd_tolerance / 2)`` (the distance is stationary in the points' tangential
 error, rho ~ 0.1 m the largest radius of curvature involved): 2.2e-7 m (observed: 1.4e-8).
 Sphere and capsule pairs go through MuJoCo's closed-form colliders and agree to round-off.
@@ -133,8 +133,11 @@ def test_closest_points_match_mj_geom_distance(ga: str, gb: str, gap: float) -> 
         assert cp.distance == pytest.approx(gap, abs=0.2 * abs(gap))
         if gap > 0.0:
             # Apart, both results are distances of point pairs on the two surfaces, so
-            # the smaller is the better; ours is never worse than MuJoCo's.
-            assert cp.distance <= dist + 1e-15
+            # the smaller is the better; ours is never worse than MuJoCo's, whose witness
+            # points lie on the surfaces only to its ccd_tolerance (measured: MuJoCo's
+            # distance 8e-14 m below ours with OpenBLAS's Sandybridge kernels, whose
+            # rotations differ from the host's in the last bits).
+            assert cp.distance <= dist + CCD_TOL
         assert cp.distance == pytest.approx(dist, abs=MJ_DIST_TOL)
         np.testing.assert_allclose(cp.point_a, fromto[0:3], atol=POINT_TOL)
         np.testing.assert_allclose(cp.point_b, fromto[3:6], atol=POINT_TOL)
