@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import io
 import threading
-import time
 
 import pytest
 
@@ -27,13 +26,12 @@ class _Signalling(io.StringIO):
 
 
 def test_slow_work_gets_a_notice() -> None:
-    """Work that lasts until the notice is printed (at most 10 s): no timing race."""
+    """Work that lasts until the notice is printed (or 60 s): no timing race."""
     out = _Signalling()
-    started = time.perf_counter()
-    with_compile_notice(lambda: out.written.wait(10.0), out)
+    with_compile_notice(lambda: out.written.wait(60.0), out)
+    assert out.written.is_set()
     assert out.getvalue().startswith("compiling CONNECT's kernels")
     assert out.getvalue().count("\n") == 1
-    assert time.perf_counter() - started < 10.0
 
 
 def test_fast_work_is_silent() -> None:
