@@ -4,9 +4,10 @@ interpenetrating, plus the optimality conditions of the result itself.
 
 Tolerances: MuJoCo's convex solver stops at about ``ccd_tolerance`` (1e-12 in the model
 below; observed errors up to 1.1e-11 m, so the distances are compared to 1e-10 m and,
-for separated bodies, ours must be the smaller, to that tolerance); its witness points are then accurate to about
-``sqrt(rho ccd_tolerance / 2)`` (the distance is stationary in the points' tangential
-error, rho ~ 0.1 m the largest radius of curvature involved): 2.2e-7 m (observed: 1.4e-8).
+for separated bodies, ours must be the smaller, to that tolerance); its witness points are
+then accurate to about ``sqrt(rho ccd_tolerance / 2)`` (the distance is stationary in the
+points' tangential error, rho ~ 0.1 m the largest radius of curvature involved): 2.2e-7 m
+(observed: 1.4e-8).
 Sphere and capsule pairs go through MuJoCo's closed-form colliders and agree to round-off.
 """
 
