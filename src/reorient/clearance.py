@@ -20,19 +20,31 @@ Two bounds, both independent of the configuration within the step:
   radius ``geom_rbound`` (none when it is 0: planes, height fields). The distance of two
   geoms is at least the distance of their segments minus both radii
   (:func:`pair_lower_bound`, with :func:`segment_distance` exact for segments).
-* **Motion.** A point of a geom moved by hinge ``j`` through an angle ``delta`` moves by at
-  most ``|delta|`` times its distance to the axis, and that distance is at most a *lever*
-  ``L_jg``: the joint's anchor offset, plus along the chain to the geom's body every body
-  offset and twice every joint anchor offset of the bodies between (a hinge moves its
-  body's origin by at most that; a slide joint by its range), plus the geom's offset and
-  bounding radius (:func:`motion_levers`). A slide joint moves it by ``|delta|``. The
-  object's geoms move by at most ``|dx| + dphi * r_g`` (``r_g`` the bound on their
-  points' distance from the object's origin). Composing the joints' motions one at a time,
-  the displacement of any point of geom ``g`` is at most
-  ``M_g = sum_j L_jg |delta_j| + [g on the object] (|dx| + r_g dphi)``
-  (:func:`motion_bounds`), with ``delta_j`` the largest deviation of joint ``j`` from the
-  step's end over the step (the caller's Hermite interpolant) and ``dx``, ``dphi`` the
-  object's travel and turn over the step.
+* **Motion.** The joints that can move geom ``g`` are those of its *chain*: its body's and
+  its ancestors', read from the kinematic tree (not from a lever's value: a geom centred on
+  its own hinge has lever 0 and still turns with it). For each, a configuration-independent
+  *lever* ``L_jg`` bounds the distance of g's centre from the joint's anchor: the anchor's
+  offset, plus along the chain every body offset and the *extent* of every joint between,
+  plus the geom's offset (:func:`motion_levers`). A joint's extent bounds how far it moves
+  its body's origin from its place at ``q = qpos0``: a hinge or ball joint with anchor
+  offset ``p`` puts the origin at ``anchor - R p``, within ``2 |p|`` of ``anchor - p`` at
+  any rotation ``R``; a slide joint moves it by ``q - qpos0`` (``qpos0`` from its ``ref``),
+  so by at most ``max |q - qpos0|`` over its range and ``qpos0``. That holds for a chain
+  joint, which stays in its range over a step (CONNECT checks the range first), and for a
+  joint off the moving chains, held where the caller put it: in its range or at ``qpos0``.
+  An unlimited slide or a free joint has no bound. Composing the joints' motions one at a
+  time, hinge ``j`` turning by ``delta_j`` moves the centre by at most ``delta_j`` times its
+  distance to the axis, which stays below ``rho_j + e`` (``rho_j`` that distance in the state
+  the proof speaks from, ``e = sum_i L_ig delta_i`` the most the centre moves relative to
+  any of its joints), and a slide joint by ``delta_j``; the points turn about the centre by
+  at most ``sum_hinges delta_j`` times the bounding radius ``geom_rbound``. The object's
+  geoms move by ``|dx| + dphi * r_g`` more (``r_g`` the bound on their points' distance
+  from the object's origin). So no point of geom ``g`` moves by more than
+  ``M_g = min(sum_j delta_j (rho_j + e), e) + rbound_g sum_hinges delta_j
+  + [g on the object] (|dx| + r_g dphi)`` (:func:`motion_bounds`; ``rho_j = 1`` for a
+  slide joint), sums over the joints of g's chain, with ``delta_j`` the largest deviation
+  of joint ``j`` from that state over the stretch (the caller's Hermite interpolant) and
+  ``dx``, ``dphi`` the object's travel and turn over it.
 
 A pair is clear over a stretch of the step when ``lower bound at one end of it - M_g1 -
 M_g2 > margin + PROOF_SLACK``; ``PROOF_SLACK`` covers the engine's rounding in the narrow
@@ -63,6 +75,10 @@ IntArray = NDArray[np.int64]
 #: pairs, 1e-6 m relative for its convex solvers at these sizes).
 PROOF_SLACK = 1e-5
 
+#: The lever (:func:`motion_levers`) of a joint off a geom's chain, which does not move it. A
+#: joint on the chain has a lever >= 0: 0 when its axis passes through the geom's centre.
+OFF_CHAIN = -1.0
+
 _GEOM = mujoco.mjtGeom
 _JOINT = mujoco.mjtJoint
 
@@ -92,12 +108,19 @@ def swept_spheres(model: mujoco.MjModel) -> FloatArray:
 
 
 def _joint_extent(model: mujoco.MjModel, j: int) -> float:
-    """How far joint ``j`` can move its body's origin [m] (inf when unbounded)."""
+    """How far joint ``j`` can move its body's origin from its place at qpos0 [m] (inf: any).
+
+    A hinge or ball joint: ``2 |jnt_pos|`` (the origin is ``anchor - R jnt_pos`` for any
+    rotation ``R``); a slide joint: ``max |q - qpos0|`` over its range (q = qpos0 included, for
+    a joint held at its reference), inf when unlimited; a free joint: inf.
+    """
     kind = int(model.jnt_type[j])
     if kind in (_JOINT.mjJNT_HINGE, _JOINT.mjJNT_BALL):
         return 2.0 * float(np.linalg.norm(model.jnt_pos[j]))
     if kind == _JOINT.mjJNT_SLIDE and model.jnt_limited[j]:
-        return float(np.max(np.abs(model.jnt_range[j])))
+        qpos0 = float(model.qpos0[model.jnt_qposadr[j]])
+        lo, hi = (float(v) for v in model.jnt_range[j])
+        return max(abs(lo - qpos0), abs(hi - qpos0))
     return math.inf
 
 
@@ -111,18 +134,21 @@ def motion_levers(
 ) -> FloatArray:
     """Configuration-independent motion bounds of each geom, shape (ngeom, nq + 2).
 
-    Column ``k < nq``: the most the geom's *centre* moves per radian (hinge) or metre (slide)
-    of hand joint ``joint_ids[k]``, 0 when the joint does not move the geom: the distance
-    bound from the joint's anchor to the centre along the chain (module docstring). Column
-    ``nq``: 1 for a geom that moves with the object, else 0; column ``nq + 1``: the bound
-    ``r_g`` [m] on its points' distance from the object's origin.
+    Column ``k < nq``: for a hand joint ``joint_ids[k]`` on the geom's chain (its body is the
+    geom's body or an ancestor of it), the most the geom's *centre* moves per radian
+    (hinge: the bound on the centre's distance from the joint's anchor, module docstring; 0
+    for a geom centred on its hinge, which still turns the geom) or per metre (slide: 1);
+    :data:`OFF_CHAIN` (< 0) for a joint that does not move the geom. Column ``nq``: 1 for a
+    geom that moves with the object, else 0; column ``nq + 1``: the bound ``r_g`` [m] on its
+    points' distance from the object's origin.
     """
     ids = [int(j) for j in np.asarray(joint_ids).ravel()]
     nq = len(ids)
     out = np.zeros((model.ngeom, nq + 2))
+    out[:, :nq] = OFF_CHAIN
     for g in range(model.ngeom):
         rbound = float(model.geom_rbound[g])
-        # Walk up from the geom's body, summing what lies between each joint and the centre.
+        # Walk up the geom's chain, summing what lies between each joint and the centre.
         path = float(np.linalg.norm(model.geom_pos[g]))
         b = int(model.geom_bodyid[g])
         while b > 0:
@@ -198,42 +224,50 @@ def motion_bounds(
 ) -> None:  # pragma: no cover - compiled  # fmt: skip
     """``out[g]`` := the most any point of geom g moves over the step [m].
 
-    From MuJoCo's state at the step's end (``geom_xpos``, the joints' ``xanchor``,
-    ``xaxis``): a hand geom's centre moves by at most ``sum_j delta_j (rho_j + e)``, with
-    ``rho_j`` its distance to hinge j's axis now (1 for a slide joint) and ``e = sum_i L_i
-    delta_i`` (the levers) the most it moves relative to any of its joints' axes within the
-    step; its points turn about the centre by at most ``sum_hinges delta_j`` times its
-    bounding radius. An object geom moves by ``travel + r_g turn``. ``deviation`` (nq,):
-    each hand joint's largest deviation from the step's end [rad or m].
+    From MuJoCo's state at the end of the stretch the proof speaks from (``geom_xpos``, the
+    joints' ``xanchor``, ``xaxis``), summing over the hand joints on g's chain (a lever >= 0;
+    :data:`OFF_CHAIN` skips the others): a hand geom's centre moves by at most
+    ``min(sum_j delta_j (rho_j + e), e)``, with ``rho_j`` its distance to hinge j's axis now
+    (1 for a slide joint) and ``e = sum_i L_i delta_i`` (the levers) the most it moves
+    relative to any of its joints' axes within the step; its points turn about the centre
+    by at most ``sum_hinges delta_j`` times its bounding radius (a geom centred on its hinge
+    too). An object geom moves by ``travel + r_g turn`` more. ``deviation`` (nq,): each hand
+    joint's largest deviation from that state [rad or m]; ``travel`` [m], ``turn`` [rad]:
+    the object's over the stretch.
     """
     nq = deviation.shape[0]
     for g in range(levers.shape[0]):
         e = 0.0
         turned = 0.0
         for k in range(nq):
-            if levers[g, k] != 0.0 and deviation[k] != 0.0:  # (an infinite lever times 0)
-                e += levers[g, k] * deviation[k]
-                turned += hinge[k] * deviation[k]
+            # off the chain, or at rest (and an infinite lever times 0 is no motion)
+            if levers[g, k] < 0.0 or deviation[k] == 0.0:
+                continue
+            e += levers[g, k] * deviation[k]
+            turned += hinge[k] * deviation[k]
         m = 0.0
         if not e < math.inf:
             m = math.inf  # moved by a joint of unbounded reach: never proven clear
-        elif e > 0.0:
+        else:
             centre = 0.0
-            for k in range(nq):
-                if levers[g, k] == 0.0:
-                    continue
-                rho = 1.0
-                if hinge[k] != 0.0:
-                    j = joint_ids[k]
-                    d0 = geom_xpos[g, 0] - xanchor[j, 0]
-                    d1 = geom_xpos[g, 1] - xanchor[j, 1]
-                    d2 = geom_xpos[g, 2] - xanchor[j, 2]
-                    c0 = d1 * xaxis[j, 2] - d2 * xaxis[j, 1]
-                    c1 = d2 * xaxis[j, 0] - d0 * xaxis[j, 2]
-                    c2 = d0 * xaxis[j, 1] - d1 * xaxis[j, 0]
-                    rho = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
-                centre += deviation[k] * (rho + e)
-            m = min(centre, e) + turned * geom_rbound[g]
+            if e > 0.0:
+                for k in range(nq):
+                    if levers[g, k] < 0.0 or deviation[k] == 0.0:
+                        continue
+                    rho = 1.0
+                    if hinge[k] != 0.0:
+                        j = joint_ids[k]
+                        d0 = geom_xpos[g, 0] - xanchor[j, 0]
+                        d1 = geom_xpos[g, 1] - xanchor[j, 1]
+                        d2 = geom_xpos[g, 2] - xanchor[j, 2]
+                        c0 = d1 * xaxis[j, 2] - d2 * xaxis[j, 1]
+                        c1 = d2 * xaxis[j, 0] - d0 * xaxis[j, 2]
+                        c2 = d0 * xaxis[j, 1] - d1 * xaxis[j, 0]
+                        rho = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+                    centre += deviation[k] * (rho + e)
+                centre = min(centre, e)
+            # (e = 0: every joint that moves turns the geom about an axis through its centre)
+            m = centre + turned * geom_rbound[g]
         if levers[g, nq] != 0.0:
             m += travel + (levers[g, nq + 1] * turn if turn != 0.0 else 0.0)
         out[g] = m
