@@ -192,6 +192,43 @@ def test_plan_not_found_exits_1_and_still_writes_the_file(
     assert all(v == [] for v in data["trajectory"].values())
 
 
+def test_plan_not_found_summary_names_the_goal_blockers(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], failing_seed: int
+) -> None:
+    """What stopped the goal attempts (pairs, joints) is in the human summary, not only in
+    the file and --json (issue 22): the most frequent cause, as the file counts them."""
+    out = tmp_path / "plan.json"
+    args = ["plan", "--max-candidates", "1", "--seed", str(failing_seed), "--out", str(out)]
+    code, stdout, err = _run(args, capsys)
+    assert code == 1, err
+    blockers = json.loads(out.read_text())["stats"]["goal_blockers"]
+    assert blockers  # the direct connection was tried at least
+    lines = [line for line in stdout.splitlines() if line.startswith("  goal blocked by ")]
+    assert len(lines) == 1, stdout
+    top = max(blockers.values())
+    first = min(cause for cause, n in blockers.items() if n == top)
+    total = sum(blockers.values())
+    assert lines[0].split(maxsplit=3)[3].startswith(f"{first} ({top} of {total} failed goal ")
+
+
+def test_goal_blockers_lists_the_most_frequent_first() -> None:
+    counts = {"collision: f0_link2 / object": 2, "joint range exceeded: f2_j3": 5,
+              "contact lost": 2, "J_A near singular": 1}  # fmt: skip
+    assert plan_command.goal_blockers(counts) == (
+        "joint range exceeded: f2_j3 (5 of 10 failed goal attempts), "
+        "collision: f0_link2 / object (2), contact lost (2), ... (4 causes in all)"
+    )
+    assert plan_command.goal_blockers({"contact lost": 1}) == (
+        "contact lost (1 of 1 failed goal attempts)"
+    )
+
+
+def test_a_found_plan_names_no_blockers(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], paper_plan: Plan
+) -> None:
+    assert "goal blocked by" not in plan_command.summary(paper_plan, tmp_path / "plan.json")
+
+
 def test_plan_not_found_json(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], failing_seed: int
 ) -> None:

@@ -5,7 +5,9 @@
 [--key grasp] [--json]``
 
 Exit 0 with a grasp (the model is written with keyframe ``--key``), 1 when no grasp exists
-within the restarts (nothing is written), 2 on bad input (one line on stderr).
+within the restarts (nothing is written), 2 on bad input (one line on stderr), such as a pair
+of the hand's own geoms that touch and that no joint motion separates
+(:func:`reorient.preflight.hand_blockers`).
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from reorient.grasp import (
     GraspNotFound,
     GraspSettings,
     ObjectGeom,
+    checked_pairs,
     compile_spec,
     describe_for_grasp,
     find_object,
@@ -39,6 +42,7 @@ from reorient.grasp import (
 )
 from reorient.hand_description import HandDescription
 from reorient.plan_schema import check_model_values
+from reorient.preflight import require_separable_hand
 
 EXIT_FOUND = 0
 EXIT_NOT_FOUND = 1
@@ -192,6 +196,9 @@ def run(args: argparse.Namespace) -> int:
         model = compile_spec(spec, source)
     check_model_values(model, f"file {source}")  # no NaN gravity etc. before synthesizing
     desc = describe_for_grasp(model, source, args.object, args.contacts, args.torque_limit)
+    # A finger base resting on the palm fails here, in milliseconds, not after every restart
+    # (issue 22).
+    require_separable_hand(model, desc, checked_pairs(model), source)
     progress = ProgressLine()
     try:
         grasp = synthesize_grasp(

@@ -19,6 +19,7 @@ from reorient.errors import ReorientError
 from reorient.hand_model import DEFAULT_NULLSPACE_GAIN, HandModel
 from reorient.plan_file import min_friction_margin, write_plan
 from reorient.plan_schema import check_model_values
+from reorient.preflight import require_movable_start
 from reorient.sampling import ROTATION_METHODS
 from reorient.shortcut import COSTS
 from reorient.strategies import DEFAULT_STRATEGY, GuidedSettings, best_of, default_sampler
@@ -29,11 +30,14 @@ from reorient.subgoal_planner import (
     STRATEGY_NAMES,
     Plan,
     PlannerParameters,
+    connect_settings,
     paper_task,
 )
 
 EXIT_FOUND = 0
 EXIT_NOT_FOUND = 1
+#: Causes of failed goal attempts a NOT FOUND summary names, most frequent first.
+SUMMARY_BLOCKERS = 3
 
 
 def add_planner_arguments(parser: argparse.ArgumentParser) -> None:
@@ -318,9 +322,25 @@ def summary(plan: Plan, out: Path | None) -> str:
         lines.append(
             "  failed CONNECTs       " + ", ".join(f"{k}: {v}" for k, v in s.failures.items())
         )
+    if not plan.success and s.goal_blockers:
+        lines.append(f"  goal blocked by       {goal_blockers(s.goal_blockers)}")
     if out is not None:
         lines.append(f"  written to            {out}")
     return "\n".join(lines)
+
+
+def goal_blockers(counts: dict[str, int], top: int = SUMMARY_BLOCKERS) -> str:
+    """The most frequent causes of failed goal attempts (``PlanStats.goal_blockers``), e.g.
+    ``collision: f0_link2 / object (12 of 20 failed goal attempts), joint range exceeded:
+    f2_j3 (8)``; ties in the order of the names."""
+    ranked = sorted(counts.items(), key=lambda item: (-item[1], item[0]))
+    total = sum(counts.values())
+    parts = [f"{cause} ({n})" for cause, n in ranked[:top]]
+    if parts:
+        parts[0] = f"{ranked[0][0]} ({ranked[0][1]} of {total} failed goal attempts)"
+    if len(ranked) > top:
+        parts.append(f"... ({len(ranked)} causes in all)")
+    return ", ".join(parts)
 
 
 def plan_once(args: argparse.Namespace, out: Path | None) -> Plan:
@@ -330,6 +350,9 @@ def plan_once(args: argparse.Namespace, out: Path | None) -> Plan:
     task = paper_task(
         hand, np.asarray(args.goal_axis), math.radians(args.goal_angle), parameters_from_args(args)
     )
+    # A pair that stops every motion from C_init fails here, in milliseconds, not after the
+    # whole candidate limit of CONNECTs failing "collision" (issue 22).
+    require_movable_start(hand, task.start, connect_settings(task).collision_margin)
     with_compile_notice(lambda: warm_up(hand, task.start))
     progress = ProgressLine()
     limit = task.parameters.max_candidates
