@@ -871,7 +871,7 @@ def test_joint_extent_bounds_how_far_a_joint_moves_its_bodys_origin() -> None:
         d = mujoco.MjData(m)
         mujoco.mj_kinematics(m, d)
         home = d.xpos[1].copy()
-        extent = clearance._joint_extent(m, 0)
+        extent = clearance.joint_extent(m, 0)
         if kind == "slide":
             values = [np.array([q]) for q in np.linspace(lo, hi, 11)]
         elif kind == "hinge":

@@ -31,7 +31,7 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from reorient import clearance
+from reorient import geom_bounds
 from reorient.errors import ModelError, ReorientError
 from reorient.hand_description import HandDescription, geom_label
 from reorient.model_io import ModelSource, compile_model, load_mjcf
@@ -577,8 +577,8 @@ class HandModel:
                 checked_pairs=self._checked_pair_ids,
                 quat=np.zeros(4),
                 rne=np.zeros(m.nv),
-                geom_swept=clearance.swept_spheres(m),
-                geom_levers=clearance.motion_levers(m, joint_ids, self.object_body_id),
+                geom_swept=geom_bounds.swept_spheres(m),
+                geom_levers=geom_bounds.motion_levers(m, joint_ids, self.object_body_id),
                 xanchor=d.xanchor,
                 xaxis=d.xaxis,
                 hand_joint_ids=joint_ids,

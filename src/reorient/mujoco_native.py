@@ -75,9 +75,9 @@ class NativeHand(NamedTuple):
         armature: (n_joints,) joint armature (added to inverse dynamics, as ``mj_inverse`` does).
         geom_rbound: (ngeom,) bounding-sphere radii [m] (0: unbounded).
         geom_swept: (ngeom, 3) each geom's enclosing capsule
-            (:func:`reorient.clearance.swept_spheres`).
+            (:func:`reorient.geom_bounds.swept_spheres`).
         geom_levers: (ngeom, n_joints + 2) bounds on the geoms' motion per joint and with
-            the object (:func:`reorient.clearance.motion_levers`).
+            the object (:func:`reorient.geom_bounds.motion_levers`).
         xanchor, xaxis: views of MuJoCo's joint anchors and axes (njnt, 3).
         hand_joint_ids: (n_joints,) MuJoCo joint ids of the hand joints.
         hand_joint_hinge: (n_joints,) 1.0 for a hinge, 0.0 for a slide joint.
