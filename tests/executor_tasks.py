@@ -69,3 +69,81 @@ class CountingTask:
         UNPICKLED += 1
         self.model = None
         self.builds = 0
+
+
+class CheckedTask:
+    """``task`` with the executor's hooks: a result read back must be ``task``'s own row."""
+
+    def __call__(self, item: Item) -> dict[str, Any]:
+        return task(item)
+
+    def check_result(self, item: Item, result: Any) -> str | None:
+        if not isinstance(result, dict):
+            return "result is not an object"
+        for name in ("value", "square"):
+            if not isinstance(result.get(name), int) or isinstance(result.get(name), bool):
+                return f"result has no integer {name!r}"
+        if result["value"] != item[0]:
+            return f"result is of value {result['value']}, not {item[0]}"
+        return None
+
+
+class ContentTask:
+    """A task whose result depends on a file's content: ``fingerprint`` hashes the file."""
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+
+    def fingerprint(self, item: Item) -> str:
+        return Path(self.path).read_text()
+
+    def __call__(self, item: Item) -> dict[str, Any]:
+        return {**task(item), "content": Path(self.path).read_text()}
+
+
+class SlowStartTask:
+    """A task object whose ``prepare`` (its "model build") takes ``prepare_s`` seconds."""
+
+    def __init__(self, prepare_s: float) -> None:
+        self.prepare_s = prepare_s
+        self.prepared = False
+
+    def prepare(self) -> None:
+        time.sleep(self.prepare_s)
+        self.prepared = True
+
+    def __call__(self, item: Item) -> dict[str, Any]:
+        if not self.prepared:
+            raise RuntimeError("a task ran before prepare")
+        return task(item)
+
+
+class DyingStartTask:
+    """A task object whose worker dies in ``prepare`` the first ``deaths`` times (any worker).
+
+    Starts are counted with files ``start-*`` in ``marker_dir``; ``deaths < 0``: always.
+    """
+
+    def __init__(self, marker_dir: str, deaths: int) -> None:
+        self.marker_dir = marker_dir
+        self.deaths = deaths
+
+    def prepare(self) -> None:
+        folder = Path(self.marker_dir)
+        started = len(list(folder.glob("start-*")))
+        (folder / f"start-{uuid.uuid4().hex}").touch()
+        if self.deaths < 0 or started < self.deaths:
+            os._exit(3)
+
+    def __call__(self, item: Item) -> dict[str, Any]:
+        return task(item)
+
+
+class RaisingPrepareTask:
+    """A task object whose ``prepare`` raises (a model that cannot be built)."""
+
+    def prepare(self) -> None:
+        raise ValueError("the model cannot be built")
+
+    def __call__(self, item: Item) -> dict[str, Any]:
+        return task(item)

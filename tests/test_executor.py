@@ -91,7 +91,9 @@ def test_a_raising_task_is_recorded_and_the_rest_complete(jobs: int, tmp_path: P
     assert calls(tmp_path, 2) == 1
     assert [o.result["square"] for o in report.outcomes if o.ok] == [0, 1, 9, 16]
     assert "4/5 tasks done" in report.summary() and "1 failed" in report.summary()
-    with pytest.raises(TaskFailedError, match=r"task 2 of 5 failed .*ValueError: value 2 is bad"):
+    # The message names the task by its item, not by an internal position.
+    with pytest.raises(TaskFailedError, match=r"task \(2, 'raise', .*\) failed after 1 attempt"
+                       r".*ValueError: value 2 is bad"):  # fmt: skip
         run_tasks(task, items, jobs)
 
 
@@ -170,10 +172,14 @@ def test_results_file_and_resume_skip_finished_tasks(tmp_path: Path) -> None:
 
 def test_resume_refuses_a_file_of_another_task_function(tmp_path: Path) -> None:
     results = tmp_path / "r.jsonl"
-    results.write_text(json.dumps({"reorient_results": 1, "function": "other:thing"}) + "\n")
     options = ExecutorOptions(results_path=results, resume=True)
-    with pytest.raises(ReorientError, match="holds tasks of other:thing"):
-        execute(task, [(0, "ok", "")], 1, options=options)
+    for header in (
+        {"reorient_results": 2, "run": "executor_tasks:task", "function": "other:thing"},
+        {"reorient_results": 1, "function": "other:thing"},  # the older format, too
+    ):
+        results.write_text(json.dumps(header) + "\n")
+        with pytest.raises(ReorientError, match="holds the tasks of .*other:thing"):
+            execute(task, [(0, "ok", "")], 1, options=options)
     results.write_text("not json\n")
     with pytest.raises(ReorientError, match="is not a reorient results file"):
         execute(task, [(0, "ok", "")], 1, options=options)

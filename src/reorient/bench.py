@@ -3,12 +3,14 @@
 Each trial plans the paper's task with seed ``i`` (i = 0..N-1), re-checks a found plan
 with :func:`reorient.validation.validate_plan_file`, and optionally executes it in
 MuJoCo's physics. Trials run through :mod:`reorient.executor` (``jobs`` processes or Ray
-workers; each worker builds the model once, in :class:`TrialTask`; results do not depend on
-the backend or the number of workers).
+workers; each worker builds the model once, in :meth:`TrialTask.prepare`, before its first
+trial's clock starts; results do not depend on the backend or the number of workers).
 """
 
 from __future__ import annotations
 
+import functools
+import json
 import math
 import statistics
 from collections.abc import Callable, Iterable
@@ -18,7 +20,15 @@ from typing import Any
 import numpy as np
 
 from reorient.connect import ConnectSettings
-from reorient.executor import ExecutorOptions, run_tasks
+from reorient.executor import (
+    ExecutionReport,
+    ExecutorOptions,
+    Progress,
+    check_fields,
+    content_digest,
+    execute,
+    run_tasks,
+)
 from reorient.hand_model import HandModel
 from reorient.plan_file import plan_from_dict, plan_to_dict
 from reorient.subgoal_planner import (
@@ -149,16 +159,102 @@ def run_trial(
 #: One trial's task: (scenario, seed, simulate).
 TrialItem = tuple[Scenario, int, bool]
 
+#: The fields of a trial's row that the summaries read, and their types (checked when a
+#: results file is read back).
+TRIAL_ROW_FIELDS: dict[str, type | tuple[type, ...]] = {
+    "seed": int,
+    "success": bool,
+    "wall_time_s": float,
+    "candidates": int,
+    "intermediate_subgoals": (int, type(None)),
+    "tree_nodes": int,
+    "connect_calls": int,
+    "direct_connection": bool,
+    "failures": dict,
+    "valid": (bool, type(None)),
+    "cost_before": dict,
+    "cost_after": dict,
+    "min_friction_margin": (float, type(None)),
+}
+#: The simulation's fields of a found plan's row (``simulate``).
+SIMULATION_ROW_FIELDS: dict[str, type | tuple[type, ...]] = {
+    "final_orientation_error_deg": float,
+    "final_position_error_m": float,
+    "max_slip_speed_m_s": float,
+    "max_penetration_m": float,
+    "dropped": bool,
+}
+
+
+def model_fingerprint(hand: HandModel) -> str:
+    """sha256 of a model's whole content (MJCF, included files, assets, the names read).
+
+    Part of every task key of a results file (:func:`reorient.executor.task_key`), so that
+    a changed model never reuses the results of the old one.
+    """
+    return content_digest(json.dumps(hand.plan_model(), sort_keys=True))
+
+
+@functools.lru_cache(maxsize=1)
+def default_model_fingerprint() -> str:
+    """:func:`model_fingerprint` of the packaged paper's model (built once per process)."""
+    return model_fingerprint(HandModel.default())
+
+
+def prepare_worker(hand: HandModel) -> None:
+    """Load (or compile) CONNECT's kernels in this process, so the first plan is not slower.
+
+    The planner does this itself before its clock starts; a worker does it in its
+    ``prepare``, before the executor's task timer starts.
+    """
+    from reorient.configuration import initial_configuration
+    from reorient.connect import warm_up
+
+    warm_up(hand, initial_configuration(hand))
+
+
+def check_trial_row(result: Any, seed: int, simulate: bool) -> str | None:
+    """What is wrong with a trial's row read back from a results file, or None."""
+    problem = check_fields(result, TRIAL_ROW_FIELDS)
+    if problem is not None:
+        return problem
+    if result["seed"] != seed:
+        return f"result is of seed {result['seed']}, not {seed}"
+    if simulate and result["success"]:
+        return check_fields(result, SIMULATION_ROW_FIELDS)
+    return None
+
 
 class TrialTask:
     """The executor's task function for trials: ``task((scenario, seed, simulate))``.
 
-    A worker receives this object once and keeps it for all its tasks, so the paper's model
-    is built once per worker (lazily, at the first task) and never pickled with the object.
+    A worker receives this object once and keeps it for all its tasks: the paper's model is
+    built once per worker (in :meth:`prepare`, before the first trial's timer starts) and
+    never pickled with the object.
     """
 
     def __init__(self) -> None:
         self._hand: HandModel | None = None
+
+    def prepare(self) -> None:
+        """Build the paper's model and load CONNECT's kernels (once per worker)."""
+        if self._hand is None:
+            self._hand = HandModel.default()
+        prepare_worker(self._hand)
+
+    def fingerprint(self, item: TrialItem) -> str:
+        """The model's content hash: part of the trial's key in a results file."""
+        return default_model_fingerprint()
+
+    def check_result(self, item: TrialItem, result: Any) -> str | None:
+        """What is wrong with a trial's row read back from a results file, or None."""
+        scenario, seed, simulate = item
+        problem = check_fields(result, {"scenario": str}) or check_trial_row(
+            result, seed, simulate
+        )
+        if problem is None and result["scenario"] != scenario.name:
+            return f"result is of scenario {result['scenario']!r}, not {scenario.name!r}"
+        return problem
 
     def __call__(self, args: TrialItem) -> dict[str, Any]:
         if self._hand is None:
@@ -180,6 +276,25 @@ def trial_items(scenario: Scenario, trials: int, simulate: bool) -> list[TrialIt
     return [(scenario, seed, simulate) for seed in range(trials)]
 
 
+def execute_trials(
+    scenario: Scenario,
+    trials: int,
+    jobs: int = 1,
+    simulate: bool = False,
+    progress: Progress | None = None,
+    *,
+    options: ExecutorOptions | None = None,
+    note: Callable[[str], None] | None = None,
+) -> ExecutionReport[dict[str, Any]]:
+    """Trials with seeds 0..trials-1 on ``jobs`` workers: the executor's whole report.
+
+    Raises:
+        RunAborted: the run could not go on (see :func:`reorient.executor.execute`).
+    """
+    return execute(TrialTask(), trial_items(scenario, trials, simulate), jobs, progress,
+                   options=options, note=note)  # fmt: skip
+
+
 def run_trials(
     scenario: Scenario,
     trials: int,
@@ -189,9 +304,19 @@ def run_trials(
     *,
     options: ExecutorOptions | None = None,
 ) -> list[dict[str, Any]]:
-    """Trials with seeds 0..trials-1 on ``jobs`` workers of ``options``; rows sorted by seed."""
+    """Trials with seeds 0..trials-1 on ``jobs`` workers of ``options``; rows sorted by seed.
+
+    Raises:
+        TaskFailedError: a trial failed (raised, timed out, lost its worker too often).
+    """
     return run_tasks(TrialTask(), trial_items(scenario, trials, simulate), jobs, progress,
                      options=options)  # fmt: skip
+
+
+def describe_trial(item: TrialItem) -> dict[str, Any]:
+    """What names a trial in a report: its scenario and seed."""
+    scenario, seed, _ = item
+    return {"scenario": scenario.name, "seed": seed}
 
 
 def _mean(values: Iterable[float]) -> float:
@@ -204,11 +329,18 @@ def _median(values: Iterable[float]) -> float:
     return statistics.median(vals) if vals else math.nan
 
 
-def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """Aggregate numbers of one scenario's trials (means over found plans where so stated)."""
+def summarize(rows: list[dict[str, Any]], failed_tasks: int = 0) -> dict[str, Any]:
+    """Aggregate numbers of one scenario's trials (means over found plans where so stated).
+
+    Args:
+        rows: the finished trials' rows.
+        failed_tasks: trials of the scenario that have no row (their task failed: raised,
+            timed out, lost its worker); counted apart, in no other number.
+    """
     found = [r for r in rows if r["success"]]
     out: dict[str, Any] = {
         "trials": len(rows),
+        "failed_tasks": failed_tasks,
         "success_rate": len(found) / len(rows) if rows else math.nan,
         "mean_wall_time_s": _mean(r["wall_time_s"] for r in rows),
         "median_wall_time_s": _median(r["wall_time_s"] for r in rows),
@@ -250,6 +382,8 @@ def format_table(summaries: dict[str, dict[str, Any]], elapsed: dict[str, float]
 
     pct = lambda v: f"{100 * v:.1f} %"  # noqa: E731
     row("trials", "20", "trials", str)
+    if any(s.get("failed_tasks") for s in summaries.values()):
+        row("failed tasks (not counted)", "-", "failed_tasks", str)
     row("success rate", "95.0 %", "success_rate", pct)
     row("mean wall time per plan", "41.5 min", "mean_wall_time_s", lambda v: f"{v:.3f} s")
     row("median wall time per plan", "-", "median_wall_time_s", lambda v: f"{v:.3f} s")

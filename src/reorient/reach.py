@@ -7,7 +7,8 @@ from the fixed seed :data:`AXES_SEED`, independent of the planner's seeds, so th
 strategy and every run sees the same goals.
 
 One task is one plan (:class:`ReachItem`, :func:`plan_reach_item`); tasks run through
-:func:`reorient.executor.run_tasks`, each worker process building the paper's hand once.
+:func:`reorient.executor.execute` (:class:`ReachTask`), each worker process building the
+paper's hand once, before its first plan's timer starts.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import math
 import statistics
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -24,7 +26,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from reorient.errors import ReorientError
-from reorient.executor import ExecutorOptions, Progress, run_tasks
+from reorient.executor import (
+    ExecutionReport,
+    ExecutorOptions,
+    Progress,
+    TaskFailedError,
+    check_fields,
+    execute,
+)
 from reorient.hand_model import HandModel
 from reorient.strategies import GuidedSettings
 from reorient.subgoal_planner import STRATEGY_NAMES, PlannerParameters, paper_task
@@ -180,6 +189,95 @@ def plan_reach_item(item: ReachItem) -> dict[str, Any]:
     return row
 
 
+#: The fields of a reach row that the summaries and the figure read, and their types
+#: (checked when a results file is read back).
+REACH_ROW_FIELDS: dict[str, type | tuple[type, ...]] = {
+    "axis_index": int,
+    "axis": list,
+    "angle_deg": float,
+    "seed": int,
+    "strategy": str,
+    "sampler": str,
+    "max_candidates": int,
+    "success": bool,
+    "wall_time_s": float,
+    "cpu_time_s": float,
+    "candidates": int,
+    "intermediate_subgoals": (int, type(None)),
+    "goal_blockers": dict,
+    "valid": (bool, type(None)),
+}
+
+
+class ReachTask:
+    """The executor's task function of a reach run: :func:`plan_reach_item` with hooks.
+
+    :meth:`prepare` builds the paper's hand (and loads CONNECT's kernels) once per worker
+    before its first plan's timer starts; :meth:`fingerprint` puts the model's content into
+    every task's key; :meth:`check_result` checks a row read back from a results file.
+    """
+
+    def prepare(self) -> None:
+        """Build the paper's hand and load CONNECT's kernels in this process."""
+        from reorient.bench import prepare_worker
+
+        prepare_worker(_WorkerHand.get())
+
+    def fingerprint(self, item: ReachItem) -> str:
+        """The paper's model's content hash: part of each plan's key in a results file."""
+        from reorient.bench import default_model_fingerprint
+
+        return default_model_fingerprint()
+
+    def check_result(self, item: ReachItem, result: Any) -> str | None:
+        """What is wrong with a reach row read back from a results file, or None."""
+        problem = check_fields(result, REACH_ROW_FIELDS)
+        if problem is not None:
+            return problem
+        named = (result["axis_index"], result["angle_deg"], result["seed"], result["strategy"])
+        if named != (item.axis_index, item.angle_deg, item.seed, item.strategy):
+            return f"result is of the plan {named}, not of this task"
+        return None
+
+    def __call__(self, item: ReachItem) -> dict[str, Any]:
+        return plan_reach_item(item)
+
+    def __repr__(self) -> str:
+        return "ReachTask()"
+
+
+def describe_reach_item(item: ReachItem) -> dict[str, Any]:
+    """What names a plan of a reach run in a report: its goal, seed and strategy."""
+    return {
+        "strategy": item.strategy,
+        "angle_deg": item.angle_deg,
+        "axis_index": item.axis_index,
+        "axis": list(item.axis),
+        "seed": item.seed,
+    }
+
+
+def execute_reach(
+    items: list[ReachItem],
+    jobs: int = 1,
+    progress: Progress | None = None,
+    options: ExecutorOptions | None = None,
+    note: Callable[[str], None] | None = None,
+) -> ExecutionReport[dict[str, Any]]:
+    """Plan every item on ``jobs`` workers: the executor's report, outcomes in item order.
+
+    The items are handed out largest goal angle first (the longest searches; longest
+    processing time first), so that no process is left with a long search at the end
+    while the others idle. The rows do not depend on that order. ``options`` chooses the
+    backend (local processes or Ray), timeouts, retries and the results file for --resume.
+
+    Raises:
+        RunAborted: the run could not go on (see :func:`reorient.executor.execute`).
+    """
+    order = sorted(range(len(items)), key=lambda i: -items[i].angle_deg)
+    return execute(ReachTask(), items, jobs, progress, options=options, order=order, note=note)
+
+
 def run_reach(
     items: list[ReachItem],
     jobs: int = 1,
@@ -188,17 +286,19 @@ def run_reach(
 ) -> list[dict[str, Any]]:
     """Plan every item on ``jobs`` processes; rows in the order of ``items``.
 
-    The items are handed out largest goal angle first (the longest searches; longest
-    processing time first), so that no process is left with a long search at the end
-    while the others idle. The rows do not depend on that order. ``options`` chooses the
-    backend (local processes or Ray), timeouts, retries and the results file for --resume.
+    See :func:`execute_reach`.
+
+    Raises:
+        TaskFailedError: a plan's task failed (raised, timed out, lost its worker).
     """
-    order = sorted(range(len(items)), key=lambda i: -items[i].angle_deg)
-    rows = run_tasks(plan_reach_item, [items[i] for i in order], jobs, progress, options=options)
-    out: list[dict[str, Any]] = [{} for _ in items]
-    for position, row in zip(order, rows, strict=True):
-        out[position] = row
-    return out
+    report = execute_reach(items, jobs, progress, options)
+    if report.failed:
+        first = report.failed[0]
+        raise TaskFailedError(
+            f"the plan {describe_reach_item(items[first.index])} failed after "
+            f"{first.attempts} attempt(s): {first.error}"
+        )
+    return [o.result for o in report.outcomes]  # type: ignore[misc]
 
 
 def _quantile(values: list[float], q: float) -> float:

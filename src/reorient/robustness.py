@@ -16,6 +16,7 @@ looser, 0.4 rad) of R_goal.
 from __future__ import annotations
 
 import functools
+import json
 import math
 import statistics
 from collections.abc import Callable, Sequence
@@ -26,7 +27,14 @@ import numpy as np
 
 from reorient.controllers import CONTROLLERS, DEFAULT_CONTROLLER
 from reorient.errors import ReorientError
-from reorient.executor import ExecutorOptions, run_tasks
+from reorient.executor import (
+    ExecutionReport,
+    ExecutorOptions,
+    check_fields,
+    content_digest,
+    execute,
+    run_tasks,
+)
 from reorient.plan_file import PlanFile, read_plan
 from reorient.sampling import sample_ball
 from reorient.simulation import Perturbation, simulate_plan
@@ -216,6 +224,100 @@ def make_trials(
     ]
 
 
+#: The fields of a run's row that the summary and the report read, and their types
+#: (checked when a results file is read back).
+RUN_ROW_FIELDS: dict[str, type | tuple[type, ...]] = {
+    "plan": str,
+    "plan_index": int,
+    "trial": int,
+    "controller": str,
+    "perturbation": dict,
+    "final_orientation_error_rad": float,
+    "final_orientation_error_deg": float,
+    "final_position_error_m": float,
+    "dropped": bool,
+    "wall_time_s": float,
+}
+
+
+class RobustnessTask:
+    """The executor's task function of a robustness run: :func:`run_trial` with hooks.
+
+    Carries the sha256 of every plan file's content: part of each trial's key in a results
+    file (:meth:`fingerprint`), so an edited plan file reruns its trials.
+
+    Args:
+        digests: ``{plan path: sha256 of its bytes}`` (:meth:`for_trials`).
+    """
+
+    def __init__(self, digests: dict[str, str]) -> None:
+        self.digests = dict(digests)
+
+    @classmethod
+    def for_trials(cls, trials: Sequence[Trial]) -> RobustnessTask:
+        """The task of ``trials``, hashing each plan file once.
+
+        Raises:
+            ReorientError: a plan file cannot be read.
+        """
+        digests: dict[str, str] = {}
+        for path in dict.fromkeys(t.plan_path for t in trials):
+            try:
+                with open(path, "rb") as handle:
+                    digests[path] = content_digest(handle.read())
+            except OSError as exc:
+                raise ReorientError(f"cannot read plan {path!r}: {exc.strerror or exc}") from None
+        return cls(digests)
+
+    def prepare(self) -> None:
+        """Read every plan file once in this worker (before the first trial's timer)."""
+        for path in self.digests:
+            _plan(path)
+
+    def fingerprint(self, item: Trial) -> str:
+        """The content hash of the trial's plan file."""
+        return self.digests.get(item.plan_path, "")
+
+    def check_result(self, item: Trial, result: Any) -> str | None:
+        """What is wrong with a run's row read back from a results file, or None."""
+        problem = check_fields(result, RUN_ROW_FIELDS)
+        if problem is not None:
+            return problem
+        named = (result["plan_index"], result["trial"], result["controller"])
+        if named != (item.plan_index, item.trial, item.controller):
+            return f"result is of the run {named}, not of this task"
+        if result["perturbation"] != json.loads(json.dumps(item.perturbation.to_dict())):
+            return "result has another perturbation than this task"
+        return None
+
+    def __call__(self, item: Trial) -> dict[str, Any]:
+        return run_trial(item)
+
+    def __repr__(self) -> str:
+        return f"RobustnessTask({len(self.digests)} plan(s))"
+
+
+def describe_trial(item: Trial) -> dict[str, Any]:
+    """What names a run in a report: its plan file and trial number."""
+    return {"plan": item.plan_path, "trial": item.trial}
+
+
+def execute_robustness(
+    trials: Sequence[Trial],
+    jobs: int = 1,
+    progress: Callable[[int, int], None] | None = None,
+    options: ExecutorOptions | None = None,
+    note: Callable[[str], None] | None = None,
+) -> ExecutionReport[dict[str, Any]]:
+    """Run the trials on ``jobs`` workers: the executor's whole report.
+
+    Raises:
+        RunAborted: the run could not go on (see :func:`reorient.executor.execute`).
+    """
+    task = RobustnessTask.for_trials(trials)
+    return execute(task, list(trials), jobs, progress, options=options, note=note)
+
+
 def run_robustness(
     trials: Sequence[Trial],
     jobs: int = 1,
@@ -224,7 +326,8 @@ def run_robustness(
 ) -> list[dict[str, Any]]:
     """Run the trials on ``jobs`` processes (:func:`reorient.executor.run_tasks`); ``options``
     chooses the backend (local or Ray), timeouts, retries and the results file."""
-    return run_tasks(run_trial, list(trials), jobs, progress, options=options)
+    return run_tasks(RobustnessTask.for_trials(trials), list(trials), jobs, progress,
+                     options=options)  # fmt: skip
 
 
 def summarize(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:

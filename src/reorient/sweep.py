@@ -322,8 +322,10 @@ def scenario_of(point: SweepPoint) -> Scenario:
 class SweepTask:
     """The executor's task function of a sweep: ``task(point) -> row``.
 
-    Carries the models as text (sent once to each worker); builds each model once per
-    worker, at its first task, and never pickles a built model.
+    Carries the models as text (sent once to each worker); builds every model once per
+    worker, in :meth:`prepare` (before the first task's timer starts), and never pickles a
+    built model. :meth:`fingerprint` puts the point's model's content into its key in the
+    results file, so an edited model file reruns its points.
 
     Args:
         models: ``((name, model_json), ...)`` from :func:`load_models`.
@@ -332,6 +334,7 @@ class SweepTask:
     def __init__(self, models: Sequence[tuple[str, str]]) -> None:
         self.models = tuple((str(n), str(x)) for n, x in models)
         self._hands: dict[str, HandModel] = {}
+        self._digests: dict[str, str] = {}
 
     def hand(self, name: str) -> HandModel:
         """The built model ``name`` (built at the first call in this process)."""
@@ -344,6 +347,39 @@ class SweepTask:
             hand = HandModel.from_plan_model(json.loads(text), source=f"sweep model {name}")
             self._hands[name] = hand
         return hand
+
+    def prepare(self) -> None:
+        """Build every model of the sweep and load CONNECT's kernels (once per worker)."""
+        from reorient.bench import prepare_worker
+
+        for name, _ in self.models:
+            self.hand(name)
+        if self.models:
+            prepare_worker(self.hand(self.models[0][0]))
+
+    def fingerprint(self, point: SweepPoint) -> str:
+        """The content hash of the point's model (its plan-file section, as shipped)."""
+        digest = self._digests.get(point.model)
+        if digest is None:
+            from reorient.executor import content_digest
+
+            digest = content_digest(dict(self.models).get(point.model, ""))
+            self._digests[point.model] = digest
+        return digest
+
+    def check_result(self, point: SweepPoint, result: Any) -> str | None:
+        """What is wrong with a row read back from a results file, or None."""
+        from reorient.bench import check_trial_row
+        from reorient.executor import check_fields
+
+        problem = check_fields(result, dict.fromkeys(GRID_KEYS, object)) or check_trial_row(
+            result, point.seed, point.simulate
+        )
+        if problem is not None:
+            return problem
+        if {k: result[k] for k in GRID_KEYS} != point.parameters():
+            return "result is of another grid point than this task"
+        return None
 
     def __call__(self, point: SweepPoint) -> dict[str, Any]:
         goal = (point.goal_axis, math.radians(point.goal_angle_deg))
@@ -358,9 +394,15 @@ class SweepTask:
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.models = state["models"]
         self._hands = {}
+        self._digests = {}
 
     def __repr__(self) -> str:
         return f"SweepTask(models={[n for n, _ in self.models]!r})"
+
+
+def describe_point(point: SweepPoint) -> dict[str, Any]:
+    """What names a sweep's task in a report: its grid parameters and seed."""
+    return point.parameters() | {"seed": point.seed}
 
 
 # ---------------------------------------------------------------------------- the summary

@@ -15,18 +15,27 @@ from reorient.bench import (
     PAPER_RESULTS,
     SCENARIOS,
     Scenario,
+    describe_trial,
+    execute_trials,
     format_table,
-    run_trials,
     scenario_to_dict,
     summarize,
+    trial_items,
 )
 from reorient.commands import _args
-from reorient.commands._executor import add_executor_arguments, executor_options_from_args
+from reorient.commands._executor import (
+    add_executor_arguments,
+    executor_options_from_args,
+    failed_tasks,
+    failure_lines,
+    note_to_stderr,
+)
 from reorient.commands._progress import ProgressLine, bar, with_compile_notice
 from reorient.commands.plan import add_margin_arguments
 from reorient.configuration import initial_configuration
 from reorient.connect import warm_up
 from reorient.errors import ReorientError
+from reorient.executor import ExecutionReport, RunAborted
 from reorient.hand_model import HandModel
 from reorient.sampling import ROTATION_METHODS
 from reorient.shortcut import COSTS
@@ -55,7 +64,7 @@ def _scenarios(args: argparse.Namespace) -> list[Scenario]:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Entry point of ``reorient bench``."""
+    """Entry point of ``reorient bench``: exit 0, or 1 when some trials' tasks failed."""
     json_path = check_writable(args.json) if args.json else None
     report_dir = Path(args.report) if args.report else None
     if report_dir is not None and report_dir.exists() and not report_dir.is_dir():
@@ -68,6 +77,9 @@ def run(args: argparse.Namespace) -> int:
     rows: list[dict[str, Any]] = []
     summaries: dict[str, dict[str, Any]] = {}
     elapsed: dict[str, float] = {}
+    failed: list[dict[str, Any]] = []
+    reports: list[ExecutionReport[dict[str, Any]]] = []
+    note = note_to_stderr("bench", progress)
     for number, scenario in enumerate(_scenarios(args)):
         if number > 0 and options.results_path is not None:  # later scenarios: the same file
             options = dataclasses.replace(options, resume=True)
@@ -77,20 +89,36 @@ def run(args: argparse.Namespace) -> int:
         def show(done: int, total: int, label: str = label) -> None:
             progress.update(f"bench {label}: {bar(done, total)} trials", force=True)
 
+        items = trial_items(scenario, args.trials, args.simulate)
         try:
-            result = run_trials(
-                scenario, args.trials, args.jobs, args.simulate, show, options=options
-            )
-        finally:
-            progress.close()
+            try:
+                report = execute_trials(scenario, args.trials, args.jobs, args.simulate, show,
+                                        options=options, note=note)  # fmt: skip
+            finally:
+                progress.close()
+        except RunAborted as exc:  # the results file cannot be written: what finished, one line
+            result = [o.result for o in exc.report.done]
+            summaries[scenario.name] = summarize(result)  # type: ignore[arg-type]
+            elapsed[scenario.name] = time.perf_counter() - started
+            print(format_table(summaries, elapsed))
+            print(f"{scenario.name}: {exc.report.summary()}")
+            raise
         elapsed[scenario.name] = time.perf_counter() - started
-        rows.extend(result)
-        summaries[scenario.name] = summarize(result)
+        done: list[dict[str, Any]] = [o.result for o in report.done]  # type: ignore[misc]
+        rows.extend(done)
+        failed.extend(failed_tasks(report, items, describe_trial))
+        summaries[scenario.name] = summarize(done, len(report.failed))
+        reports.append(report)
     print(format_table(summaries, elapsed))
     print(
         f"(jobs = {args.jobs}, backend {args.backend}; wall times are per plan in one process, "
         "elapsed is for all trials)"
     )
+    for name, report in zip(summaries, reports, strict=True):
+        if report.failed or report.resumed or report.retried:
+            print(f"{name}: {report.summary()}")
+    for line in failure_lines(failed):
+        print(line)
     if json_path is not None:
         data = {
             "paper": PAPER_RESULTS,
@@ -100,17 +128,19 @@ def run(args: argparse.Namespace) -> int:
             "jobs": args.jobs,
             "backend": args.backend,
             "trials": rows,
+            "failed_tasks": failed,
+            "retried": sum(r.retried for r in reports),
         }
         with atomic_open(json_path) as handle:
             json.dump(data, handle, indent=1, allow_nan=True)
         print(f"trials written to {json_path}")
-    if report_dir is not None:
+    if report_dir is not None and rows:
         from reorient.report import bench_report
 
         with atomic_folder(report_dir) as folder:  # complete, or not at all
             bench_report(rows, folder)
         print(f"report: {report_dir / 'index.html'}")
-    return 0
+    return 1 if failed else 0
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -120,7 +150,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         help="the paper's experiment: trials beside the paper's table",
         description="Trials of the paper's section V task with seeds 0..N-1; prints a table "
         "beside the paper's numbers (success rate, wall time, candidates, intermediate "
-        "subgoals, direct connection).",
+        "subgoals, direct connection). Exit 0 when every trial's task finished, 1 when some "
+        "failed (named in the output and in --json), 2 on bad input or an I/O error (after "
+        "the table of what finished).",
     )
     parser.add_argument("--trials", type=_args.trials, default=20,
                         help=_args.help_with("default 20", limits.TRIALS))

@@ -12,20 +12,28 @@ from typing import Any
 
 from reorient.atomic_io import atomic_open, check_writable
 from reorient.commands import _args
-from reorient.commands._executor import add_executor_arguments, executor_options_from_args
+from reorient.commands._executor import (
+    add_executor_arguments,
+    executor_options_from_args,
+    failed_tasks,
+    failure_lines,
+    note_to_stderr,
+)
 from reorient.commands._progress import ProgressLine, bar, with_compile_notice
 from reorient.configuration import initial_configuration
 from reorient.connect import warm_up
 from reorient.errors import ReorientError
+from reorient.executor import RunAborted
 from reorient.hand_model import HandModel
 from reorient.reach import (
     AXES_SEED,
     DEFAULT_ANGLES_DEG,
+    describe_reach_item,
+    execute_reach,
     format_budget_table,
     format_reach_table,
     make_items,
     reach_figure_png,
-    run_reach,
     summarize_reach,
 )
 from reorient.sampling import ROTATION_METHODS
@@ -57,8 +65,18 @@ def strategy_list(text: str) -> list[str]:
     return names
 
 
+def _print_tables(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Print the reach table (and the budget table) of ``rows``; return the summaries."""
+    summaries = summarize_reach(rows)
+    print(format_reach_table(summaries))
+    budget = format_budget_table(summaries)
+    if budget:
+        print(budget)
+    return summaries
+
+
 def run(args: argparse.Namespace) -> int:
-    """Entry point of ``reorient reach``."""
+    """Entry point of ``reorient reach``: exit 0, or 1 when some plans' tasks failed."""
     json_path = check_writable(args.json) if args.json else None
     plot_path = check_writable(args.plot) if args.plot else None
     if plot_path is not None and plot_path.suffix.lower() != ".png":
@@ -84,21 +102,28 @@ def run(args: argparse.Namespace) -> int:
 
     started = time.perf_counter()
     try:
-        rows = run_reach(items, args.jobs, show, options)
-    finally:
-        progress.close()
+        try:
+            report = execute_reach(items, args.jobs, show, options, note_to_stderr("reach"))
+        finally:
+            progress.close()
+    except RunAborted as exc:  # the results file cannot be written: what finished, one line
+        _print_tables([o.result for o in exc.report.done])  # type: ignore[misc]
+        print(exc.report.summary())
+        raise
     elapsed = time.perf_counter() - started
-    summaries = summarize_reach(rows)
-    print(format_reach_table(summaries))
-    budget = format_budget_table(summaries)
-    if budget:
-        print(budget)
+    rows: list[dict[str, Any]] = [o.result for o in report.done]  # type: ignore[misc]
+    failed = failed_tasks(report, items, describe_reach_item)
+    summaries = _print_tables(rows)
     print(
         f"({args.axes} goal axes from seed {AXES_SEED}, planner seeds 0..{args.seeds - 1}, "
         f"limit {args.max_candidates} candidates; {len(rows)} plans in {elapsed:.1f} s on "
         f"{args.jobs} process{'es' if args.jobs > 1 else ''}, "
         f"{len(rows) / elapsed:.2f} plans/s; times are per plan in one process)"
     )
+    if failed or report.resumed or report.retried:
+        print(report.summary())
+    for line in failure_lines(failed):
+        print(line)
     if json_path is not None:
         data: dict[str, Any] = {
             "axes_seed": AXES_SEED,
@@ -110,16 +135,19 @@ def run(args: argparse.Namespace) -> int:
             "elapsed_s": elapsed,
             "summaries": summaries,
             "plans": rows,
+            "failed_tasks": failed,
+            "retried": report.retried,
+            "retry_reasons": report.retry_reasons(),
         }
         with atomic_open(json_path) as handle:
             json.dump(data, handle, indent=1, allow_nan=True)
         print(f"plans written to {json_path}")
-    if plot_path is not None:
+    if plot_path is not None and rows:
         png = reach_figure_png(rows)
         with atomic_open(plot_path, "wb") as handle:
             handle.write(png)
         print(f"figure written to {plot_path}")
-    return 0
+    return 1 if failed else 0
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -130,7 +158,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         description="Plan R_goal = R_init exp(angle * axis) for every goal angle, every goal "
         "axis (uniform on the sphere, from a fixed seed independent of the planner's) and "
         "every planner seed 0..K-1, with each strategy; print success rate, median and 90th "
-        "percentile plan time, candidates and subgoals per angle.",
+        "percentile plan time, candidates and subgoals per angle. Exit 0 when every plan's "
+        "task finished, 1 when some failed (named in the output and in --json), 2 on bad "
+        "input or an I/O error (after the table of what finished).",
     )
     parser.add_argument(
         "--angles",

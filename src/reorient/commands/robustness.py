@@ -6,8 +6,10 @@
 
 ``--mass``, ``--friction`` and ``--size`` take one bound ``B`` (uniform in ``[-B, B]``) or two
 ``LOW HIGH`` (e.g. ``--friction -0.25 0``: up to 25 % less friction). Exit 0 after the runs
-(whatever their outcome), 2 on bad input (negative or NaN bounds, a friction, mass or radius
-that a bound makes non-positive, a missing or unsuccessful plan, an unwritable output).
+(whatever their outcome), 1 when some runs' tasks failed (raised, timed out, lost their worker
+too often: named in the output and in ``--json``), 2 on bad input (negative or NaN bounds, a
+friction, mass or radius that a bound makes non-positive, a missing or unsuccessful plan, an
+unwritable output) or an I/O error during the run (after the summary of what finished).
 """
 
 from __future__ import annotations
@@ -17,20 +19,31 @@ import json
 import math
 import time
 from pathlib import Path
+from typing import Any
 
 from reorient.atomic_io import atomic_open, check_writable
 from reorient.commands import _args
-from reorient.commands._executor import add_executor_arguments, executor_options_from_args
+from reorient.commands._executor import (
+    add_executor_arguments,
+    executor_options_from_args,
+    failed_tasks,
+    failure_lines,
+    io_errors_in_one_line,
+    nan_as_null,
+    note_to_stderr,
+)
 from reorient.commands._progress import ProgressLine, bar
 from reorient.controllers import CONTROLLERS, DEFAULT_CONTROLLER
 from reorient.errors import ReorientError
+from reorient.executor import RunAborted
 from reorient.robustness import (
     PerturbationBounds,
     bounds_to_dict,
+    describe_trial,
+    execute_robustness,
     format_summary,
     make_trials,
     plot_report,
-    run_robustness,
     summarize,
 )
 
@@ -73,7 +86,7 @@ def bounds_from_args(args: argparse.Namespace) -> PerturbationBounds:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Body of ``reorient robustness``; returns the exit code."""
+    """Body of ``reorient robustness``; returns the exit code (1 when some runs' tasks failed)."""
     bounds = bounds_from_args(args)
     json_path = check_writable(args.json) if args.json is not None else None
     report_dir: Path | None = args.report
@@ -81,6 +94,7 @@ def run(args: argparse.Namespace) -> int:
         raise ReorientError(f"--report {report_dir} is not a folder")
     paths = [str(p) for p in args.plans]
     trials = make_trials(paths, bounds, args.trials, args.seed, args.controller, args.hold_time)
+    options = executor_options_from_args(args)
     progress = ProgressLine()
     started = time.perf_counter()
 
@@ -88,11 +102,21 @@ def run(args: argparse.Namespace) -> int:
         progress.update(f"robustness: {bar(done, total)} runs", force=True)
 
     try:
-        rows = run_robustness(trials, args.jobs, show, executor_options_from_args(args))
-    finally:
-        progress.close()
+        try:
+            report = execute_robustness(trials, args.jobs, show, options,
+                                        note_to_stderr("robustness", progress))  # fmt: skip
+        finally:
+            progress.close()
+    except RunAborted as exc:  # the results file cannot be written: what finished, one line
+        partial = [o.result for o in exc.report.done]
+        print(format_summary(summarize(partial), bounds, args.controller))  # type: ignore[arg-type]
+        print(exc.report.summary())
+        raise
     elapsed = time.perf_counter() - started
+    rows: list[dict[str, Any]] = [o.result for o in report.done]  # type: ignore[misc]
+    failed = failed_tasks(report, trials, describe_trial)
     summary = summarize(rows)
+    summary["failed_tasks"] = len(failed)
     data = {
         "format": "reorient-robustness",
         "version": 1,
@@ -106,15 +130,21 @@ def run(args: argparse.Namespace) -> int:
         "elapsed_s": elapsed,
         "jobs": args.jobs,
         "runs": rows,
+        "failed_tasks": failed,
     }
-    if json_path is not None:
-        with atomic_open(json_path, "w") as handle:
-            json.dump(data, handle, allow_nan=False)
-            handle.write("\n")
     print(format_summary(summary, bounds, args.controller))
     print(f"({len(rows)} runs in {elapsed:.1f} s on {args.jobs} process(es))")
-    if report_dir is not None:
-        report_dir.mkdir(parents=True, exist_ok=True)
+    if failed or report.resumed or report.retried:
+        print(report.summary())
+    for line in failure_lines(failed):
+        print(line)
+    if json_path is not None:
+        with atomic_open(json_path, "w") as handle:
+            json.dump(nan_as_null(data), handle, allow_nan=False)
+            handle.write("\n")
+    if report_dir is not None and rows:
+        with io_errors_in_one_line():
+            report_dir.mkdir(parents=True, exist_ok=True)
         figure = plot_report(
             rows, report_dir / "robustness.png",
             f"{len(paths)} plan(s) x {args.trials} trials, controller {args.controller}",
@@ -122,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"report: {figure}")
     if json_path is not None:
         print(f"runs written to {json_path}")
-    return 0
+    return 1 if failed else 0
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]

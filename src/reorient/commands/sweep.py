@@ -4,21 +4,25 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
-from typing import Any
 
 from reorient.atomic_io import atomic_open
 from reorient.commands import _args
-from reorient.commands._executor import add_executor_arguments, executor_options_from_args
+from reorient.commands._executor import (
+    add_executor_arguments,
+    executor_options_from_args,
+    nan_as_null,
+    note_to_stderr,
+)
 from reorient.commands._progress import ProgressLine, bar, with_compile_notice
 from reorient.configuration import initial_configuration
 from reorient.connect import warm_up
 from reorient.errors import ReorientError
-from reorient.executor import execute, require_ray
+from reorient.executor import RunAborted, TaskStatus, execute, require_ray
 from reorient.hand_model import HandModel
 from reorient.sweep import (
     SweepTask,
+    describe_point,
     expand,
     format_summary,
     load_models,
@@ -29,16 +33,6 @@ from reorient.sweep import (
 
 RESULTS_NAME = "results.jsonl"
 SUMMARY_NAME = "summary.json"
-
-
-def _json_ready(value: Any) -> Any:
-    if isinstance(value, float) and math.isnan(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _json_ready(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_json_ready(v) for v in value]
-    return value
 
 
 def run(args: argparse.Namespace) -> int:
@@ -56,8 +50,12 @@ def run(args: argparse.Namespace) -> int:
         raise ReorientError(
             f"{results} exists: pass --resume to continue that sweep, or choose another --out"
         )
-    out_dir.mkdir(exist_ok=True)
-    options = executor_options_from_args(args, results_path=results)
+    try:
+        out_dir.mkdir(exist_ok=True)
+    except OSError as exc:
+        raise ReorientError(f"cannot create --out {out_dir}: {exc.strerror or exc}") from None
+    options = executor_options_from_args(args, results_path=results,
+                                         run_name=f"sweep {spec.name}")  # fmt: skip
     models = load_models(spec)
     points = expand(spec)
     # Compile (or load) CONNECT's kernels once here, before any worker needs them.
@@ -69,14 +67,23 @@ def run(args: argparse.Namespace) -> int:
         progress.update(f"sweep {spec.name}: {bar(done, total)} tasks", force=True)
 
     try:
-        report = execute(SweepTask(models), points, args.jobs, show, options=options)
-    finally:
-        progress.close()
+        try:
+            report = execute(SweepTask(models), points, args.jobs, show, options=options,
+                             note=note_to_stderr("sweep", progress))  # fmt: skip
+        finally:
+            progress.close()
+    except RunAborted as exc:  # the results file cannot be written: what finished, one line
+        if not args.json:
+            ran = [o for o in exc.report.outcomes if o.status is not TaskStatus.NOT_RUN]
+            partial = summarize(spec, [points[o.index] for o in ran], [o.result for o in ran])
+            print(format_summary(spec, partial))
+            print(exc.report.summary())
+        raise
     rows = report.results
     summary = summarize(spec, points, rows)
     failures = [
-        {"index": o.index, "point": points[o.index].parameters() | {"seed": points[o.index].seed},
-         "error": o.error, "attempts": o.attempts}  # fmt: skip
+        {"index": o.index, "point": describe_point(points[o.index]), "error": o.error,
+         "attempts": o.attempts, "faults": list(o.faults)}  # fmt: skip
         for o in report.failed
     ]
     data = {
@@ -87,29 +94,31 @@ def run(args: argparse.Namespace) -> int:
         "done": len(points) - len(failures),
         "resumed": report.resumed,
         "retried": report.retried,
+        "retry_reasons": report.retry_reasons(),
         "failed": len(failures),
         "elapsed_s": report.elapsed_s,
         "startup_s": report.startup_s,
         "failures": failures,
         **summary,
     }
-    with atomic_open(out_dir / SUMMARY_NAME) as handle:
-        json.dump(_json_ready(data), handle, indent=1)
-    plots = plot_parameters(spec, summary, out_dir)
     if args.json:
-        print(json.dumps(_json_ready(data), indent=1))
-        return 0 if not failures else 1
-    print(f"sweep {spec.name}: {len(points)} tasks ({len(points) // len(spec.seeds)} grid points "
-          f"x {len(spec.seeds)} seeds)")  # fmt: skip
-    print(format_summary(spec, summary))
-    print(report.summary())
-    for f in failures[:10]:
-        print(f"  failed: task {f['index']} {f['point']}: {f['error']}")
-    if len(failures) > 10:
-        print(f"  ... and {len(failures) - 10} more in {out_dir / SUMMARY_NAME}")
-    print(f"results: {results}; summary: {out_dir / SUMMARY_NAME}")
-    for path in plots:
-        print(f"plot: {path}")
+        print(json.dumps(nan_as_null(data), indent=1))
+    else:
+        print(f"sweep {spec.name}: {len(points)} tasks ({len(points) // len(spec.seeds)} grid "
+              f"points x {len(spec.seeds)} seeds)")  # fmt: skip
+        print(format_summary(spec, summary))
+        print(report.summary())
+        for f in failures[:10]:
+            print(f"  failed: {f['point']}: {f['error']} ({f['attempts']} attempt(s))")
+        if len(failures) > 10:
+            print(f"  ... and {len(failures) - 10} more in {out_dir / SUMMARY_NAME}")
+    with atomic_open(out_dir / SUMMARY_NAME) as handle:
+        json.dump(nan_as_null(data), handle, indent=1)
+    plots = plot_parameters(spec, summary, out_dir)
+    if not args.json:
+        print(f"results: {results}; summary: {out_dir / SUMMARY_NAME}")
+        for path in plots:
+            print(f"plot: {path}")
     return 0 if not failures else 1
 
 
@@ -121,7 +130,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         description="Expand SPEC.toml's grid (model, phi_max_deg, r_max, sampler, strategy, "
         "goal_angle_deg, goal_axis, max_candidates) x seeds into tasks, plan and validate each, "
         "write OUT/results.jsonl as tasks finish, OUT/summary.json and a plot per varied "
-        "parameter. Exit 0 when every task finished, 1 when some failed, 2 on bad input.",
+        "parameter. Exit 0 when every task finished, 1 when some failed (named in the output "
+        "and in summary.json), 2 on bad input or an I/O error (after the table of what "
+        "finished).",
     )
     parser.add_argument("spec", type=Path, metavar="SPEC.toml")
     parser.add_argument("--out", type=Path, default=Path("sweep"), metavar="DIR",

@@ -11,25 +11,47 @@ from collections import deque
 from collections.abc import Callable
 from multiprocessing import get_context
 from multiprocessing.connection import Connection, wait
+from multiprocessing.reduction import ForkingPickler
 from typing import Any
 
-from reorient.errors import ReorientError
 from reorient.executor.options import ExecutorOptions
 from reorient.executor.outcomes import (
     Attempts,
+    BackendStats,
     Record,
+    StartFailures,
     TaskOutcome,
     TaskStatus,
     Work,
+    WorkerStartError,
     describe_exception,
-    retry_or_fail,
 )
 
 #: Seconds a terminated local worker gets before it is killed.
 _TERMINATE_GRACE_S = 1.0
 
 
+def prepare_task_function(func: Callable[[Any], Any]) -> None:
+    """Call ``func.prepare()`` when it has one (the model built before any task's timer)."""
+    prepare = getattr(func, "prepare", None)
+    if prepare is not None:
+        prepare()
+
+
 def run_in_process(func: Callable[[Any], Any], work: Work, record: Record) -> None:
+    """Run every task here, one after the other (``jobs`` 1, no timeout).
+
+    Raises:
+        WorkerStartError: the task function's ``prepare`` raised.
+    """
+    if not work:
+        return
+    try:
+        prepare_task_function(func)
+    except Exception as exc:
+        raise WorkerStartError(
+            f"the tasks could not be prepared: {describe_exception(exc)}"
+        ) from None
     for index, key, item in work:
         t0 = time.perf_counter()
         try:
@@ -42,7 +64,6 @@ def run_in_process(func: Callable[[Any], Any], work: Work, record: Record) -> No
                                time.perf_counter() - t0))  # fmt: skip
 
 
-
 def _watch_parent(parent: int) -> None:
     """Exit this worker as soon as the process that started it is gone."""
     while True:
@@ -51,11 +72,29 @@ def _watch_parent(parent: int) -> None:
         time.sleep(0.5)
 
 
+def _send(conn: Connection, message: tuple[Any, ...]) -> None:
+    """Send ``message`` to the parent; exit quietly if the parent is gone (no traceback).
+
+    Raises:
+        Exception: ``message`` cannot be pickled (the caller sends an error instead).
+    """
+    data = ForkingPickler.dumps(message)
+    try:
+        conn.send_bytes(data)
+    except (OSError, EOFError):  # the parent died (e.g. SIGKILL): nobody to tell
+        os._exit(1)
+
+
 def _worker_main(conn: Connection, func: Callable[[Any], Any], parent: int) -> None:
-    """A local worker: receive ``(index, item)``, send back the outcome, until told to stop."""
+    """A local worker: prepare, then receive ``(index, item)`` and send back the outcome."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
-    conn.send(("ready", os.getpid()))
+    try:
+        prepare_task_function(func)
+    except Exception as exc:
+        _send(conn, ("unprepared", os.getpid(), describe_exception(exc)))
+        return
+    _send(conn, ("ready", os.getpid()))
     while True:
         try:
             message = conn.recv()
@@ -66,10 +105,15 @@ def _worker_main(conn: Connection, func: Callable[[Any], Any], parent: int) -> N
         index, item = message
         t0 = time.perf_counter()
         try:
-            reply: tuple[Any, ...] = ("done", index, func(item), time.perf_counter() - t0)
-            conn.send(reply)
+            result = func(item)
         except Exception as exc:
-            conn.send(("error", index, describe_exception(exc), time.perf_counter() - t0))
+            _send(conn, ("error", index, describe_exception(exc), time.perf_counter() - t0))
+            continue
+        elapsed = time.perf_counter() - t0
+        try:
+            _send(conn, ("done", index, result, elapsed))
+        except Exception as exc:  # a result that cannot be pickled
+            _send(conn, ("error", index, describe_exception(exc), elapsed))
 
 
 class _LocalWorker:
@@ -100,43 +144,55 @@ class _LocalWorker:
 
 
 def run_processes(
-    func: Callable[[Any], Any], work: Work, n: int, opts: ExecutorOptions, record: Record
-) -> tuple[int, float]:
+    func: Callable[[Any], Any],
+    work: Work,
+    n: int,
+    opts: ExecutorOptions,
+    record: Record,
+    stats: BackendStats,
+) -> None:
+    """Run the tasks on ``n`` spawned worker processes (timeouts, retries, start failures).
+
+    Raises:
+        WorkerStartError: every worker slot failed to start more than ``retries`` times in
+            a row.
+    """
     t_start = time.perf_counter()
-    startup: float | None = None
     attempts = Attempts(opts.retries, deque(work))
-    workers = [_LocalWorker(func) for _ in range(n)]
-    started = n
+    start_failures = StartFailures(opts.retries)
+    workers: list[_LocalWorker | None] = [_LocalWorker(func) for _ in range(n)]
+    stats.workers = n
     remaining = len(work)
 
-    def replace_worker(w: _LocalWorker) -> None:
-        nonlocal started
-        w.stop()
-        workers[workers.index(w)] = _LocalWorker(func)
-        started += 1
+    def replace_worker(slot: int, fresh: bool = True) -> None:
+        w = workers[slot]
+        if w is not None:
+            w.stop()
+        workers[slot] = _LocalWorker(func) if fresh else None
+        if fresh:
+            stats.workers += 1
 
-    def finish(w: _LocalWorker, outcome: TaskOutcome[Any]) -> None:
-        nonlocal remaining
-        w.task = None
-        remaining -= 1
-        record(outcome)
+    def live() -> list[tuple[int, _LocalWorker]]:
+        return [(slot, w) for slot, w in enumerate(workers) if w is not None]
 
     try:
         while remaining:
+            start_failures.check(len(live()))
             now = time.perf_counter()
-            for w in workers:
+            for _, w in live():
                 if w.ready and w.task is None and attempts.queue:
                     w.task = attempts.next()
                     w.started = now
                     w.conn.send((w.task[0], w.task[2]))
             timeout = None
             if opts.task_timeout is not None:
-                deadlines = [w.started + opts.task_timeout for w in workers if w.task]
+                deadlines = [w.started + opts.task_timeout for _, w in live() if w.task]
                 timeout = max(min(deadlines) - now, 0.0) if deadlines else None
-            waitables: list[Any] = [w.conn for w in workers] + [w.process.sentinel for w in workers]
+            waitables: list[Any] = [w.conn for _, w in live()]
+            waitables += [w.process.sentinel for _, w in live()]
             ready = set(wait(waitables, timeout))
             now = time.perf_counter()
-            for w in list(workers):
+            for slot, w in live():
                 message = None
                 died = False
                 if w.conn in ready or w.process.sentinel in ready:
@@ -147,46 +203,47 @@ def run_processes(
                         died = True
                 if message is not None and message[0] == "ready":
                     w.ready = True
-                    if startup is None and all(x.ready for x in workers):
-                        startup = time.perf_counter() - t_start
+                    start_failures.started(slot)
+                    if stats.startup_s is None and all(x.ready for _, x in live()):
+                        stats.startup_s = time.perf_counter() - t_start
+                elif message is not None and message[0] == "unprepared":
+                    reason = f"a worker could not prepare the tasks: {message[2]}"
+                    replace_worker(slot, start_failures.failed(slot, reason))
                 elif message is not None and w.task is not None:
                     kind, index, payload, elapsed = message
-                    index_, key, _ = w.task
-                    assert index == index_
-                    if kind == "done":
-                        finish(w, TaskOutcome(index, key, TaskStatus.DONE, payload, None,
-                                              attempts.attempts[index], elapsed))  # fmt: skip
-                    else:
-                        finish(w, TaskOutcome(index, key, TaskStatus.FAILED, None, payload,
-                                              attempts.attempts[index], elapsed))  # fmt: skip
+                    finished, w.task = w.task, None
+                    assert index == finished[0]
+                    status = TaskStatus.DONE if kind == "done" else TaskStatus.FAILED
+                    remaining -= 1
+                    record(attempts.outcome(finished, status, payload, elapsed))
                 elif died:
                     task = w.task
                     code = w.process.exitcode
                     if task is not None:
-                        if not retry_or_fail(attempts, task, f"worker died (exit code {code})",
-                                      now - w.started, record):  # fmt: skip
+                        reason = f"worker died (exit code {code})"
+                        if not attempts.fault(task, reason, now - w.started, record):
                             remaining -= 1
-                    elif not w.ready:
-                        raise ReorientError(
-                            f"a local worker process exited while starting (exit code {code})"
-                        )
-                    replace_worker(w)
+                        replace_worker(slot)
+                    elif w.ready:  # lost between two tasks: nothing to retry
+                        replace_worker(slot)
+                    else:
+                        reason = f"a worker process exited while starting (exit code {code})"
+                        replace_worker(slot, start_failures.failed(slot, reason))
                 elif (
                     w.task is not None
                     and opts.task_timeout is not None
                     and now - w.started >= opts.task_timeout
                 ):
                     task = w.task
-                    if not retry_or_fail(attempts, task, f"timed out after {opts.task_timeout:g} s",
-                                  now - w.started, record):  # fmt: skip
+                    reason = f"timed out after {opts.task_timeout:g} s"
+                    if not attempts.fault(task, reason, now - w.started, record):
                         remaining -= 1
-                    replace_worker(w)
+                    replace_worker(slot)
     finally:
-        for w in workers:
+        for _, w in live():
             with contextlib.suppress(Exception):
                 if w.ready and w.process.is_alive() and w.task is None:
                     w.conn.send(None)
             w.stop()
-    return started, startup if startup is not None else time.perf_counter() - t_start
-
-
+    if stats.startup_s is None:
+        stats.startup_s = time.perf_counter() - t_start

@@ -21,10 +21,14 @@ class ExecutorOptions:
             joins the cluster started on this machine by ``ray start --head``;
             ``"HOST:PORT"`` a cluster's head (GCS address); ``"ray://HOST:PORT"`` Ray Client.
         task_timeout: seconds one attempt of a task may take (None: no limit); counted from
-            the moment a ready worker receives the task.
-        retries: further attempts after a timeout or a dead worker (0: none).
+            the moment a ready worker (its ``prepare`` done: the model built) receives the
+            task.
+        retries: further attempts after a timeout or a dead worker (0: none); also the
+            fresh workers a worker slot gets when its worker dies or fails while starting.
         results_path: the JSON-lines file every finished task is appended to (None: none).
         resume: reuse the finished tasks of ``results_path`` instead of starting a new file.
+        run_name: what the run is (``"reach"``, ``"sweep NAME"``), written into the results
+            file; a file or a row of another run is refused (default: the task function).
     """
 
     backend: str = "local"
@@ -33,6 +37,7 @@ class ExecutorOptions:
     retries: int = 2
     results_path: Path | None = None
     resume: bool = False
+    run_name: str = ""
 
     def __post_init__(self) -> None:
         if self.backend not in BACKENDS:
@@ -51,7 +56,6 @@ class ExecutorOptions:
             raise ReorientError(f"retries must be >= 0, got {self.retries}")
         if self.resume and self.results_path is None:
             raise ReorientError("resume needs a results file (--results FILE.jsonl)")
-
 
 
 def check_ray_address(address: str) -> str:

@@ -1,9 +1,19 @@
-"""The Ray backend: one actor per worker on a local Ray instance or a cluster."""
+"""The Ray backend: one actor per worker on a local Ray instance or a cluster.
+
+Signals: ``ray.init`` installs its own SIGTERM handler (it exits with code 15) and Ray's
+core installs a crash handler that dumps a stack trace on SIGTERM; both are replaced by
+the handlers that were in place before (the CLI's: one line, exit 143 / 130) right after
+``ray.init``. Ray runs Python's signal handlers only while it waits with a timeout, and
+hands their exception back wrapped in a ``SystemError``: the scheduler waits at most
+:data:`WAIT_S` at a time and unwraps it.
+"""
 
 from __future__ import annotations
 
 import contextlib
 import os
+import signal
+import threading
 import time
 from collections import deque
 from collections.abc import Callable, Iterator
@@ -14,13 +24,16 @@ from reorient.errors import ReorientError
 from reorient.executor.options import ExecutorOptions
 from reorient.executor.outcomes import (
     Attempts,
+    BackendStats,
     Record,
-    TaskOutcome,
+    StartFailures,
     TaskStatus,
     Work,
     describe_exception,
-    retry_or_fail,
 )
+
+#: Longest single wait on Ray [s]: signal handlers run between two waits.
+WAIT_S = 0.5
 
 
 def require_ray() -> Any:
@@ -38,8 +51,6 @@ def require_ray() -> Any:
     return ray
 
 
-
-
 class _RayWorker:
     """A Ray actor's body: holds ``func`` (deserialized once) and runs one item per call."""
 
@@ -47,6 +58,10 @@ class _RayWorker:
         self.func = func
 
     def ready(self) -> int:
+        """Prepare the task function (build its model) and say so: the actor is ready."""
+        prepare = getattr(self.func, "prepare", None)
+        if prepare is not None:
+            prepare()
         return os.getpid()
 
     def run(self, item: Any) -> tuple[str, Any, float]:
@@ -86,11 +101,31 @@ def check_ray_reachable(address: str, timeout: float = RAY_CONNECT_TIMEOUT_S) ->
 
 
 @contextlib.contextmanager
+def _signal_handlers_kept() -> Iterator[None]:
+    """Put SIGINT's and SIGTERM's handlers back as they were after the block (main thread)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    kept = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+
+    def restore() -> None:
+        for signum, handler in kept.items():
+            if handler is not None:
+                signal.signal(signum, handler)
+
+    try:
+        yield
+    finally:
+        restore()
+
+
+@contextlib.contextmanager
 def _ray_session(ray: Any, opts: ExecutorOptions, jobs: int) -> Iterator[None]:
     """Use the running Ray instance, or connect/start one for the call and shut it down.
 
     A caller that initialized Ray itself (``ray.init(...)``) keeps its instance: the address
-    of the options is then not used.
+    of the options is then not used. The signal handlers in place before ``ray.init`` are
+    put back right after it, and after ``ray.shutdown``.
     """
     if ray.is_initialized():
         yield
@@ -101,21 +136,35 @@ def _ray_session(ray: Any, opts: ExecutorOptions, jobs: int) -> Iterator[None]:
     kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": True}
     if opts.address is None:
         kwargs["num_cpus"] = jobs
-    try:
-        if opts.address is None:
-            ray.init(**kwargs)
-        else:
-            check_ray_reachable(opts.address)
-            ray.init(address=opts.address, log_to_driver=True)
-    except ReorientError:
-        raise
-    except Exception as exc:
-        where = opts.address or "a new local instance"
-        raise ReorientError(f"cannot start Ray ({where}): {describe_exception(exc)}") from None
-    try:
-        yield
-    finally:
-        ray.shutdown()
+    with _signal_handlers_kept():
+        try:
+            with _signal_handlers_kept():
+                if opts.address is None:
+                    ray.init(**kwargs)
+                else:
+                    check_ray_reachable(opts.address)
+                    ray.init(address=opts.address, log_to_driver=True)
+        except ReorientError:
+            raise
+        except Exception as exc:
+            where = opts.address or "a new local instance"
+            with contextlib.suppress(Exception):
+                ray.shutdown()
+            raise ReorientError(
+                f"cannot start Ray ({where}): {describe_exception(exc)}"
+            ) from None
+        try:
+            yield
+        finally:
+            ray.shutdown()
+
+
+def _unwrapped(exc: SystemError) -> BaseException:
+    """The KeyboardInterrupt or Terminated that Ray wrapped (raised by a signal handler)."""
+    cause = exc.__cause__ or exc.__context__
+    if cause is not None and not isinstance(cause, Exception):
+        return cause
+    return exc
 
 
 @dataclass
@@ -130,26 +179,37 @@ class _RaySlot:
 
 
 def run_ray(
-    func: Callable[[Any], Any], work: Work, jobs: int, opts: ExecutorOptions, record: Record
-) -> tuple[int, float]:
+    func: Callable[[Any], Any],
+    work: Work,
+    jobs: int,
+    opts: ExecutorOptions,
+    record: Record,
+    stats: BackendStats,
+) -> None:
+    """Run the tasks on ``min(jobs, len(work))`` Ray actors (timeouts, retries, start failures).
+
+    Raises:
+        ReorientError: Ray cannot be started or reached.
+        WorkerStartError: every worker slot failed to start more than ``retries`` times in
+            a row.
+    """
     ray = require_ray()
     from ray.exceptions import RayError, RayTaskError
 
     t_start = time.perf_counter()
     if not work:
-        return 0, 0.0
+        return
     n = min(jobs, len(work))
     with _ray_session(ray, opts, jobs):
         actor_class = ray.remote(num_cpus=1, max_restarts=0)(_RayWorker)
         func_ref = ray.put(func)  # one copy in the object store, for every actor
         attempts = Attempts(opts.retries, deque(work))
+        start_failures = StartFailures(opts.retries)
         remaining = len(work)
-        started = 0
-        slots: list[_RaySlot] = []
+        slots: list[_RaySlot | None] = []
 
         def new_slot() -> _RaySlot:
-            nonlocal started
-            started += 1
+            stats.workers += 1
             actor = actor_class.remote(func_ref)
             return _RaySlot(actor, actor.ready.remote())
 
@@ -157,42 +217,65 @@ def run_ray(
             with contextlib.suppress(Exception):
                 ray.kill(slot.actor, no_restart=True)
 
-        startup: float | None = None
+        def replace(i: int, fresh: bool = True) -> None:
+            slot = slots[i]
+            if slot is not None:
+                kill(slot)
+            slots[i] = new_slot() if fresh else None
+
+        def live() -> list[tuple[int, _RaySlot]]:
+            return [(i, s) for i, s in enumerate(slots) if s is not None]
+
         try:
             slots = [new_slot() for _ in range(n)]
             while remaining:
+                start_failures.check(len(live()))
                 now = time.perf_counter()
-                for slot in slots:
+                for _, slot in live():
                     if slot.ready_ref is None and slot.task is None and attempts.queue:
                         slot.task = attempts.next()
                         slot.started = now
                         slot.ref = slot.actor.run.remote(slot.task[2])
-                refs = [s.ready_ref if s.ready_ref is not None else s.ref for s in slots]
+                refs = [s.ready_ref if s.ready_ref is not None else s.ref for _, s in live()]
                 refs = [r for r in refs if r is not None]
-                timeout = None
+                timeout = WAIT_S
                 if opts.task_timeout is not None:
-                    deadlines = [s.started + opts.task_timeout for s in slots if s.task]
-                    timeout = max(min(deadlines) - now, 0.0) if deadlines else None
-                ready, _ = ray.wait(refs, num_returns=1, timeout=timeout)
+                    deadlines = [s.started + opts.task_timeout for _, s in live() if s.task]
+                    if deadlines:
+                        timeout = min(timeout, max(min(deadlines) - now, 0.0))
+                try:
+                    ready, _ = ray.wait(refs, num_returns=1, timeout=timeout)
+                except SystemError as exc:  # a signal handler raised inside Ray's wait
+                    raise _unwrapped(exc) from None
                 ready_set = set(ready)
                 now = time.perf_counter()
-                for i, slot in enumerate(slots):
+                for i, slot in live():
                     if slot.ready_ref is not None:
                         if slot.ready_ref in ready_set:
                             try:
                                 ray.get(slot.ready_ref)
-                            except RayError as exc:
-                                raise ReorientError(
-                                    f"a Ray worker failed to start: {describe_exception(exc)}"
-                                ) from None
+                            except RayTaskError as exc:  # its prepare raised
+                                cause = getattr(exc, "cause", None) or exc
+                                reason = (
+                                    "a worker could not prepare the tasks: "
+                                    f"{describe_exception(cause)}"
+                                )
+                                replace(i, start_failures.failed(i, reason))
+                                continue
+                            except RayError as exc:  # died while starting
+                                reason = f"a Ray worker died while starting ({type(exc).__name__})"
+                                replace(i, start_failures.failed(i, reason))
+                                continue
                             slot.ready_ref = None
-                            if startup is None and all(s.ready_ref is None for s in slots):
-                                startup = time.perf_counter() - t_start
+                            start_failures.started(i)
+                            if stats.startup_s is None and all(
+                                s.ready_ref is None for _, s in live()
+                            ):
+                                stats.startup_s = time.perf_counter() - t_start
                         continue
                     task = slot.task
                     if task is None:
                         continue
-                    index, key, _ = task
                     if slot.ref in ready_set:
                         try:
                             kind, payload, elapsed = ray.get(slot.ref)
@@ -201,29 +284,21 @@ def run_ray(
                             kind, payload, elapsed = "error", describe_exception(cause), 0.0
                         except RayError as exc:  # the actor died (or was lost with its node)
                             reason = f"worker died ({type(exc).__name__})"
-                            elapsed = now - slot.started
-                            if not retry_or_fail(attempts, task, reason, elapsed, record):
+                            if not attempts.fault(task, reason, now - slot.started, record):
                                 remaining -= 1
-                            kill(slot)
-                            slots[i] = new_slot()
+                            replace(i)
                             continue
                         slot.task, slot.ref = None, None
                         remaining -= 1
-                        if kind == "done":
-                            outcome = TaskOutcome(index, key, TaskStatus.DONE, payload, None,
-                                                  attempts.attempts[index], elapsed)  # fmt: skip
-                        else:
-                            outcome = TaskOutcome(index, key, TaskStatus.FAILED, None, payload,
-                                                  attempts.attempts[index], elapsed)  # fmt: skip
-                        record(outcome)
+                        status = TaskStatus.DONE if kind == "done" else TaskStatus.FAILED
+                        record(attempts.outcome(task, status, payload, elapsed))
                     elif opts.task_timeout is not None and now - slot.started >= opts.task_timeout:
                         reason = f"timed out after {opts.task_timeout:g} s"
-                        if not retry_or_fail(attempts, task, reason, now - slot.started, record):
+                        if not attempts.fault(task, reason, now - slot.started, record):
                             remaining -= 1
-                        kill(slot)
-                        slots[i] = new_slot()
+                        replace(i)
         finally:
-            for slot in slots:
+            for _, slot in live():
                 kill(slot)
-    return started, startup if startup is not None else time.perf_counter() - t_start
-
+    if stats.startup_s is None:
+        stats.startup_s = time.perf_counter() - t_start
