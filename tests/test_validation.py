@@ -13,7 +13,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from reorient import so3
+from reorient import so3, validation
 from reorient.plan_file import plan_from_dict
 from reorient.trajectory import ObjectTrajectory
 from reorient.validation import CHECKS, object_motion, surface_distance, validate_plan_file
@@ -223,3 +223,190 @@ def test_allegro_edits_fail_their_checks(allegro_data: dict[str, Any]) -> None:
     data = _copy(allegro_data)
     data["trajectory"]["qd"][k][5] += 1e-3
     assert "rolling" in _failed(data)
+
+
+# ---------------------------------------------------------------- joint accelerations
+
+
+def test_second_derivative_weights_are_exact_to_degree_five_with_the_stated_error() -> None:
+    """The quintic Hermite rule is exact for polynomials of degree <= 5 (centred and at a
+    segment's end, on irregular nodes), and for t^6 (q^(6) = 720) it errs by w''(0) / 720 *
+    720 with w(t) = prod (t - tau_i)^2: 2 h^4 centred, 8 h^4 at an end (h^4 / 360 and
+    h^4 / 90 times q^(6))."""
+    rng = np.random.default_rng(5)
+    for tau in (np.array([-0.1, 0.0, 0.1]), np.array([0.0, 0.05, 0.1]),
+                np.array([-0.025, 0.0, 0.1]), np.array([-0.2, -0.1, 0.0])):
+        w_q, w_qd = validation.hermite_second_derivative_weights(tau)
+        for _ in range(5):
+            c = rng.normal(size=6)
+            q = np.polynomial.polynomial.polyval(tau, c)
+            qd = np.polynomial.polynomial.polyval(tau, np.polynomial.polynomial.polyder(c))
+            assert w_q @ q + w_qd @ qd == pytest.approx(2.0 * c[2], abs=1e-9)
+        node = 2.0 * np.prod([x * x for x in tau if x != 0.0])  # w''(0)
+        assert w_q @ tau**6 + w_qd @ (6.0 * tau**5) == pytest.approx(-node, rel=1e-9)
+
+
+def _recompute_torques(data: dict[str, Any]) -> None:
+    """The file's torques from its own (edited) qdd through MuJoCo's mj_inverse, as the planner
+    would have written them: then only a check of qdd itself can catch the edit."""
+    plan = plan_from_dict(data)
+    hand = plan.hand()
+    traj = data["trajectory"]
+    traj["torques"] = [
+        hand.inverse_dynamics(plan.q[k], plan.qd[k], plan.qdd[k], plan.contact_points[k],
+                              plan.contact_forces[k]).tolist()
+        for k in range(plan.n_samples)
+    ]  # fmt: skip
+
+
+def _with_qdd(data: dict[str, Any], rows: np.ndarray, delta: float, joint: int | None = None
+              ) -> dict[str, Any]:  # fmt: skip
+    out = _copy(data)
+    qdd = np.asarray(out["trajectory"]["qdd"])
+    if joint is None:
+        qdd[rows] += delta
+    else:
+        qdd[rows, joint] += delta
+    out["trajectory"]["qdd"] = qdd.tolist()
+    _recompute_torques(out)
+    return out
+
+
+def _qdd_tampers(data: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """The edits of issue 22: +5 rad/s^2 on every sample, +2 on one segment (the second
+    when there is one), and one mid-segment sample of one joint by +-1.5 rad/s^2: the
+    tolerance (1 rad/s^2) plus more than the largest error of the reference measured on
+    real plans (0.47 rad/s^2)."""
+    seg = np.asarray(data["trajectory"]["segment"])
+    rows = np.flatnonzero(seg == min(1, int(seg.max())))
+    k = np.array([rows[rows.size // 2]])
+    return {
+        "all +5": _with_qdd(data, np.arange(seg.size), 5.0),
+        "one segment +2": _with_qdd(data, rows, 2.0),
+        "one sample +1.5": _with_qdd(data, k, 1.5, joint=1),
+        "one sample -1.5": _with_qdd(data, k, -1.5, joint=2),
+    }
+
+
+@pytest.mark.parametrize("which", ["paper", "allegro"])
+def test_edited_accelerations_with_consistent_torques_fail_the_qdd_check(
+    which: str, request: pytest.FixtureRequest
+) -> None:
+    """qdd enters the Hermite rule only through qdd0 - qdd1, so an offset cancels there: with
+    the torques recomputed from the wrong qdd, an offset passes every other check (it passed
+    all 23 before the qdd check). One sample's edit shows in the Hermite rule too where it
+    exceeds 12 * 1e-3 rad / h^2 (1.2 rad/s^2 at the planner's 0.1 s)."""
+    data = request.getfixturevalue(f"{which}_data")
+    for label, edited in _qdd_tampers(data).items():
+        failed = _failed(edited)
+        if "sample" in label:
+            assert "qdd" in failed and set(failed) <= {"qdd", "hermite"}, (label, failed)
+        else:
+            assert failed == ["qdd"], (label, failed)
+
+
+def test_an_edit_within_the_tolerance_is_not_the_checks_business(
+    paper_data: dict[str, Any],
+) -> None:
+    """The check's resolution is its tolerance: half of it on one mid-segment sample passes
+    (the reference's own error there is far below the rest)."""
+    edited = _with_qdd(paper_data, np.array([_middle(paper_data)]), 0.5, joint=1)
+    assert _failed(edited) == []
+
+
+# ---------------------------------------------------------------- between samples
+
+
+def _bulge(data: dict[str, Any], k: int, joint: int, delta: float) -> dict[str, Any]:
+    """qd of one sample changed: the samples' q stay (so do the checks at the samples), the
+    Hermite interpolant over the two intervals at k bulges by up to 4/27 h |delta|."""
+    out = _copy(data)
+    out["trajectory"]["qd"][k][joint] += delta
+    return out
+
+
+def test_a_bulge_between_clear_samples_fails_the_collision_check(
+    paper_data: dict[str, Any],
+) -> None:
+    """Joint 2 of finger 0 swung by 40 rad/s at one sample: its plate sweeps through finger 1's
+    second link between two samples whose own states are clear (mm-deep, found by the scan
+    after the advancement stalls on the touching pair)."""
+    edited = _bulge(paper_data, _middle(paper_data), 1, 40.0)
+    by_key = {c.key: c for c in validate_plan_file(plan_from_dict(edited))}
+    assert not by_key["collision_between"].passed
+    assert by_key["collision"].passed and by_key["joint"].passed
+    assert "f1_link2" in by_key["collision_between"].detail
+
+
+def test_a_bulge_beyond_a_joint_limit_fails_the_between_sample_range_check(
+    paper_data: dict[str, Any],
+) -> None:
+    """At the mid-segment sample nearest to a joint limit, qd pushed towards the limit so
+    that the Hermite interpolant overshoots it by about the sample's margin: every sample is
+    inside its range, the path between them is not."""
+    plan = plan_from_dict(paper_data)
+    lo, hi = plan.hand().joint_range.T
+    seg = plan.segment
+    interior = np.flatnonzero((seg[1:-1] == seg[:-2]) & (seg[1:-1] == seg[2:])) + 1
+    margin = np.minimum(plan.q[interior] - lo, hi - plan.q[interior])
+    r, joint = np.unravel_index(int(np.argmin(margin)), margin.shape)
+    k = int(interior[r])
+    towards = 1.0 if hi[joint] - plan.q[k, joint] < plan.q[k, joint] - lo[joint] else -1.0
+    h = float(plan.t[k + 1] - plan.t[k])
+    delta = towards * 2.0 * float(margin[r, joint]) / (4.0 / 27.0 * h) + towards * 0.5
+    edited = _bulge(paper_data, k, int(joint), delta)
+    by_key = {c.key: c for c in validate_plan_file(plan_from_dict(edited))}
+    assert not by_key["joint_between"].passed
+    assert by_key["joint"].passed
+    assert plan.model["hand_joints"][joint] in by_key["joint_between"].detail
+
+
+def test_between_sample_extrema_and_speeds_against_dense_sampling() -> None:
+    """joint_path_extrema and joint_speed_bound are exact: no dense sample of the cubic lies
+    beyond them, and the densest samples come within the sampling's resolution."""
+    rng = np.random.default_rng(11)
+    q0, q1 = rng.normal(size=200), rng.normal(size=200)
+    qd0, qd1 = 5.0 * rng.normal(size=200), 5.0 * rng.normal(size=200)
+    h = 0.1
+    s = np.linspace(0.0, 1.0, 20001)[:, None]
+    path = validation.hermite_path(q0, qd0, q1, qd1, h, s)
+    rate = np.gradient(path, s[:, 0] * h, axis=0)
+    low, s_low, high, s_high = validation.joint_path_extrema(q0, qd0, q1, qd1, np.full(200, h))
+    assert np.all(low <= path.min(axis=0) + 1e-12) and np.all(high >= path.max(axis=0) - 1e-12)
+    np.testing.assert_allclose(low, path.min(axis=0), atol=1e-7)
+    np.testing.assert_allclose(high, path.max(axis=0), atol=1e-7)
+    np.testing.assert_allclose(validation.hermite_path(q0, qd0, q1, qd1, h, s_low), low,
+                               atol=1e-12)  # fmt: skip
+    speed = validation.joint_speed_bound(q0, qd0, q1, qd1, h)
+    assert np.all(speed >= np.abs(rate).max(axis=0) - 1e-4)
+    np.testing.assert_allclose(speed, np.abs(rate).max(axis=0), rtol=1e-3)
+    del s_high
+
+
+@pytest.mark.parametrize("which", ["paper", "allegro"])
+def test_geom_speed_levers_bound_every_point_velocity(
+    which: str, request: pytest.FixtureRequest
+) -> None:
+    """The configuration-independent levers against MuJoCo's point Jacobians: at random
+    configurations, every point within a geom's bounding sphere moves by at most the lever
+    per unit rate of each joint (mj_jac)."""
+    hand = plan_from_dict(request.getfixturevalue(f"{which}_data")).hand()
+    m, d = hand.model, hand.data
+    ids = [int(j.joint_id) for j in hand.description.joints]
+    levers, on_object, radius = validation.geom_speed_levers(m, ids, hand.object_body_id)
+    dofs = [int(m.jnt_dofadr[j]) for j in ids]
+    rng = np.random.default_rng(2)
+    jacp = np.zeros((3, m.nv))
+    for _ in range(10):
+        q = rng.uniform(hand.joint_range[:, 0], hand.joint_range[:, 1])
+        R = so3.exp_map(rng.normal(size=3))
+        hand.set_state(q, R, np.zeros(3))
+        for g in range(m.ngeom):
+            body = int(m.geom_bodyid[g])
+            for _ in range(4):
+                u = rng.normal(size=3)
+                p = d.geom_xpos[g] + m.geom_rbound[g] * rng.uniform() * u / np.linalg.norm(u)
+                mujoco.mj_jac(m, d, jacp, None, p, body)
+                column_speed = np.linalg.norm(jacp[:, dofs], axis=0)
+                assert np.all(column_speed <= levers[g] + 1e-12), (g, column_speed, levers[g])
+        assert np.all(radius[on_object > 0] > 0.0)

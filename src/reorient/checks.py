@@ -263,6 +263,11 @@ VALIDATION: tuple[ValidationCheck, ...] = (
     ValidationCheck("hermite", "q = integral of qd (Hermite)", 1e-3, "rad",
                     "cubic Hermite rule between consecutive samples (its own error "
                     "h^5 q^(5) / 720, measured 3e-4 rad)"),
+    ValidationCheck("qdd", "qdd = d^2/dt^2 of the joint path (q, qd)", 1.0, "rad/s^2",
+                    "qdd at every sample against the second derivative of the quintic "
+                    "Hermite interpolant of (q, qd) at it and its neighbours, qdd unused (error "
+                    "h^4 |q^(6)| / 360, at a segment's end / 90; measured <= 0.19 rad/s^2 on "
+                    "the paper's hand, 0.47 on Allegro's)"),
     ValidationCheck("on_object", "contact on the object surface |distance|", 1e-9, "m",
                     "contact point to the object geom's surface (its implicit equation); "
                     "CONNECT re-projects contacts to 1e-12 m"),
@@ -301,8 +306,17 @@ VALIDATION: tuple[ValidationCheck, ...] = (
     ValidationCheck("torque_ratio", "torque / limit", 1.0, "",
                     "largest |tau| / actuator limit"),
     ValidationCheck("joint", "joint range excess", 0.0, "rad", "q beyond the joints' ranges"),
+    ValidationCheck("joint_between", "joint range excess between samples", 0.0, "rad",
+                    "exact extrema of each joint's cubic Hermite interpolant of (q, qd) over "
+                    "every interval (the roots of its derivative)"),
     ValidationCheck("collision", "other collisions", 0.0, "",
                     "contacts other than the planned ones (MuJoCo's mj_collision)"),
+    ValidationCheck("collision_between",
+                    "other geoms apart between samples: {clearance} m - smallest distance", 0.0,
+                    "m", "conservative advancement of every checked pair along the Hermite "
+                    "joint path and eq. (13): a pair at distance d is measured again after "
+                    "(d - clearance) / V, V a configuration-independent bound on its points' "
+                    "approach speed (mj_geomDistance; bounding spheres where they suffice)"),
 )
 #: validate's tangency tolerance where MuJoCo's distance is closed-form (box on sphere) [m].
 VALIDATION_EXACT_TANGENCY = 1e-9

@@ -58,12 +58,57 @@ report shows the same results, :mod:`reorient.report`):
   1e-9 N m (two paths through one model: rounding);
   sample grid; q = integral of qd (cubic Hermite rule, 1e-3 rad, see
   :data:`HERMITE_TOLERANCE`); torque limits; joint ranges; collisions other than the contacts.
+* joint accelerations, qdd = d^2 q / dt^2 (:func:`_acceleration_check`). The planner's qdd is
+  the derivative of eq. (6)'s solution along its flow at each sample (:mod:`reorient.dynamics`);
+  it enters the Hermite rule above only as ``qdd_k - qdd_k+1``, so an offset cancels there,
+  and the torques and their limits rest on it. Here the file's own joint path is
+  differentiated instead, qdd itself unused: at every sample the quintic Hermite interpolant
+  of (q, qd) at the sample and its two neighbours in the segment (the first or last three at
+  a segment's end) twice differentiated (:func:`hermite_second_derivative_weights`). Its error
+  is ``q^(6)(xi) w''(t_k) / 720``, ``w`` the squared node polynomial: ``h^4 |q^(6)| / 360`` at
+  an interior sample with spacing h, ``h^4 |q^(6)| / 90`` at a segment's end. The planner
+  refines its steps where qd changes fast (by more than ``max_qd_change`` = 0.5 rad/s over a
+  step), which keeps this error about level in rad/s^2 across step sizes; it is largest on a
+  coarse 0.1 s step that ends a segment while qdd climbs (2.5 -> 7 rad/s^2 over Allegro's
+  last step) and where Allegro's null-space band sets in. Measured: <= 0.19 rad/s^2 on the
+  paper's task (seeds 0-19 with both strategies, and the 136 plans of ``reach`` at 30, 45,
+  60 deg on 32 axes), <= 0.47 rad/s^2 on 30 Allegro plans (30-60 deg). Tolerance 1 rad/s^2
+  (:data:`ACCELERATION_TOLERANCE`): an offset of +2 rad/s^2 on one segment or +5 on all fails
+  at every sample; one sample changed by more than 1 rad/s^2 plus its reference's own error
+  (about 1e-3 rad/s^2 mid-segment; so 1.5 rad/s^2 anywhere measured) fails. What it leaves
+  open is small for the torque verdict: ``||M_H|| * 1 rad/s^2`` <= 0.05 N m on the paper's hand
+  (2.5 % of its smallest limit), 5e-4 N m on Allegro's (the check's detail gives it per plan).
+* between samples (:func:`_between_checks`), on the curve the Hermite rule integrates and
+  CONNECT checks between samples: the joints on the cubic Hermite interpolant of (q, qd) over
+  each interval, the object on eq. (13) between its segment's end samples, restated here
+  (``R_A exp(d(t) log(R_A^T R_B))``, ``x_A + d(t) (x_B - x_A)``, ``d`` the cubic time law;
+  the fit check confirms the samples lie on it). Joint ranges: the cubic's exact extrema
+  over each interval, at its ends or the roots of its derivative (a quadratic)
+  (:func:`joint_path_extrema`); tolerance 0 as at the samples. Collisions: conservative
+  advancement, a proof of its own (:mod:`reorient.clearance`, CONNECT's, is not used). Every
+  point of geom g moves at most at ``v_g = sum_j L_jg max|qd_j| (+ |v_O| + |omega_O| r_g on
+  the object)`` within an interval, with configuration-independent levers ``L_jg`` bounded
+  along the kinematic chain (:func:`geom_speed_levers`, tested against MuJoCo's point
+  Jacobians) and ``max|qd_j|`` the interpolant's exact largest speed
+  (:func:`joint_speed_bound`); so a checked pair at distance d stays farther apart than
+  :data:`CLEARANCE` = 1e-6 m (MuJoCo's convex solver tolerance) for ``(d - CLEARANCE) / (v_1 +
+  v_2)``, when it is measured again (``mj_geomDistance``; the bounding spheres where they
+  clear it). The check's value is CLEARANCE minus the smallest distance measured: at least
+  0.26 mm on the paper's task (seeds 0-19), 7.5 um on the reach plans (two links grazing),
+  12 um on Allegro's. A touching pair is approached by ever shorter steps that never reach
+  it: every :data:`PROBE_EVERY` sub-samples of an interval the nearest pair is scanned for a
+  penetration, and :data:`MAX_SUBSAMPLES` in one interval fail as unresolved. A pair without
+  a motion bound (a moving geom without a bounding radius; none on the paper's or Allegro's
+  hands) is sampled at :data:`UNBOUNDED_SUBSAMPLES` per interval instead: not proven.
+  Cost: a few hundred sub-samples per plan of the paper's task (about 0.05 s), a few thousand
+  on a long Allegro plan (about 0.4 s).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 
 import mujoco
 import numpy as np
@@ -72,6 +117,7 @@ from numpy.typing import NDArray
 from reorient import so3
 from reorient.checks import VALIDATION, VALIDATION_EXACT_TANGENCY, ValidationCheck, validation_check
 from reorient.errors import PlanFileError, ReorientError
+from reorient.hand_description import geom_label
 from reorient.hand_model import HandModel
 from reorient.plan_file import PlanFile
 
@@ -112,6 +158,26 @@ TORQUE_TOLERANCE = validation_check("torque_err").tolerance
 #: we measured up to 3e-4 rad on found plans. 1e-3 rad still exposes an edited joint angle or
 #: velocity of a few milliradians.
 HERMITE_TOLERANCE = validation_check("hermite").tolerance
+#: qdd against the second derivative of the Hermite interpolant of (q, qd) [rad/s^2]
+#: (module docstring).
+ACCELERATION_TOLERANCE = validation_check("qdd").tolerance
+#: Every checked geom pair must stay farther apart than this between samples [m]: MuJoCo's
+#: convex solver's tolerance (``opt.ccd_tolerance``), so that its distance's error cannot
+#: turn a touching pair into a clear one.
+CLEARANCE = 1e-6
+#: The between-sample collision check measures MuJoCo's distance of every pair nearer than
+#: this [m] (to report the smallest distance; farther pairs are cleared by bounds).
+REPORT_REACH = 0.01
+#: Most sub-samples of one sample interval in the between-sample collision check (a pair
+#: grazing at 7 um needed 2800 on a reach plan); beyond, the check fails as unresolved.
+MAX_SUBSAMPLES = 20000
+#: Every this many sub-samples of an interval, the nearest pair is scanned for a penetration.
+PROBE_EVERY = 256
+#: Sub-samples per interval of a pair without a motion bound (a geom without a bounding
+#: radius on a moving body; none on the paper's or Allegro's hands): sampled, not proven.
+UNBOUNDED_SUBSAMPLES = 64
+#: Sub-samples of the scan for a penetration (:func:`_scan`).
+SCAN_POINTS = 65
 
 
 @dataclass(frozen=True)
@@ -247,6 +313,8 @@ def validate_plan_file(plan: PlanFile) -> list[CheckResult]:
     results = {r.key: r for r in _pose_checks(plan, R, motion)}
     results.update((r.key, r) for r in _time_checks(plan))
     results.update((r.key, r) for r in _sample_checks(plan, hand, R, motion))
+    results["qdd"] = _acceleration_check(plan, hand, R)
+    results.update((r.key, r) for r in _between_checks(plan, hand, R))
     return [results[spec.key] for spec in CHECKS]
 
 
@@ -328,6 +396,413 @@ def _time_checks(plan: PlanFile) -> list[CheckResult]:
         if value > hermite:
             hermite, where_h = value, f"t = {plan.t[k]:.3f} s"
     return [_result("grid", grid_error, where), _result("hermite", hermite, where_h)]
+
+
+def hermite_second_derivative_weights(tau: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Weights of the second derivative at 0 of the Hermite interpolant through given nodes.
+
+    The polynomial P of degree ``2 m - 1`` with ``P(tau_i) = q_i`` and ``P'(tau_i) = qd_i``
+    at the ``m`` distinct nodes ``tau`` has ``P''(0) = w_q @ q + w_qd @ qd``. Its error is
+    ``q''(0) - P''(0) = q^(2m)(xi) w''(0) / (2m)!`` for some xi in the nodes' span, with
+    ``w(t) = prod_i (t - tau_i)^2``; at a node (0 among ``tau``) ``w''(0) = 2 prod_{tau_i !=
+    0} tau_i^2``.
+
+    Args:
+        tau: shape (m,), distinct node times relative to the evaluation point [s].
+
+    Returns:
+        ``(w_q [1/s^2], w_qd [1/s])``, each shape (m,).
+    """
+    tau = np.asarray(tau, dtype=np.float64)
+    m = tau.size
+    span = float(np.max(np.abs(tau))) or 1.0
+    u = tau / span  # well-conditioned powers on [-1, 1]
+    powers = np.arange(2 * m)
+    A = np.empty((2 * m, 2 * m))
+    A[:m] = u[:, None] ** powers
+    A[m:] = powers * u[:, None] ** np.maximum(powers - 1, 0)
+    rhs = np.zeros(2 * m)
+    rhs[2] = 2.0
+    w = np.linalg.solve(A.T, rhs)
+    return np.asarray(w[:m] / span**2, dtype=np.float64), np.asarray(w[m:] / span,
+                                                                    dtype=np.float64)
+
+
+def _acceleration_check(plan: PlanFile, hand: HandModel, R_all: FloatArray) -> CheckResult:
+    """The joint accelerations against the joint path: qdd = d^2/dt^2 of (q, qd).
+
+    At every sample k, the quintic Hermite interpolant of (q, qd) at three consecutive
+    samples of its segment (k and its neighbours; the first or last three at a segment's
+    ends) differentiated twice at t_k (:func:`hermite_second_derivative_weights`): qdd
+    itself is not used, so no edit of qdd can move its own reference (see the module
+    docstring for the bound). The detail gives what the tolerance means for the torques:
+    ``||M_H|| * tolerance`` [N m] at the worst sample.
+    """
+    worst, where, k_worst = 0.0, "", 0
+    names = plan.model["hand_joints"]
+    for rows in segment_rows(plan.segment):
+        n = rows.size
+        if n < 2:
+            continue
+        m = min(3, n)
+        for j, k in enumerate(rows):
+            stencil = rows[min(max(0, j - 1), n - m): min(max(0, j - 1), n - m) + m]
+            w_q, w_qd = hermite_second_derivative_weights(plan.t[stencil] - plan.t[k])
+            error = np.abs(w_q @ plan.q[stencil] + w_qd @ plan.qd[stencil] - plan.qdd[k])
+            a = int(np.argmax(error))
+            if error[a] > worst:
+                worst, where = float(error[a]), f"t = {plan.t[k]:.3f} s, joint {names[a]}"
+                k_worst = int(k)
+    hand.set_state(plan.q[k_worst], R_all[k_worst], plan.object_pos[k_worst])
+    effect = float(np.linalg.norm(hand.hand_mass_matrix(), 2)) * ACCELERATION_TOLERANCE
+    return _result("qdd", worst, f"{where}; the tolerance moves a torque by <= {effect:.2g} N m")
+
+
+# ============================================================================ between samples
+def hermite_path(
+    q0: FloatArray, qd0: FloatArray, q1: FloatArray, qd1: FloatArray, h: float, s: float
+) -> FloatArray:
+    """The cubic Hermite interpolant of (q0, qd0) at s = 0 and (q1, qd1) at s = 1.
+
+    Args:
+        q0, q1: shape (n,), the values at the interval's ends; qd0, qd1: their rates [1/s].
+        h: the interval's length [s]; s: the fraction of it, in [0, 1].
+
+    Returns:
+        shape (n,), the interpolant at time ``s h`` after the interval's start.
+    """
+    s2, s3 = s * s, s * s * s
+    return ((2.0 * s3 - 3.0 * s2 + 1.0) * q0 + (s3 - 2.0 * s2 + s) * h * qd0
+            + (3.0 * s2 - 2.0 * s3) * q1 + (s3 - s2) * h * qd1)  # fmt: skip
+
+
+def _hermite_stationary(
+    q0: FloatArray, qd0: FloatArray, q1: FloatArray, qd1: FloatArray, h: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The interpolant's power coefficients and the roots of its derivative.
+
+    ``P(s) = q0 + h qd0 s + c2 s^2 + c3 s^3`` with ``c2 = 3 dq - h (2 qd0 + qd1)``, ``c3 =
+    -2 dq + h (qd0 + qd1)``; ``P'(s) = h qd0 + 2 c2 s + 3 c3 s^2``. Arrays of one shape.
+
+    Returns:
+        ``(c2, c3, roots)``, roots shape (2,) + the inputs' shape (NaN where there is none).
+    """
+    dq = q1 - q0
+    c2 = 3.0 * dq - h * (2.0 * qd0 + qd1)
+    c3 = -2.0 * dq + h * (qd0 + qd1)
+    a, b, c = 3.0 * c3, 2.0 * c2, h * qd0
+    disc = b * b - 4.0 * a * c
+    with np.errstate(divide="ignore", invalid="ignore"):
+        root = np.sqrt(np.where(disc >= 0.0, disc, np.nan))
+        # The numerically stable pair: q = -(b + sign(b) root) / 2, roots q / a and c / q.
+        half = -0.5 * (b + np.copysign(root, b))
+        r1 = np.where(np.abs(a) > 0.0, half / a, np.nan)
+        r2 = np.where(half != 0.0, c / half, np.nan)
+        linear = np.abs(a) <= 1e-300
+        r1 = np.where(linear, np.where(np.abs(b) > 0.0, -c / b, np.nan), r1)
+        r2 = np.where(linear, np.nan, r2)
+    return c2, c3, np.stack((r1, r2))
+
+
+def joint_path_extrema(
+    q0: FloatArray, qd0: FloatArray, q1: FloatArray, qd1: FloatArray, h: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Exact least and largest values of the cubic Hermite interpolant over each interval.
+
+    The extrema of a cubic on [0, 1] are at the ends or at the roots of its derivative
+    (a quadratic) inside; broadcastable arrays (h in [s]).
+
+    Returns:
+        ``(smallest, s of it, largest, s of it)``, with s the fraction of the interval.
+    """
+    c2, c3, roots = _hermite_stationary(q0, qd0, q1, qd1, h)
+    s = np.concatenate((np.zeros((1,) + roots.shape[1:]), np.ones((1,) + roots.shape[1:]),
+                        roots))  # fmt: skip
+    inside = np.isfinite(s) & (s >= 0.0) & (s <= 1.0)
+    s = np.where(inside, s, 0.0)
+    value = q0 + h * qd0 * s + c2 * s * s + c3 * s * s * s
+    value[0], value[1] = q0, q1  # the samples themselves, not re-rounded
+    low = np.where(inside, value, np.inf)
+    high = np.where(inside, value, -np.inf)
+    i_lo, i_hi = np.argmin(low, axis=0), np.argmax(high, axis=0)
+    take = np.take_along_axis
+    return (take(low, i_lo[None], 0)[0], take(s, i_lo[None], 0)[0],
+            take(high, i_hi[None], 0)[0], take(s, i_hi[None], 0)[0])  # fmt: skip
+
+
+def joint_speed_bound(
+    q0: FloatArray, qd0: FloatArray, q1: FloatArray, qd1: FloatArray, h: float
+) -> FloatArray:
+    """The largest |d/dt| of the cubic Hermite interpolant over the interval [rad/s], exact.
+
+    Its derivative is a quadratic in s: the largest magnitude is at an end (|qd0|, |qd1|) or
+    at the vertex ``s = -c2 / (3 c3)`` inside.
+    """
+    c2, c3, _ = _hermite_stationary(q0, qd0, q1, qd1, np.full_like(q0, h))
+    best = np.maximum(np.abs(qd0), np.abs(qd1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(c3 != 0.0, -c2 / (3.0 * c3), -1.0)
+    inside = (s > 0.0) & (s < 1.0)
+    vertex = np.abs(h * qd0 + 2.0 * c2 * s + 3.0 * c3 * s * s) / h
+    return np.where(inside, np.maximum(best, vertex), best)
+
+
+def geom_speed_levers(
+    model: mujoco.MjModel, joint_ids: list[int], object_body: int
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Configuration-independent bounds on how fast any point of each geom can move.
+
+    A hinge j turning at ``qd_j`` moves a point p at ``|qd_j| dist(p, axis_j) <= |qd_j| |p -
+    anchor_j|``; a slide joint at ``|qd_j|``. ``|p - anchor_j|`` is bounded along the chain
+    from the geom up to the joint's body by the triangle inequality: the geom's offset and
+    bounding radius (``geom_pos``, ``geom_rbound``), every body offset (``body_pos``) and,
+    for the joints of the bodies in between, how far each moves its body's origin (a hinge or
+    ball by twice its anchor offset, a limited slide by its range, else unbounded), then the
+    joint's own anchor offset (``jnt_pos``). The object's geoms move with its free joint at
+    ``|v_O| + |omega_O| r`` with ``r`` their points' largest distance from its origin.
+
+    Args:
+        model: the compiled model; joint_ids: the hand joints' ids, in the plan's order;
+        object_body: the object's body id.
+
+    Returns:
+        ``(levers (ngeom, n_joints) [m/rad, or 1 for a slide], on_object (ngeom,) 0/1,
+        radius (ngeom,) [m])``; ``inf`` where no bound exists (a geom without a bounding
+        radius on a moving body, an unlimited slide or free joint between).
+    """
+    J = mujoco.mjtJoint
+    column = {j: c for c, j in enumerate(joint_ids)}
+    levers = np.zeros((model.ngeom, len(joint_ids)))
+    on_object = np.zeros(model.ngeom)
+    radius = np.zeros(model.ngeom)
+
+    def moves_origin(j: int) -> float:
+        kind = int(model.jnt_type[j])
+        if kind in (J.mjJNT_HINGE, J.mjJNT_BALL):
+            return 2.0 * float(np.linalg.norm(model.jnt_pos[j]))
+        if kind == J.mjJNT_SLIDE and model.jnt_limited[j]:
+            return float(np.max(np.abs(model.jnt_range[j])))
+        return math.inf
+
+    for g in range(model.ngeom):
+        bound = float(model.geom_rbound[g])
+        extent = float(np.linalg.norm(model.geom_pos[g])) + (bound if bound > 0.0 else math.inf)
+        b = int(model.geom_bodyid[g])
+        while b > 0:
+            joints = range(int(model.body_jntadr[b]),
+                           int(model.body_jntadr[b]) + int(model.body_jntnum[b]))  # fmt: skip
+            for j in joints:
+                if j in column:
+                    slide = int(model.jnt_type[j]) == J.mjJNT_SLIDE
+                    levers[g, column[j]] = 1.0 if slide else (
+                        float(np.linalg.norm(model.jnt_pos[j])) + extent)
+            if b == object_body:
+                on_object[g], radius[g] = 1.0, extent
+            extent += float(np.linalg.norm(model.body_pos[b])) + sum(moves_origin(j)
+                                                                      for j in joints)
+            b = int(model.body_parentid[b])
+    return levers, on_object, radius
+
+
+@dataclass(frozen=True)
+class _SegmentPath:
+    """The object's motion of one segment between its end samples, eq. (13) restated.
+
+    ``R(tau) = R_A exp(d(tau) rotvec)``, ``x(tau) = x_A + d(tau) (x_B - x_A)`` with
+    ``rotvec = log(R_A^T R_B)`` (object frame) and the cubic time law ``d``
+    (:func:`_time_law`); tau the time since the segment's start [s].
+    """
+
+    R_A: FloatArray
+    x_A: FloatArray
+    rotvec: FloatArray
+    dx: FloatArray
+    duration: float
+
+    @classmethod
+    def between(cls, R_A: FloatArray, x_A: FloatArray, R_B: FloatArray, x_B: FloatArray,
+                duration: float) -> _SegmentPath:  # fmt: skip
+        return cls(R_A, x_A, so3.log_map(R_A.T @ R_B), x_B - x_A, duration)
+
+    def pose(self, tau: float) -> tuple[FloatArray, FloatArray]:
+        """(R_base_object (3, 3), p_base_object (3,) [m]) at tau [s]."""
+        d = _time_law(tau, self.duration)
+        return self.R_A @ so3.exp_map(d * self.rotvec), self.x_A + d * self.dx
+
+    def speed_bounds(self, tau_a: float, tau_b: float) -> tuple[float, float]:
+        """The largest ``|v_O|`` [m/s] and ``|omega_O|`` [rad/s] over [tau_a, tau_b]."""
+        rate = _time_law_rate_bound(tau_a, tau_b, self.duration)
+        return rate * float(np.linalg.norm(self.dx)), rate * float(np.linalg.norm(self.rotvec))
+
+
+def _time_law(tau: float, duration: float) -> float:
+    """d(tau) = 3 s^2 - 2 s^3 with s = tau / dT clipped to [0, 1] (eq. (13))."""
+    s = min(max(tau / duration, 0.0), 1.0)
+    return s * s * (3.0 - 2.0 * s)
+
+
+def _time_law_rate_bound(tau_a: float, tau_b: float, duration: float) -> float:
+    """The largest d'(tau) = 6 s (1 - s) / dT over [tau_a, tau_b] [1/s] (a parabola)."""
+    s = min(max(0.5, tau_a / duration), tau_b / duration)
+    s = min(max(s, 0.0), 1.0)
+    return 6.0 * s * (1.0 - s) / duration
+
+
+@dataclass
+class _Clearance:
+    """The between-sample collision check's running worst (:func:`_between_checks`)."""
+
+    shortfall: float = -math.inf  # CLEARANCE - the smallest distance (or bound) found [m]
+    where: str = ""
+    substeps: int = 0
+
+
+def _between_checks(plan: PlanFile, hand: HandModel, R_all: FloatArray) -> list[CheckResult]:
+    """Joint ranges and collisions between consecutive samples (module docstring).
+
+    The joints follow the cubic Hermite interpolant of (q, qd) over each interval, the
+    object eq. (13) between its segment's end samples. Joint ranges: the interpolant's exact
+    extrema (:func:`joint_path_extrema`). Collisions: conservative advancement of every
+    checked geom pair (:func:`_advance_pairs`).
+    """
+    lo, hi = hand.joint_range[:, 0], hand.joint_range[:, 1]
+    dT = float(plan.task["segment_time"])
+    t_local = _local_time(plan)
+    m = hand.model
+    joint_ids = [int(j.joint_id) for j in hand.description.joints]
+    levers, on_object, radius = geom_speed_levers(m, joint_ids, hand.object_body_id)
+    label = {geom_label(m, g): g for g in range(m.ngeom)}
+    pairs = np.array([(label[a], label[b]) for a, b in hand.checked_geom_pairs],
+                     dtype=np.intp).reshape(-1, 2)  # fmt: skip
+    excess, where_joint = -math.inf, ""
+    clearance = _Clearance()
+    for rows in segment_rows(plan.segment):
+        if rows.size < 2:
+            continue
+        A, B = int(rows[0]), int(rows[-1])
+        path = _SegmentPath.between(R_all[A], plan.object_pos[A], R_all[B], plan.object_pos[B],
+                                    dT)  # fmt: skip
+        a_rows, b_rows = rows[:-1], rows[1:]
+        h = (plan.t[b_rows] - plan.t[a_rows])[:, None]
+        q0, q1, qd0, qd1 = plan.q[a_rows], plan.q[b_rows], plan.qd[a_rows], plan.qd[b_rows]
+        low, s_low, high, s_high = joint_path_extrema(q0, qd0, q1, qd1, h)
+        for value, s, over in ((lo - low, s_low, "below"), (high - hi, s_high, "above")):
+            r, c = np.unravel_index(int(np.argmax(value)), value.shape)
+            if value[r, c] > excess:
+                excess = float(value[r, c])
+                t = float(plan.t[a_rows[r]] + s[r, c] * h[r, 0])
+                where_joint = f"t = {t:.4f} s, joint {hand.joint_names[c]} {over} its range"
+        for i in range(rows.size - 1):
+            a, b = int(a_rows[i]), int(b_rows[i])
+            if not h[i, 0] > 0.0:
+                continue
+            qd_max = joint_speed_bound(q0[i], qd0[i], q1[i], qd1[i], float(h[i, 0]))
+            v_O, omega_O = path.speed_bounds(float(t_local[a]), float(t_local[b]))
+            with np.errstate(invalid="ignore"):
+                moved = np.where((levers == 0.0) | (qd_max == 0.0), 0.0, levers * qd_max)
+            speed = moved.sum(axis=1) + np.where(on_object > 0.0, v_O + omega_O * radius, 0.0)
+            _advance_pairs(plan, hand, pairs, speed, a, b, path, t_local, clearance)
+    where_clear = clearance.where + f"; {clearance.substeps} sub-samples"
+    collision = _result("collision_between", clearance.shortfall, where_clear,
+                        clearance=f"{CLEARANCE:.0e}")  # fmt: skip
+    if clearance.shortfall == -math.inf:  # no pair moves: the samples' check is the check
+        collision = replace(collision, passed=True, detail="no pair moves between samples")
+    return [_result("joint_between", excess, where_joint), collision]
+
+
+def _advance_pairs(
+    plan: PlanFile, hand: HandModel, pairs: NDArray[np.intp], speed: FloatArray, a: int,
+    b: int, path: _SegmentPath, t_local: FloatArray, clearance: _Clearance,
+) -> None:  # fmt: skip
+    """Conservative advancement of every checked pair over the interval from sample a to b.
+
+    A pair at distance d whose points approach at most at ``V = speed[g1] + speed[g2]``
+    stays farther than :data:`CLEARANCE` for ``(d - CLEARANCE) / V`` more seconds; the next
+    sub-sample of that pair is then. Each sub-sample sets the interpolated state (Hermite
+    joints, eq. (13) object) and takes the bounding spheres' distance (``|x_1 - x_2| -
+    rbound_1 - rbound_2``, a lower bound) for every pair due, MuJoCo's ``mj_geomDistance``
+    only where that does not already clear the pair for the rest of the interval. A pair at
+    or below :data:`CLEARANCE` fails the check; so does an interval that needs more than
+    :data:`MAX_SUBSAMPLES` sub-samples. ``speed`` (ngeom,): each geom's speed bound over the
+    interval [m/s]; ``a``, ``b``: the interval's sample rows.
+    """
+    m, d = hand.model, hand.data
+    g1, g2 = pairs[:, 0], pairs[:, 1]
+    rbound = m.geom_rbound
+    spheres = (rbound[g1] > 0.0) & (rbound[g2] > 0.0)
+    V = speed[g1] + speed[g2]
+    t_a, t_b = float(plan.t[a]), float(plan.t[b])
+    h = t_b - t_a
+    due_at = np.where(V > 0.0, t_a, math.inf)  # pairs fixed relative to each other: at samples
+    last = np.full(pairs.shape[0], math.inf)  # each pair's last distance [m]
+
+    def set_state(t: float) -> None:
+        q = hermite_path(plan.q[a], plan.qd[a], plan.q[b], plan.qd[b], h, (t - t_a) / h)
+        hand.set_state(q, *path.pose(float(t_local[a]) + (t - t_a)))
+
+    steps = 0
+    while True:
+        t = float(np.min(due_at)) if due_at.size else math.inf
+        if not t < t_b:
+            break
+        steps += 1
+        if steps % PROBE_EVERY == 0 or steps > MAX_SUBSAMPLES:
+            # Slow progress: a pair approaches the clearance. If it reaches it, a scan of the
+            # rest of the interval shows the penetration; if not, advancement goes on.
+            near = int(np.argmin(last))
+            closest, when = _scan(hand, pairs[near], t, t_b, set_state)
+            if closest <= CLEARANCE or steps > MAX_SUBSAMPLES:
+                names = hand.checked_geom_pairs[near]
+                clearance.shortfall = CLEARANCE - closest if closest <= CLEARANCE else math.inf
+                clearance.where = (f"t = {when:.4f} s, {names[0]} - {names[1]} at "
+                                   f"{closest:.3g} m (scanned after {steps - 1} sub-samples)")
+                break
+        set_state(t)
+        due = np.flatnonzero(due_at <= t)
+        xpos = d.geom_xpos
+        rest = V[due] * (t_b - t)
+        with np.errstate(invalid="ignore"):
+            gap = (np.linalg.norm(xpos[g1[due]] - xpos[g2[due]], axis=1)
+                   - rbound[g1[due]] - rbound[g2[due]])  # fmt: skip
+        distance = np.where(spheres[due], gap, -math.inf)
+        reach = np.maximum(CLEARANCE + rest + 1e-9, REPORT_REACH)
+        for k in np.flatnonzero(~(distance > reach)):
+            p = int(due[k])
+            # MuJoCo returns its distmax for a pair farther apart (then a lower bound).
+            distance[k] = mujoco.mj_geomDistance(m, d, int(g1[p]), int(g2[p]), float(reach[k]),
+                                                 None)  # fmt: skip
+        last[due] = distance
+        near = int(np.argmin(distance))
+        if CLEARANCE - distance[near] > clearance.shortfall:
+            clearance.shortfall = float(CLEARANCE - distance[near])
+            names = hand.checked_geom_pairs[int(due[near])]
+            far = " (or farther)" if distance[near] >= reach[near] else ""
+            clearance.where = f"t = {t:.4f} s, {names[0]} - {names[1]}{far}"
+        # Pairs at or below the clearance fail the check and are not followed further.
+        with np.errstate(invalid="ignore"):
+            step = np.where(V[due] < math.inf, (distance - CLEARANCE) / V[due],
+                            h / UNBOUNDED_SUBSAMPLES)  # fmt: skip
+        after = t + step
+        due_at[due] = np.where((distance > CLEARANCE) & (after < t_b), after, math.inf)
+    clearance.substeps += steps
+
+
+def _scan(
+    hand: HandModel, pair: NDArray[np.intp], t: float, t_b: float,
+    set_state: Callable[[float], None],
+) -> tuple[float, float]:  # fmt: skip
+    """The smallest distance [m] of one pair at :data:`SCAN_POINTS` sub-samples over [t, t_b]
+    and its time [s]: finds the penetration of a pair the advancement approaches ever more
+    slowly (it never reaches a touching pair)."""
+    m, d = hand.model, hand.data
+    closest, when = math.inf, t
+    for tau in np.linspace(t, t_b, SCAN_POINTS):
+        set_state(float(tau))
+        value = float(mujoco.mj_geomDistance(m, d, int(pair[0]), int(pair[1]), REPORT_REACH,
+                                             None))  # fmt: skip
+        if value < closest:
+            closest, when = value, float(tau)
+    return closest, when
 
 
 # ============================================================================ per sample
