@@ -18,7 +18,8 @@ Item = tuple[int, str, str]
 
 
 def task(item: Item) -> dict[str, Any]:
-    """``{"value", "square", "pid"}`` after ``action``: ok, raise, hang, die, sleep, unpicklable."""
+    """``{"value", "square", "pid"}`` after ``action``: ok, raise, hang, die, die-once (the
+    first call's worker dies), sleep, unpicklable."""
     value, action, marker_dir = item
     if marker_dir:
         (Path(marker_dir) / f"{value}-{uuid.uuid4().hex}").touch()
@@ -28,6 +29,11 @@ def task(item: Item) -> dict[str, Any]:
         time.sleep(600)
     if action == "die":
         os._exit(7)
+    if action == "die-once":  # the first attempt's worker dies, a retry finishes
+        died = Path(marker_dir) / f"{value}-died"
+        if not died.exists():
+            died.touch()
+            os._exit(7)
     if action == "sleep":
         time.sleep(0.5)
     if action == "unpicklable":
@@ -121,18 +127,20 @@ class SlowStartTask:
 class DyingStartTask:
     """A task object whose worker dies in ``prepare`` the first ``deaths`` times (any worker).
 
-    Starts are counted with files ``start-*`` in ``marker_dir``; ``deaths < 0``: always.
+    Starts are counted with files ``start-*`` in ``marker_dir``; ``deaths < 0``: always;
+    ``die_at``: also the starts of these numbers (0: the first worker to start).
     """
 
-    def __init__(self, marker_dir: str, deaths: int) -> None:
+    def __init__(self, marker_dir: str, deaths: int = 0, die_at: tuple[int, ...] = ()) -> None:
         self.marker_dir = marker_dir
         self.deaths = deaths
+        self.die_at = die_at
 
     def prepare(self) -> None:
         folder = Path(self.marker_dir)
         started = len(list(folder.glob("start-*")))
         (folder / f"start-{uuid.uuid4().hex}").touch()
-        if self.deaths < 0 or started < self.deaths:
+        if self.deaths < 0 or started < self.deaths or started in self.die_at:
             os._exit(3)
 
     def __call__(self, item: Item) -> dict[str, Any]:

@@ -568,3 +568,37 @@ def test_a_worker_whose_parent_is_gone_exits_without_a_traceback() -> None:
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=60)  # fmt: skip
     assert proc.returncode == 1 and proc.stderr == ""
+
+
+# ------------------------------------------------------------ 9. what a killed driver started
+
+
+def test_the_reaper_stops_what_a_killed_driver_started() -> None:
+    """The Ray backend's reaper, without Ray: a driver starts a long child (standing for
+    Ray's agents) and the reaper, then is SIGKILLed; the child is stopped soon after."""
+    script = textwrap.dedent(
+        """
+        import os, subprocess, time
+        from reorient.executor.ray_backend import _start_reaper
+        from reorient.executor.ray_reaper import descendants
+
+        before = descendants(os.getpid())
+        child = subprocess.Popen(["sleep", "300"])
+        reaper = _start_reaper(before)
+        print(child.pid, reaper.pid, flush=True)
+        time.sleep(300)
+        """
+    )
+    from test_executor import _wait_gone
+
+    driver = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    try:
+        assert driver.stdout is not None
+        child, reaper = (int(p) for p in driver.stdout.readline().split())
+        os.kill(driver.pid, 9)
+        driver.wait(60)
+        assert _wait_gone([child, reaper], 30.0) == []
+    finally:
+        if driver.poll() is None:
+            driver.kill()
+            driver.wait()

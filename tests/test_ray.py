@@ -7,9 +7,11 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import socket
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -17,9 +19,10 @@ from typing import Any
 import pytest
 
 from cli_helpers import run_cli
-from executor_tasks import CountingTask, calls, task
+from executor_tasks import CountingTask, DyingStartTask, SlowStartTask, calls, task
 from reorient.bench import SCENARIOS, Scenario, TrialTask, run_trials, trial_items
-from reorient.executor import ExecutorOptions, TaskStatus, execute, run_tasks
+from reorient.executor import ExecutorOptions, RunAborted, TaskStatus, execute, run_tasks
+from test_executor import _wait_gone
 
 TESTS_DIR = Path(__file__).parent
 RAY = ExecutorOptions(backend="ray")
@@ -226,3 +229,93 @@ def test_an_address_where_nothing_listens_is_one_line_and_exit_2(
             f"(is {'the Ray Client server' if address.startswith('ray') else 'ray start --head'}"
             " running there?)"
         ]
+
+
+# ---------------------------------------------------------------- faults (issue 26)
+
+
+def test_a_replacement_worker_that_dies_while_starting_is_retried(
+    ray_instance: Any, tmp_path: Path
+) -> None:
+    """Task 1's worker dies midway; the first replacement dies while starting; the next one
+    finishes the task: nothing aborts, every result is there."""
+    starts, marks = tmp_path / "starts", tmp_path / "marks"
+    starts.mkdir()
+    marks.mkdir()
+    items = [(v, "die-once" if v == 1 else "ok", str(marks)) for v in range(4)]
+    func = DyingStartTask(str(starts), die_at=(1,))  # start 1: the first replacement
+    report = execute(func, items, 1, options=ExecutorOptions(backend="ray", retries=2))
+    assert all(o.ok for o in report.outcomes), [o.error for o in report.outcomes]
+    assert [o.result["square"] for o in report.outcomes] == [0, 1, 4, 9]
+    assert report.outcomes[1].attempts == 2
+    assert report.outcomes[1].retry_reasons == ("worker died (ActorDiedError)",)
+    assert len(list(starts.iterdir())) == 3 and report.workers == 3
+
+
+def test_no_ray_worker_that_can_start_ends_the_run_in_one_line(
+    ray_instance: Any, tmp_path: Path
+) -> None:
+    with pytest.raises(RunAborted) as caught:
+        execute(DyingStartTask(str(tmp_path), deaths=-1), [(0, "ok", "")], 1,
+                options=ExecutorOptions(backend="ray", retries=1))  # fmt: skip
+    assert str(caught.value) == ("no worker could start (2 attempt(s) per worker): a Ray worker "
+                                 "died while starting (ActorDiedError)")  # fmt: skip
+    assert len(list(tmp_path.iterdir())) == 2
+
+
+def test_the_task_timeout_does_not_count_the_model_build_on_ray(
+    ray_instance: Any, tmp_path: Path
+) -> None:
+    items = [(v, "ok", str(tmp_path)) for v in range(3)]
+    options = ExecutorOptions(backend="ray", task_timeout=1.0, retries=0)
+    report = execute(SlowStartTask(1.5), items, 2, options=options)
+    assert all(o.ok for o in report.outcomes), [o.error for o in report.outcomes]
+    assert report.retried == 0 and calls(tmp_path) == 3
+
+
+def _descendants(pid: int) -> list[int]:
+    from reorient.executor.ray_reaper import descendants
+
+    return list(descendants(pid))
+
+
+@pytest.mark.parametrize(
+    ("sig", "code"), [(signal.SIGTERM, 143), (signal.SIGKILL, -9)], ids=["TERM", "KILL"]
+)
+def test_a_signalled_ray_driver_leaves_no_ray_process(
+    tmp_path: Path, sig: int, code: int
+) -> None:
+    """SIGTERM: one line, exit 143 (not Ray's 15 and its stack dump); SIGKILL: no code runs
+    in the driver, and still its Ray instance (the agents too) is gone soon after."""
+    pytest.importorskip("ray")
+    spec = tmp_path / "spec.toml"
+    spec.write_text("seeds = 16\n[grid]\nmax_candidates = 2000\n")
+    results = tmp_path / "out" / "results.jsonl"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "reorient.cli", "sweep", str(spec), "--out",
+         str(tmp_path / "out"), "--backend", "ray", "--jobs", "2"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    ray_processes: list[int] = []
+    try:
+        deadline = time.monotonic() + 600
+        while time.monotonic() < deadline and proc.poll() is None:
+            if results.exists() and len(results.read_text().splitlines()) >= 2:
+                break
+            time.sleep(0.1)
+        assert proc.poll() is None, "the sweep ended before it could be signalled"
+        ray_processes = _descendants(proc.pid)
+        assert len(ray_processes) >= 4  # GCS, raylet, agents, workers (and the reaper)
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == code, err
+    if sig == signal.SIGTERM:
+        assert err.strip().splitlines()[-1:] == ["reorient sweep: terminated"], err
+        assert "SIGTERM received" not in err and "Traceback" not in err
+    assert _wait_gone(ray_processes, 30.0) == []  # Ray's agents alone would live 60 s
+    rows = [json.loads(x) for x in results.read_text().splitlines()[1:]]
+    assert rows and all(r["status"] == "done" for r in rows)  # whole rows only

@@ -5,14 +5,23 @@ core installs a crash handler that dumps a stack trace on SIGTERM; both are repl
 the handlers that were in place before (the CLI's: one line, exit 143 / 130) right after
 ``ray.init``. Ray runs Python's signal handlers only while it waits with a timeout, and
 hands their exception back wrapped in a ``SystemError``: the scheduler waits at most
-:data:`WAIT_S` at a time and unwraps it.
+:data:`WAIT_S` at a time and unwraps it. A SIGTERM during ``ray.init`` (Ray's handler exits
+with code 15) is raised as :class:`~reorient.errors.Terminated` too.
+
+Shutdown: a local instance started here is shut down on every way out (``ray.shutdown``),
+and :mod:`~reorient.executor.ray_reaper` stops whatever is left of it, also after a SIGKILL
+of this process.
 """
 
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
+import select
 import signal
+import subprocess
+import sys
 import threading
 import time
 from collections import deque
@@ -20,7 +29,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
-from reorient.errors import ReorientError
+from reorient.errors import ReorientError, Terminated
 from reorient.executor.options import ExecutorOptions
 from reorient.executor.outcomes import (
     Attempts,
@@ -31,9 +40,14 @@ from reorient.executor.outcomes import (
     Work,
     describe_exception,
 )
+from reorient.executor.ray_reaper import GRACE_S, descendants
 
 #: Longest single wait on Ray [s]: signal handlers run between two waits.
 WAIT_S = 0.5
+#: Longest wait for the reaper after ``ray.shutdown`` [s] (it stops what is left first).
+REAPER_WAIT_S = GRACE_S + 2.0
+#: Longest wait for the reaper's first look at the Ray processes [s].
+REAPER_START_S = 30.0
 
 
 def require_ray() -> Any:
@@ -125,7 +139,9 @@ def _ray_session(ray: Any, opts: ExecutorOptions, jobs: int) -> Iterator[None]:
 
     A caller that initialized Ray itself (``ray.init(...)``) keeps its instance: the address
     of the options is then not used. The signal handlers in place before ``ray.init`` are
-    put back right after it, and after ``ray.shutdown``.
+    put back right after it, and after ``ray.shutdown``. A local instance started here is
+    watched by :mod:`~reorient.executor.ray_reaper`, which stops its processes (agents
+    included) when this process is gone, however it ends (SIGKILL included).
     """
     if ray.is_initialized():
         yield
@@ -133,30 +149,77 @@ def _ray_session(ray: Any, opts: ExecutorOptions, jobs: int) -> Iterator[None]:
     # No usage reports to Ray's servers from an instance started here (a user's own setting
     # of the variable wins).
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
-    kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": True}
+    kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": True,
+                              "logging_level": logging.WARNING}  # fmt: skip
     if opts.address is None:
         kwargs["num_cpus"] = jobs
+    before = descendants(os.getpid()) if opts.address is None else {}
+    reaper: subprocess.Popen[bytes] | None = None
     with _signal_handlers_kept():
         try:
             with _signal_handlers_kept():
-                if opts.address is None:
-                    ray.init(**kwargs)
-                else:
-                    check_ray_reachable(opts.address)
-                    ray.init(address=opts.address, log_to_driver=True)
+                try:
+                    if opts.address is None:
+                        ray.init(**kwargs)
+                        reaper = _start_reaper(before)
+                    else:
+                        check_ray_reachable(opts.address)
+                        ray.init(address=opts.address, log_to_driver=True,
+                                 logging_level=logging.WARNING)  # fmt: skip
+                except SystemExit as exc:  # Ray's own SIGTERM handler, during ray.init
+                    if exc.code == int(signal.SIGTERM):
+                        raise Terminated(signal.SIGTERM) from None
+                    raise
         except ReorientError:
+            _shutdown(ray, reaper)
             raise
         except Exception as exc:
             where = opts.address or "a new local instance"
-            with contextlib.suppress(Exception):
-                ray.shutdown()
+            _shutdown(ray, reaper)
             raise ReorientError(
                 f"cannot start Ray ({where}): {describe_exception(exc)}"
             ) from None
+        except BaseException:
+            _shutdown(ray, reaper)
+            raise
         try:
             yield
         finally:
+            _shutdown(ray, reaper)
+
+
+def _start_reaper(before: dict[int, int]) -> subprocess.Popen[bytes] | None:
+    """Start the watcher of this process's new descendants (see ray_reaper) and wait until
+    it has seen them; None if it cannot start."""
+    try:
+        reaper = subprocess.Popen(
+            [sys.executable, "-m", "reorient.executor.ray_reaper", str(os.getpid()),
+             *(str(p) for p in before)],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+            start_new_session=True,
+        )  # fmt: skip
+    except OSError:
+        return None
+    assert reaper.stdout is not None
+    with contextlib.suppress(OSError, ValueError):
+        if select.select([reaper.stdout], [], [], REAPER_START_S)[0]:
+            reaper.stdout.read(1)
+    reaper.stdout.close()
+    return reaper
+
+
+def _shutdown(ray: Any, reaper: subprocess.Popen[bytes] | None) -> None:
+    """Shut Ray down, then let the reaper stop what is left of a local instance."""
+    try:
+        with contextlib.suppress(Exception):
             ray.shutdown()
+    finally:
+        if reaper is not None:
+            with contextlib.suppress(OSError):
+                if reaper.stdin is not None:
+                    reaper.stdin.close()
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                reaper.wait(REAPER_WAIT_S)
 
 
 def _unwrapped(exc: SystemError) -> BaseException:
