@@ -126,3 +126,10 @@ def test_a_failure_names_its_row(hand: HandModel, c_init: Configuration) -> None
     assert result.failure.condition.setting is None
     assert result.worst["joint_range_excess_rad"] > 0.0
 
+
+
+def test_the_validate_docs_table_is_the_table() -> None:
+    """docs/validate.md holds exactly the generated table of validate's checks."""
+    text = (ROOT / "docs" / "validate.md").read_text()
+    assert checks.validation_doc_block() in text, "docs/validate.md: regenerate the table"
+    assert text.count("| `") >= len(checks.VALIDATION)

@@ -410,3 +410,84 @@ def test_geom_speed_levers_bound_every_point_velocity(
                 column_speed = np.linalg.norm(jacp[:, dofs], axis=0)
                 assert np.all(column_speed <= levers[g] + 1e-12), (g, column_speed, levers[g])
         assert np.all(radius[on_object > 0] > 0.0)
+
+
+def _hermite(q0: np.ndarray, qd0: np.ndarray, q1: np.ndarray, qd1: np.ndarray, h: float,
+             s: float) -> np.ndarray:  # fmt: skip
+    """The cubic Hermite interpolant, written out here (not validate's)."""
+    return ((2 * s**3 - 3 * s**2 + 1) * q0 + (s**3 - 2 * s**2 + s) * h * qd0
+            + (3 * s**2 - 2 * s**3) * q1 + (s**3 - s**2) * h * qd1)  # fmt: skip
+
+
+def _with_probe(data: dict[str, Any], centre: np.ndarray, radius: float) -> dict[str, Any]:
+    out = _copy(data)
+    x, y, z = (f"{c:.12f}" for c in centre)
+    out["model"]["xml"] = out["model"]["xml"].replace(
+        "<worldbody>",
+        f'<worldbody>\n<geom name="probe" type="sphere" size="{radius}" pos="{x} {y} {z}"/>', 1)
+    return out
+
+
+def _probe_distance(hand: Any, q: np.ndarray, R: np.ndarray, x: np.ndarray,
+                    geoms: list[int]) -> float:  # fmt: skip
+    """The probe's (geom "probe") smallest MuJoCo distance to ``geoms`` in a state [m]."""
+    m, d = hand.model, hand.data
+    probe = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "probe")
+    hand.set_state(q, R, x)
+    return min(mujoco.mj_geomDistance(m, d, probe, g, 0.01, None) for g in geoms)
+
+
+def _probe_between_samples(data: dict[str, Any]) -> tuple[dict[str, Any], str]:
+    """A sphere fixed in the world beside a capsule link of the paper's hand, 0.2 mm into the
+    link at the middle of one interval (on the side square to its axis and its motion) and
+    clear of every geom at every sample: the first such place, from the plan's start."""
+    plan = plan_from_dict(data)
+    hand = plan.hand()
+    m, d = hand.model, hand.data
+    R = [so3.quat_to_matrix(q) for q in plan.object_quat]
+    radius, depth = 0.002, 2e-4
+    links = [g for g in range(m.ngeom) if m.geom_type[g] == G.mjGEOM_CAPSULE]
+    for k in np.flatnonzero(plan.segment[:-1] == plan.segment[1:]):
+        h = float(plan.t[k + 1] - plan.t[k])
+        ends = (plan.q[k], plan.qd[k], plan.q[k + 1], plan.qd[k + 1], h)
+        q_mid, q_later = _hermite(*ends, 0.5), _hermite(*ends, 0.51)
+        for g in links:
+            for along in (0.5, 0.0, -0.5):
+                points = []
+                for q in (q_mid, q_later):
+                    hand.set_state(q, R[k], plan.object_pos[k])
+                    axis = d.geom_xmat[g].reshape(3, 3)[:, 2].copy()
+                    points.append(d.geom_xpos[g] + along * m.geom_size[g, 1] * axis)
+                velocity = points[1] - points[0]
+                if np.linalg.norm(velocity) < 3e-5:  # under 3 mm over the interval
+                    continue
+                side = np.cross(axis, velocity)
+                side /= np.linalg.norm(side)
+                for sign in (1.0, -1.0):
+                    centre = points[0] + sign * side * (m.geom_size[g, 0] + radius - depth)
+                    probed = _with_probe(data, centre, radius)
+                    other = plan_from_dict(probed).hand()
+                    name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g)
+                    link = [mujoco.mj_name2id(other.model, mujoco.mjtObj.mjOBJ_GEOM, name)]
+                    if _probe_distance(other, q_mid, R[k], plan.object_pos[k], link) > -depth / 2:
+                        continue
+                    others = [b for b in range(other.model.ngeom)
+                              if other.model.geom_bodyid[b] != 0]  # fmt: skip
+                    if all(_probe_distance(other, plan.q[j], R[j], plan.object_pos[j], others)
+                           > 1e-4 for j in range(plan.n_samples)):  # fmt: skip
+                        return probed, name
+    raise AssertionError("no place for the probe")
+
+
+def test_an_obstacle_met_only_between_samples_fails_only_the_between_sample_check(
+    paper_data: dict[str, Any],
+) -> None:
+    """A plan whose every sample is clear and whose interpolated motion is not: a small
+    sphere added to the world where a link passes between two samples. Only the
+    between-sample collision check sees it, and names the pair."""
+    probed, link = _probe_between_samples(paper_data)
+    checks = validate_plan_file(plan_from_dict(probed))
+    failed = [c for c in checks if not c.passed]
+    assert [c.key for c in failed] == ["collision_between"]
+    assert "probe" in failed[0].detail and link in failed[0].detail
+    assert failed[0].worst > 1e-4  # about the 0.2 mm it dips in, found by the scan

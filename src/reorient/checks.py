@@ -14,8 +14,9 @@ exists. Everything else reads it:
   from it (:mod:`reorient.connect`), and ``Failure.condition`` looks a failure's row up;
 - ``reorient validate`` names its checks and takes its tolerances from :data:`VALIDATION`
   (:mod:`reorient.validation`);
-- the tables of ``docs/connect.md`` are :func:`markdown` of it (a test keeps them equal;
-  ``python -m reorient.checks`` prints them).
+- the tables of ``docs/connect.md`` are :func:`markdown` of it, and the table of
+  ``docs/validate.md`` is :func:`validation_markdown` of :data:`VALIDATION` (a test keeps
+  them equal; ``python -m reorient.checks`` prints them).
 
 This module imports nothing of the package but the error types, so that the compiled
 kernels can read it at import time.
@@ -320,6 +321,9 @@ VALIDATION: tuple[ValidationCheck, ...] = (
 )
 #: validate's tangency tolerance where MuJoCo's distance is closed-form (box on sphere) [m].
 VALIDATION_EXACT_TANGENCY = 1e-9
+#: validate's least distance of any checked geom pair between samples [m]: MuJoCo's convex
+#: solver tolerance (``opt.ccd_tolerance``), so that its error cannot hide a touching pair.
+VALIDATION_CLEARANCE = 1e-6
 
 _BY_KEY = {c.key: c for c in CONDITIONS}
 _BY_REASON: dict[FailureReason, Condition] = {}
@@ -397,10 +401,31 @@ def doc_block(stage: str) -> str:
             f"{markdown(stage)}\n<!-- end conditions -->")  # fmt: skip
 
 
+#: How the plan-dependent fields of a validate check's name read in the docs.
+_NAME_FIELDS = {"reserve": "(1 - s)", "f_min": "f_min", "clearance": f"{VALIDATION_CLEARANCE:g}"}
+
+
+def validation_markdown() -> str:
+    """The docs' table of ``reorient validate``'s checks, in the order printed."""
+    lines = ["| key | check | tolerance | how |", "| --- | --- | --- | --- |"]
+    for v in VALIDATION:
+        unit = f" {v.unit}" if v.unit else ""
+        cells = (f"`{v.key}`", v.name.format(**_NAME_FIELDS), f"{v.tolerance:g}{unit}", v.how)
+        lines.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
+    return "\n".join(lines)
+
+
+def validation_doc_block() -> str:
+    """The table of validate's checks as it stands in docs/validate.md, between its markers."""
+    return (f"<!-- validation checks (generated: python -m reorient.checks) -->\n"
+            f"{validation_markdown()}\n<!-- end validation checks -->")  # fmt: skip
+
+
 def _main() -> None:  # pragma: no cover - a documentation helper
     for stage in STAGES:
         print(doc_block(stage))
         print()
+    print(validation_doc_block())
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -100,8 +100,8 @@ report shows the same results, :mod:`reorient.report`):
   penetration, and :data:`MAX_SUBSAMPLES` in one interval fail as unresolved. A pair without
   a motion bound (a moving geom without a bounding radius; none on the paper's or Allegro's
   hands) is sampled at :data:`UNBOUNDED_SUBSAMPLES` per interval instead: not proven.
-  Cost: a few hundred sub-samples per plan of the paper's task (about 0.05 s), a few thousand
-  on a long Allegro plan (about 0.4 s).
+  Cost: a few hundred sub-samples on a plan of the paper's task, a few thousand on a long
+  Allegro plan; with the qdd check 0.04-0.16 s and 0.01-0.5 s of CPU (docs/validate.md).
 """
 
 from __future__ import annotations
@@ -115,7 +115,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from reorient import so3
-from reorient.checks import VALIDATION, VALIDATION_EXACT_TANGENCY, ValidationCheck, validation_check
+from reorient.checks import (
+    VALIDATION,
+    VALIDATION_CLEARANCE,
+    VALIDATION_EXACT_TANGENCY,
+    ValidationCheck,
+    validation_check,
+)
 from reorient.errors import PlanFileError, ReorientError
 from reorient.hand_description import geom_label
 from reorient.hand_model import HandModel
@@ -164,7 +170,7 @@ ACCELERATION_TOLERANCE = validation_check("qdd").tolerance
 #: Every checked geom pair must stay farther apart than this between samples [m]: MuJoCo's
 #: convex solver's tolerance (``opt.ccd_tolerance``), so that its distance's error cannot
 #: turn a touching pair into a clear one.
-CLEARANCE = 1e-6
+CLEARANCE = VALIDATION_CLEARANCE
 #: The between-sample collision check measures MuJoCo's distance of every pair nearer than
 #: this [m] (to report the smallest distance; farther pairs are cleared by bounds).
 REPORT_REACH = 0.01
