@@ -312,9 +312,8 @@ VALIDATION: tuple[ValidationCheck, ...] = (
                     "every interval (the roots of its derivative)"),
     ValidationCheck("collision", "other collisions", 0.0, "",
                     "contacts other than the planned ones (MuJoCo's mj_collision)"),
-    ValidationCheck("collision_between",
-                    "other geoms apart between samples: {clearance} m - smallest distance", 0.0,
-                    "m", "conservative advancement of every checked pair along the Hermite "
+    ValidationCheck("collision_between", "geoms apart between samples: {clearance} m - distance",
+                    0.0, "m", "conservative advancement of every checked pair along the Hermite "
                     "joint path and eq. (13): a pair at distance d is measured again after "
                     "(d - clearance) / V, V a configuration-independent bound on its points' "
                     "approach speed (mj_geomDistance; bounding spheres where they suffice)"),

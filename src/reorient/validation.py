@@ -692,12 +692,12 @@ def _between_checks(plan: PlanFile, hand: HandModel, R_all: FloatArray) -> list[
         h = (plan.t[b_rows] - plan.t[a_rows])[:, None]
         q0, q1, qd0, qd1 = plan.q[a_rows], plan.q[b_rows], plan.qd[a_rows], plan.qd[b_rows]
         low, s_low, high, s_high = joint_path_extrema(q0, qd0, q1, qd1, h)
-        for value, s, over in ((lo - low, s_low, "below"), (high - hi, s_high, "above")):
+        for value, s, end in ((lo - low, s_low, "lower"), (high - hi, s_high, "upper")):
             r, c = np.unravel_index(int(np.argmax(value)), value.shape)
             if value[r, c] > excess:
                 excess = float(value[r, c])
                 t = float(plan.t[a_rows[r]] + s[r, c] * h[r, 0])
-                where_joint = f"t = {t:.4f} s, joint {hand.joint_names[c]} {over} its range"
+                where_joint = f"t = {t:.4f} s, joint {hand.joint_names[c]}, {end} end"
         for i in range(rows.size - 1):
             a, b = int(a_rows[i]), int(b_rows[i])
             if not h[i, 0] > 0.0:
