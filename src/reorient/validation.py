@@ -2,7 +2,8 @@
 
 Independent of how the plan was made: every quantity is recomputed from the file's samples
 and the embedded MJCF through MuJoCo and the contact surfaces' own geometry; nothing of the
-planner (its trajectory code, Montana's integration, its force solution) is called.
+planner (its trajectory code, Montana's integration, its force solution, its clearance proof)
+is called.
 
 Frames: ``base`` (MuJoCo's world, the palm frame), ``object`` (the object body frame at its
 centre of mass), ``geom`` (a finger's contact geom frame, ``geom_xmat`` / ``geom_xpos``).
