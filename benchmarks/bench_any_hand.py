@@ -32,12 +32,12 @@ from typing import Any
 import numpy as np
 
 from reorient import cli
-from reorient.connect import PLAN_FRICTION_MARGIN, ConnectSettings
-from reorient.hand_model import HandModel
-from reorient.plan_file import plan_from_dict, plan_to_dict
-from reorient.strategies import plan as plan_task
-from reorient.subgoal_planner import STRATEGY_NAMES, PlannerParameters, paper_task
-from reorient.validation import validate_plan_file
+from reorient.connect.local_planner import PLAN_FRICTION_MARGIN, ConnectSettings
+from reorient.model.hand_model import HandModel
+from reorient.plans.plan_file import plan_from_dict, plan_to_dict
+from reorient.plans.validation import validate_plan_file
+from reorient.search.strategies import plan as plan_task
+from reorient.search.subgoal_planner import STRATEGY_NAMES, PlannerParameters, paper_task
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from model_paths import ALLEGRO_SCENE  # noqa: E402
@@ -93,7 +93,7 @@ def run_object(
             row["joint_margin_deg"] = joint_margin_deg(hand, np.asarray(pf.q))
             row["failed_checks"] = [c.name for c in checks if not c.passed]
             if args.simulate:
-                from reorient.simulation import simulate_plan
+                from reorient.execution.simulation import simulate_plan
 
                 sim = simulate_plan(pf).to_dict()
                 row["final_orientation_error_deg"] = sim["final_orientation_error_deg"]

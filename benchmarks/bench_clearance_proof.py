@@ -1,11 +1,12 @@
-"""The clearance proof (reorient.clearance) against dense sampling, over many random steps.
+"""The clearance proof (reorient.connect.clearance) against dense sampling, over many random steps.
 
 Run: ``.venv/bin/python benchmarks/bench_clearance_proof.py [--intervals 10000] [--seed 0]
 [--json] [--clearance-from FILE]``
 
 Random hands (chains of hinge and slide joints with random refs, ranges and anchors, held
 joints, geoms of every type on or off their joints, a free, fixed or attached object; see
-``random_proof_case`` in tests/test_clearance.py), 10 random Hermite steps each. Each half of
+``random_proof_case`` in tests/connect/test_clearance.py), 10 random Hermite steps each. Each half
+of
 a step is proven as CONNECT proves it (``between_samples``: swept spheres, then the exact
 distance at the half's nearer end), then every pair it clears is sampled densely with
 ``mj_geomDistance`` (spaced so that no point moves more than ``MISS_TOL`` to its nearest
@@ -17,7 +18,7 @@ with every pair cleared (no sub-sample at all).
 ``--clearance-from FILE`` proves with another version of the module, e.g. the one before
 issue 22's fix::
 
-    git show 7924744~1:src/reorient/clearance.py > /tmp/clearance_old.py
+    git show 7924744~1:src/reorient/connect/clearance.py > /tmp/clearance_old.py
     .venv/bin/python benchmarks/bench_clearance_proof.py --clearance-from /tmp/clearance_old.py
 """
 
@@ -33,13 +34,14 @@ from types import ModuleType
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from reorient import clearance  # noqa: E402
+sys.path[:0] = [str(Path(__file__).resolve().parents[1] / "tests" / d) for d in ("", "connect")]
 from test_clearance import DIST_TOL, MISS_TOL, compare_with_sampling  # noqa: E402
+
+from reorient import clearance  # noqa: E402
 
 
 def load_module(path: str) -> ModuleType:
-    """The clearance module of ``path`` (another version of reorient.clearance), imported
+    """The clearance module of ``path`` (another version of reorient.connect.clearance), imported
     under the file's stem (numba's cache of its compiled functions finds it by that name)."""
     name = Path(path).stem
     spec = importlib.util.spec_from_file_location(name, path)
@@ -67,7 +69,7 @@ def main() -> None:
     totals = compare_with_sampling(args.intervals, np.random.default_rng(args.seed), module)
     elapsed = time.perf_counter() - t0
     result = {
-        "module": args.clearance_from or "reorient.clearance",
+        "module": args.clearance_from or "reorient.connect.clearance",
         "seed": args.seed,
         "intervals": totals.intervals,
         "pairs_checked": totals.pairs,

@@ -29,20 +29,20 @@ from dataclasses import replace
 import numpy as np
 from numba import njit
 
-from reorient import kinematic_kernel as kk
-from reorient.connect import ConnectSettings, connect, kinematic_pass
-from reorient.contact_kinematics import (
+from reorient.connect import kinematic_kernel as kk
+from reorient.connect.dynamics import dynamic_pass
+from reorient.connect.local_planner import ConnectSettings, connect, kinematic_pass
+from reorient.connect.trajectory import ObjectTrajectory
+from reorient.model.contact_kinematics import (
     ContactSystem,
     condition_kernel,
     geometry_kernel,
     rates_kernel,
 )
-from reorient.dynamics import dynamic_pass
-from reorient.hand_model import HandModel
-from reorient.mujoco_native import body_jacobians, closest_checked_pair, set_configuration
-from reorient.sampling import make_rotation_sampler, sample_ball
-from reorient.subgoal_planner import paper_task
-from reorient.trajectory import ObjectTrajectory
+from reorient.model.hand_model import HandModel
+from reorient.model.mujoco_native import body_jacobians, closest_checked_pair, set_configuration
+from reorient.search.sampling import make_rotation_sampler, sample_ball
+from reorient.search.subgoal_planner import paper_task
 
 REPEAT = 20000
 

@@ -13,7 +13,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from reorient.contact_forces import (
+from reorient.connect.contact_forces import (
     ContactForceProblem,
     ContactMode,
     build_contact_force_problem,

@@ -22,10 +22,10 @@ from dataclasses import fields
 
 import numpy as np
 
-from reorient.configuration import initial_configuration
-from reorient.connect import ConnectSettings, warm_up
-from reorient.hand_model import HandModel
-from reorient.subgoal_planner import PlannerParameters, generate_subgoal, paper_task
+from reorient.connect.local_planner import ConnectSettings, warm_up
+from reorient.model.configuration import initial_configuration
+from reorient.model.hand_model import HandModel
+from reorient.search.subgoal_planner import PlannerParameters, generate_subgoal, paper_task
 
 SEEDS = range(6)
 

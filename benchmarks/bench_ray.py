@@ -20,11 +20,11 @@ import time
 from pathlib import Path
 from typing import Any
 
-from reorient.bench import SCENARIOS, TrialTask, trial_items
-from reorient.configuration import initial_configuration
-from reorient.connect import warm_up
-from reorient.executor import ExecutionReport, ExecutorOptions, execute
-from reorient.hand_model import HandModel
+from reorient.connect.local_planner import warm_up
+from reorient.model.configuration import initial_configuration
+from reorient.model.hand_model import HandModel
+from reorient.studies.bench import SCENARIOS, TrialTask, trial_items
+from reorient.studies.executor import ExecutionReport, ExecutorOptions, execute
 
 
 def _counts(report: ExecutionReport[Any]) -> list[Any]:

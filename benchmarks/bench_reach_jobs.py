@@ -17,8 +17,8 @@ from __future__ import annotations
 import argparse
 import time
 
-from reorient.reach import make_items, run_reach
-from reorient.strategies import default_sampler
+from reorient.search.strategies import default_sampler
+from reorient.studies.reach import make_items, run_reach
 
 
 def main() -> None:

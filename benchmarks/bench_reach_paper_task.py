@@ -6,7 +6,7 @@ Usage::
         [--max-candidates 1000] [--jobs 1]
 
 Plans the paper's section V task (30 deg about [-0.5, 0.5, sqrt(0.5)]) for seeds 0..N-1 as
-``reorient reach`` plans its goals (:func:`reorient.reach.plan_reach_item`, which records
+``reorient reach`` plans its goals (:func:`reorient.studies.reach.plan_reach_item`, which records
 the process's CPU time of each search, less inflated than the wall time on a shared
 machine) and prints the success rate, the mean and median candidates of the found plans
 and the median CPU and wall time per plan. ``reorient bench`` prints the rest (validation,
@@ -19,10 +19,10 @@ import argparse
 import math
 import statistics
 
-from reorient.executor import run_tasks
-from reorient.reach import ReachItem, plan_reach_item
-from reorient.strategies import default_sampler
-from reorient.subgoal_planner import STRATEGY_NAMES
+from reorient.search.strategies import default_sampler
+from reorient.search.subgoal_planner import STRATEGY_NAMES
+from reorient.studies.executor import run_tasks
+from reorient.studies.reach import ReachItem, plan_reach_item
 
 PAPER_AXIS = (-0.5, 0.5, math.sqrt(0.5))
 

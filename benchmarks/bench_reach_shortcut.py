@@ -6,7 +6,7 @@ Usage::
         [--max-candidates 1000] [--cost duration] [--jobs 2]
 
 Plans the paper's section V task for seeds 0..N-1 with the strategy, shortcuts every found
-plan (:func:`reorient.shortcut.shortcut_plan`), re-checks the shortcut plan with
+plan (:func:`reorient.search.shortcut.shortcut_plan`), re-checks the shortcut plan with
 ``reorient validate``'s checks and prints, per seed and on average, the segments and the
 torque cost before and after, and the time shortcutting took. A benchmark, not a test.
 """
@@ -20,13 +20,13 @@ from typing import Any
 
 import numpy as np
 
-from reorient.executor import run_tasks
-from reorient.hand_model import HandModel
-from reorient.plan_file import plan_from_dict, plan_to_dict
-from reorient.shortcut import COSTS, plan_costs, shortcut_plan
-from reorient.strategies import default_sampler, plan
-from reorient.subgoal_planner import STRATEGY_NAMES, PlannerParameters, paper_task
-from reorient.validation import validate_plan_file
+from reorient.model.hand_model import HandModel
+from reorient.plans.plan_file import plan_from_dict, plan_to_dict
+from reorient.plans.validation import validate_plan_file
+from reorient.search.shortcut import COSTS, plan_costs, shortcut_plan
+from reorient.search.strategies import default_sampler, plan
+from reorient.search.subgoal_planner import STRATEGY_NAMES, PlannerParameters, paper_task
+from reorient.studies.executor import run_tasks
 
 
 class _Hand:

@@ -19,11 +19,12 @@ from typing import Any
 
 import numpy as np
 
-from reorient.connect import PLAN_FRICTION_MARGIN, ConnectSettings
-from reorient.executor import run_tasks
-from reorient.hand_model import HandModel
-from reorient.plan_file import write_plan
-from reorient.robustness import (
+from reorient.connect.local_planner import PLAN_FRICTION_MARGIN, ConnectSettings
+from reorient.model.hand_model import HandModel
+from reorient.plans.plan_file import write_plan
+from reorient.search.subgoal_planner import PlannerParameters, generate_subgoal, paper_task
+from reorient.studies.executor import run_tasks
+from reorient.studies.robustness import (
     PerturbationBounds,
     format_summary,
     make_trials,
@@ -31,7 +32,6 @@ from reorient.robustness import (
     run_robustness,
     summarize,
 )
-from reorient.subgoal_planner import PlannerParameters, generate_subgoal, paper_task
 
 BOUNDS = PerturbationBounds(
     mass=(-0.2, 0.2), friction=(-0.25, -0.25), size=(-0.001, 0.001), joint_noise=0.002,

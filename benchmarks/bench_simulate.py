@@ -19,11 +19,11 @@ import time
 import numpy as np
 
 from reorient import so3
-from reorient.configuration import initial_configuration
-from reorient.hand_model import HandModel
-from reorient.plan_file import PlanFile, read_plan, write_plan
-from reorient.simulation import CONTROLLERS, simulate_plan
-from reorient.subgoal_planner import PlannerParameters, Task, generate_subgoal
+from reorient.execution.simulation import CONTROLLERS, simulate_plan
+from reorient.model.configuration import initial_configuration
+from reorient.model.hand_model import HandModel
+from reorient.plans.plan_file import PlanFile, read_plan, write_plan
+from reorient.search.subgoal_planner import PlannerParameters, Task, generate_subgoal
 
 PAPER_GOAL_AXIS = np.array([-0.5, 0.5, math.sqrt(0.5)])
 PAPER_GOAL_ANGLE_DEG = 30.0

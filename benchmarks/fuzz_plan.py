@@ -36,10 +36,10 @@ from hypothesis import strategies as st  # noqa: E402
 
 from fuzz_strategies import check_contract, cli_number, mutated_plan_text, plan_paths  # noqa: E402
 from reorient import so3  # noqa: E402
-from reorient.configuration import initial_configuration  # noqa: E402
-from reorient.hand_model import HandModel  # noqa: E402
-from reorient.plan_file import plan_to_dict  # noqa: E402
-from reorient.subgoal_planner import PlannerParameters, Task, generate_subgoal  # noqa: E402
+from reorient.model.configuration import initial_configuration  # noqa: E402
+from reorient.model.hand_model import HandModel  # noqa: E402
+from reorient.plans.plan_file import plan_to_dict  # noqa: E402
+from reorient.search.subgoal_planner import PlannerParameters, Task, generate_subgoal  # noqa: E402
 
 PLAN_SEED = 2
 

@@ -51,9 +51,9 @@ import numpy as np  # noqa: E402
 from fuzz_plan import Capture, Tally  # noqa: E402 (the same capture and tally)
 
 from fuzz_strategies import check_contract  # noqa: E402
-from reorient.hand_model import HandModel  # noqa: E402
-from reorient.plan_file import plan_to_dict  # noqa: E402
-from reorient.subgoal_planner import generate_subgoal, paper_task  # noqa: E402
+from reorient.model.hand_model import HandModel  # noqa: E402
+from reorient.plans.plan_file import plan_to_dict  # noqa: E402
+from reorient.search.subgoal_planner import generate_subgoal, paper_task  # noqa: E402
 
 CANARY_XML = ('<mujoco><worldbody><body name="canary"><geom size="0.01"/></body>'
               '</worldbody></mujoco>')

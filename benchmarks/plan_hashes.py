@@ -15,9 +15,9 @@ import hashlib
 
 import numpy as np
 
-from reorient.hand_model import HandModel
-from reorient.plan_file import plan_to_dict
-from reorient.subgoal_planner import generate_subgoal, paper_task
+from reorient.model.hand_model import HandModel
+from reorient.plans.plan_file import plan_to_dict
+from reorient.search.subgoal_planner import generate_subgoal, paper_task
 
 STATE_FIELDS = (
     "t", "object_quat", "object_pos", "q", "qd", "qdd",

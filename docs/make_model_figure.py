@@ -23,7 +23,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Circle, Polygon  # noqa: E402
 
-from reorient.hand_model import HandModel, check_grasp  # noqa: E402
+from reorient.model.hand_model import HandModel, check_grasp  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "figures" / "model.png"
 

@@ -1,6 +1,6 @@
 """One real Allegro plan per test session, shared by the report and validation tests.
 
-Made as tests/test_any_hand.py makes its plans: ``reorient grasp`` synthesizes the grasp
+Made as tests/model/test_any_hand.py makes its plans: ``reorient grasp`` synthesizes the grasp
 (seed 0) on Menagerie's Allegro hand with the scene's ellipsoid, then GENERATE_SUBGOAL plans
 a 20 deg turn about y (seed 0). Cached for the process (the tests only read the file).
 """
@@ -21,9 +21,9 @@ from reorient.cli import main
 
 @functools.cache
 def _plan_file() -> Path:
-    from reorient.hand_model import HandModel
-    from reorient.plan_file import write_plan
-    from reorient.subgoal_planner import PlannerParameters, generate_subgoal, paper_task
+    from reorient.model.hand_model import HandModel
+    from reorient.plans.plan_file import write_plan
+    from reorient.search.subgoal_planner import PlannerParameters, generate_subgoal, paper_task
 
     folder = Path(tempfile.mkdtemp(prefix="reorient-allegro-"))
     grasp = folder / "grasp.xml"

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from reorient import so3
-from reorient.configuration import Configuration, initial_configuration
-from reorient.hand_model import HandModel
-from reorient.plan_file import write_plan
-from reorient.subgoal_planner import Plan, PlannerParameters, Task, generate_subgoal
+from reorient.model.configuration import Configuration, initial_configuration
+from reorient.model.hand_model import HandModel
+from reorient.plans.plan_file import write_plan
+from reorient.search.subgoal_planner import Plan, PlannerParameters, Task, generate_subgoal
 
 #: The paper's goal: 30 degrees about [-0.5, 0.5, sqrt(0.5)] (section V).
 PAPER_GOAL_AXIS = np.array([-0.5, 0.5, math.sqrt(0.5)])

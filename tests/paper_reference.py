@@ -45,10 +45,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-from reorient import subgoal_planner
-from reorient.checks import FailureReason
-from reorient.hand_model import HandModel
-from reorient.subgoal_planner import Plan, generate_subgoal, paper_task
+from reorient.connect.checks import FailureReason
+from reorient.model.hand_model import HandModel
+from reorient.search import subgoal_planner
+from reorient.search.subgoal_planner import Plan, generate_subgoal, paper_task
 
 REFERENCE = Path(__file__).parent / "data" / "paper_plans.json"
 SEEDS = range(6)

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Install Debian's Chromium and its WebDriver for the report's browser tests (tests/test_report.py).
+# Install Debian's Chromium and its WebDriver for the report's browser tests (tests/media/test_report.py).
 # Idempotent; never fails the build: when it cannot install, it says why and the tests skip.
 set -u
 if [ -x /usr/bin/chromium ] && [ -x /usr/bin/chromedriver ]; then

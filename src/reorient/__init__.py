@@ -52,3 +52,8 @@ def _prune_kernel_caches(parent: Path, keep: str, age_s: float = 3600.0) -> None
 
 # Before any module of the package imports numba (a user's own NUMBA_CACHE_DIR wins).
 os.environ.setdefault("NUMBA_CACHE_DIR", str(_kernel_cache_dir()))
+
+# The module paths of release 0.1 (reorient.hand_model, ...) stay importable for one release.
+from reorient import _moved  # noqa: E402
+
+_moved.install()

@@ -1,7 +1,7 @@
 """Bounds on every number a user gives: CLI options and the fields of plan files.
 
 One table, read by the CLI's argument types (:mod:`reorient.commands._args`, which also
-prints each bound in ``--help``) and by the plan-file reader (:mod:`reorient.plan_schema`),
+prints each bound in ``--help``) and by the plan-file reader (:mod:`reorient.plans.plan_schema`),
 so that a value ``reorient plan`` accepts is one that ``validate``, ``report`` and
 ``simulate`` accept in the file it writes. Each bound is physical or a resource limit,
 with its reason beside it:
@@ -100,7 +100,7 @@ FRICTION_MARGIN = Bound("friction_margin", 0.0, 0.95)
 MIN_NORMAL_FORCE_N = Bound("min_normal_force_N", 0.0, 1e4, "N")
 NULLSPACE_GAIN = Bound("nullspace_gain", 0.0, 2.0)
 
-#: Resource limits of a plan file (see :mod:`reorient.plan_schema`).
+#: Resource limits of a plan file (see :mod:`reorient.plans.plan_schema`).
 MAX_PLAN_BYTES = 256 * 2**20
 MAX_SAMPLES = 100_000
 MAX_SUBGOALS = 1_001

@@ -10,7 +10,7 @@ The command keeps its own ``--jobs``: worker processes (local) or Ray actors (ra
 And what every such command does with the report (:func:`failed_tasks`,
 :func:`failure_lines`, :func:`note_to_stderr`, :func:`io_errors_in_one_line`): failed tasks
 are rows of its table and of its ``--json``, named by what they are, and it exits 1 when
-any failed; an aborted run (:class:`~reorient.executor.RunAborted`: the results file cannot
+any failed; an aborted run (:class:`~reorient.studies.executor.RunAborted`: the results file cannot
 be written) prints the table of what finished, then one line, exit 2.
 """
 
@@ -28,7 +28,7 @@ from reorient.atomic_io import check_writable
 from reorient.commands import _args
 from reorient.commands._progress import ProgressLine
 from reorient.errors import ReorientError
-from reorient.executor import (
+from reorient.studies.executor import (
     BACKENDS,
     ExecutionReport,
     ExecutorOptions,
@@ -36,8 +36,8 @@ from reorient.executor import (
     check_ray_reachable,
     require_ray,
 )
-from reorient.executor.file_lock import FileLock
-from reorient.executor.outcomes import describe_exception
+from reorient.studies.executor.file_lock import FileLock
+from reorient.studies.executor.outcomes import describe_exception
 
 T = TypeVar("T")
 
@@ -155,7 +155,8 @@ def executor_options_from_args(
 
 
 def note_to_stderr(command: str, progress: ProgressLine | None = None) -> Callable[[str], None]:
-    """A ``note`` callback for :func:`~reorient.executor.execute`: ``reorient CMD: note: ...``.
+    """A ``note`` callback for :func:`~reorient.studies.executor.execute`: ``reorient CMD: note:
+    ...``.
 
     Args:
         command: the subcommand's name.

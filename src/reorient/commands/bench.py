@@ -11,17 +11,6 @@ from typing import Any
 
 from reorient import limits
 from reorient.atomic_io import atomic_folder, atomic_open, check_writable
-from reorient.bench import (
-    PAPER_RESULTS,
-    SCENARIOS,
-    Scenario,
-    describe_trial,
-    execute_trials,
-    format_table,
-    scenario_to_dict,
-    summarize,
-    trial_items,
-)
 from reorient.commands import _args
 from reorient.commands._executor import (
     add_executor_arguments,
@@ -32,15 +21,26 @@ from reorient.commands._executor import (
 )
 from reorient.commands._progress import ProgressLine, bar, with_compile_notice
 from reorient.commands.plan import add_margin_arguments
-from reorient.configuration import initial_configuration
-from reorient.connect import warm_up
+from reorient.connect.local_planner import warm_up
 from reorient.errors import ReorientError
-from reorient.executor import ExecutionReport, RunAborted
-from reorient.hand_model import HandModel
-from reorient.sampling import ROTATION_METHODS
-from reorient.shortcut import COSTS
-from reorient.strategies import default_sampler
-from reorient.subgoal_planner import STRATEGY_NAMES
+from reorient.model.configuration import initial_configuration
+from reorient.model.hand_model import HandModel
+from reorient.search.sampling import ROTATION_METHODS
+from reorient.search.shortcut import COSTS
+from reorient.search.strategies import default_sampler
+from reorient.search.subgoal_planner import STRATEGY_NAMES
+from reorient.studies.bench import (
+    PAPER_RESULTS,
+    SCENARIOS,
+    Scenario,
+    describe_trial,
+    execute_trials,
+    format_table,
+    scenario_to_dict,
+    summarize,
+    trial_items,
+)
+from reorient.studies.executor import ExecutionReport, RunAborted
 
 
 def _scenarios(args: argparse.Namespace) -> list[Scenario]:
@@ -135,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
             json.dump(data, handle, indent=1, allow_nan=True)
         print(f"trials written to {json_path}")
     if report_dir is not None and rows:
-        from reorient.report import bench_report
+        from reorient.media.report import bench_report
 
         with atomic_folder(report_dir) as folder:  # complete, or not at all
             bench_report(rows, folder)

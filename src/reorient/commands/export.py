@@ -20,7 +20,7 @@ from pathlib import Path
 from reorient.atomic_io import check_writable
 from reorient.commands import _args
 from reorient.errors import ReorientError
-from reorient.export import (
+from reorient.media.export import (
     DEFAULT_RATE,
     EXTENSIONS,
     FRAMES,
@@ -30,7 +30,7 @@ from reorient.export import (
     resample,
     write_trajectory,
 )
-from reorient.plan_file import read_plan
+from reorient.plans.plan_file import read_plan
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]

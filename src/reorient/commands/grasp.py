@@ -7,7 +7,7 @@
 Exit 0 with a grasp (the model is written with keyframe ``--key``), 1 when no grasp exists
 within the restarts (nothing is written), 2 on bad input (one line on stderr), such as a pair
 of the hand's own geoms that touch and that no joint motion separates
-(:func:`reorient.preflight.hand_blockers`).
+(:func:`reorient.search.preflight.hand_blockers`).
 """
 
 from __future__ import annotations
@@ -40,9 +40,9 @@ from reorient.grasp import (
     replace_object_geom,
     synthesize_grasp,
 )
-from reorient.hand_description import HandDescription
-from reorient.plan_schema import check_model_values
-from reorient.preflight import require_separable_hand
+from reorient.model.hand_description import HandDescription
+from reorient.plans.plan_schema import check_model_values
+from reorient.search.preflight import require_separable_hand
 
 EXIT_FOUND = 0
 EXIT_NOT_FOUND = 1

@@ -14,16 +14,16 @@ from reorient import limits
 from reorient.atomic_io import check_writable
 from reorient.commands import _args
 from reorient.commands._progress import ProgressLine, with_compile_notice
-from reorient.connect import PLAN_FRICTION_MARGIN, ConnectSettings, warm_up
+from reorient.connect.local_planner import PLAN_FRICTION_MARGIN, ConnectSettings, warm_up
 from reorient.errors import ReorientError
-from reorient.hand_model import DEFAULT_NULLSPACE_GAIN, HandModel
-from reorient.plan_file import min_friction_margin, write_plan
-from reorient.plan_schema import check_model_values
-from reorient.preflight import require_movable_start
-from reorient.sampling import ROTATION_METHODS
-from reorient.shortcut import COSTS
-from reorient.strategies import DEFAULT_STRATEGY, GuidedSettings, best_of, default_sampler
-from reorient.subgoal_planner import (
+from reorient.model.hand_model import DEFAULT_NULLSPACE_GAIN, HandModel
+from reorient.plans.plan_file import min_friction_margin, write_plan
+from reorient.plans.plan_schema import check_model_values
+from reorient.search.preflight import require_movable_start
+from reorient.search.sampling import ROTATION_METHODS
+from reorient.search.shortcut import COSTS
+from reorient.search.strategies import DEFAULT_STRATEGY, GuidedSettings, best_of, default_sampler
+from reorient.search.subgoal_planner import (
     DEFAULT_MAX_CANDIDATES,
     PAPER_GOAL_ANGLE,
     PAPER_GOAL_AXIS,
@@ -198,7 +198,7 @@ def add_margin_arguments(
     """``--friction-margin`` and ``--normal-force-ratio`` (``plan``, ``run``, ``bench``).
 
     ``bench`` reproduces the paper and defaults to 0 (its planner); ``plan`` and ``run``
-    default to :data:`reorient.connect.PLAN_FRICTION_MARGIN`.
+    default to :data:`reorient.connect.local_planner.PLAN_FRICTION_MARGIN`.
     """
     parser.add_argument(
         "--friction-margin",

@@ -20,12 +20,15 @@ from reorient.commands._executor import (
     note_to_stderr,
 )
 from reorient.commands._progress import ProgressLine, bar, with_compile_notice
-from reorient.configuration import initial_configuration
-from reorient.connect import warm_up
+from reorient.connect.local_planner import warm_up
 from reorient.errors import ReorientError
-from reorient.executor import RunAborted
-from reorient.hand_model import HandModel
-from reorient.reach import (
+from reorient.model.configuration import initial_configuration
+from reorient.model.hand_model import HandModel
+from reorient.search.sampling import ROTATION_METHODS
+from reorient.search.strategies import GuidedSettings, default_sampler
+from reorient.search.subgoal_planner import DEFAULT_MAX_CANDIDATES, STRATEGY_NAMES
+from reorient.studies.executor import RunAborted
+from reorient.studies.reach import (
     AXES_SEED,
     DEFAULT_ANGLES_DEG,
     describe_reach_item,
@@ -36,9 +39,6 @@ from reorient.reach import (
     reach_figure_png,
     summarize_reach,
 )
-from reorient.sampling import ROTATION_METHODS
-from reorient.strategies import GuidedSettings, default_sampler
-from reorient.subgoal_planner import DEFAULT_MAX_CANDIDATES, STRATEGY_NAMES
 
 
 def angle_list(text: str) -> list[float]:

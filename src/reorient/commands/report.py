@@ -1,7 +1,7 @@
 """``reorient report plan.json --out DIR``: the paper's figures and an interactive page of a plan.
 
 Writes ``DIR/index.html`` (self-contained, works offline) and the figures as PNG files beside
-it (see :mod:`reorient.report`). A missing, truncated or wrong-version plan file, or a folder
+it (see :mod:`reorient.media.report`). A missing, truncated or wrong-version plan file, or a folder
 that cannot be written, gives one line on stderr and exit code 2, before anything is written.
 """
 
@@ -34,7 +34,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
 
 def run(args: argparse.Namespace) -> int:
     """Body of ``reorient report``; returns the exit code (0)."""
-    from reorient.report import build_report
+    from reorient.media.report import build_report
 
     result = build_report(args.plan, args.out, simulate=not args.no_simulate)
     for note in result.notes:

@@ -33,10 +33,10 @@ from reorient.commands._executor import (
     note_to_stderr,
 )
 from reorient.commands._progress import ProgressLine, bar
-from reorient.controllers import CONTROLLERS, DEFAULT_CONTROLLER
 from reorient.errors import ReorientError
-from reorient.executor import RunAborted
-from reorient.robustness import (
+from reorient.execution.controllers import CONTROLLERS, DEFAULT_CONTROLLER
+from reorient.studies.executor import RunAborted
+from reorient.studies.robustness import (
     PerturbationBounds,
     bounds_to_dict,
     describe_trial,

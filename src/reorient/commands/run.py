@@ -13,11 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-from reorient import sampling
 from reorient.atomic_io import atomic_folder, check_folder, check_writable
 from reorient.commands import _args
 from reorient.commands.plan import EXIT_NOT_FOUND, add_planner_arguments, plan_once, summary
 from reorient.commands.sample import render_axes_png, save_bytes
+from reorient.search import sampling
 
 #: (file name, axis method) of each sampling picture written into DIR.
 FIGURES = (("fig5_latlong.png", "latlong"), ("fig6_lambert.png", "lambert"))
@@ -59,14 +59,14 @@ def run(args: argparse.Namespace) -> int:
               + ", ".join(str(final / p.name) for p in paths))  # fmt: skip
         plan = plan_once(args, plan_path)
         print(summary(plan, final / plan_path.name))
-        from reorient.plan_file import read_plan
-        from reorient.validation import format_checks, validate_plan_file
+        from reorient.plans.plan_file import read_plan
+        from reorient.plans.validation import format_checks, validate_plan_file
 
         if plan.success:
             checks = validate_plan_file(read_plan(plan_path))
             print(format_checks(checks))
             print(f"validate: {sum(c.passed for c in checks)}/{len(checks)} checks passed")
-        from reorient.report import build_report
+        from reorient.media.report import build_report
 
         build_report(plan_path, folder / "report")
     page = final / "report" / "index.html"

@@ -22,10 +22,11 @@ from typing import IO
 import numpy as np
 from numpy.typing import NDArray
 
-from reorient import limits, sampling
+from reorient import limits
 from reorient.atomic_io import atomic_write, check_writable
 from reorient.commands import _args
 from reorient.errors import ReorientError
+from reorient.search import sampling
 
 #: The paper's figure number for each axis method.
 FIGURE_NUMBER = {"latlong": 5, "lambert": 6}

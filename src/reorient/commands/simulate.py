@@ -18,13 +18,13 @@ from reorient import limits
 from reorient.atomic_io import atomic_open, check_writable
 from reorient.commands import _args
 from reorient.errors import ReorientError
-from reorient.plan_file import read_plan
-from reorient.simulation import (
+from reorient.execution.simulation import (
     CONTROLLERS,
     DEFAULT_CONTROLLER,
     SimulationResult,
     simulate_plan,
 )
+from reorient.plans.plan_file import read_plan
 
 DEFAULT_TOLERANCE_DEG = 2.0
 

@@ -15,12 +15,12 @@ from reorient.commands._executor import (
     note_to_stderr,
 )
 from reorient.commands._progress import ProgressLine, bar, with_compile_notice
-from reorient.configuration import initial_configuration
-from reorient.connect import warm_up
+from reorient.connect.local_planner import warm_up
 from reorient.errors import ReorientError
-from reorient.executor import RunAborted, TaskStatus, execute, require_ray
-from reorient.hand_model import HandModel
-from reorient.sweep import (
+from reorient.model.configuration import initial_configuration
+from reorient.model.hand_model import HandModel
+from reorient.studies.executor import RunAborted, TaskStatus, execute, require_ray
+from reorient.studies.sweep import (
     SweepTask,
     describe_point,
     expand,

@@ -7,8 +7,8 @@ import json
 import math
 from pathlib import Path
 
-from reorient.plan_file import read_plan
-from reorient.validation import format_checks, validate_plan_file
+from reorient.plans.plan_file import read_plan
+from reorient.plans.validation import format_checks, validate_plan_file
 
 
 def run(args: argparse.Namespace) -> int:
@@ -40,7 +40,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "object's motion differentiated from them, contacts on both surfaces and tangency, "
         "rolling (material points and arc lengths), force balance, friction cones, torques "
         "from MuJoCo's inverse dynamics and their limits, joint ranges, collisions (the rows "
-        "of reorient.checks.VALIDATION). Exit 0 when every check passes, 1 when one fails, "
+        "of reorient.connect.checks.VALIDATION). Exit 0 when every check passes, 1 when one fails, "
         "2 on a bad file.",
     )
     parser.add_argument("plan", type=Path, help="plan file (reorient-plan v1 JSON)")

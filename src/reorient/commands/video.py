@@ -21,9 +21,8 @@ from reorient.atomic_io import check_writable
 from reorient.commands import _args
 from reorient.commands._progress import ProgressLine, bar
 from reorient.errors import ReorientError
-from reorient.plan_file import read_plan
-from reorient.simulation import CONTROLLERS, DEFAULT_CONTROLLER
-from reorient.video import (
+from reorient.execution.simulation import CONTROLLERS, DEFAULT_CONTROLLER
+from reorient.media.video import (
     DEFAULT_AZIMUTH,
     DEFAULT_ELEVATION,
     DEFAULT_SAMPLES,
@@ -35,6 +34,7 @@ from reorient.video import (
     video_format,
     write_video,
 )
+from reorient.plans.plan_file import read_plan
 
 
 def _size(text: str) -> tuple[int, int]:

@@ -14,9 +14,9 @@ import argparse
 from pathlib import Path
 
 from reorient.commands import _args
-from reorient.plan_file import read_plan
-from reorient.simulation import CONTROLLERS, DEFAULT_CONTROLLER
-from reorient.viewer import KEYS_HELP, view_plan
+from reorient.execution.simulation import CONTROLLERS, DEFAULT_CONTROLLER
+from reorient.media.viewer import KEYS_HELP, view_plan
+from reorient.plans.plan_file import read_plan
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]

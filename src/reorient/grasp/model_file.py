@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from reorient.errors import ModelError, ReorientError
-from reorient.model_io import load_mjcf, one_line
+from reorient.model.model_io import load_mjcf, one_line
 
 #: Geom types an object can be replaced by, with the sizes they take.
 OBJECT_GEOM_SIZES = {"sphere": ("radius",), "ellipsoid": ("a", "b", "c"),
@@ -81,7 +81,7 @@ def open_spec(path: str | os.PathLike[str]) -> mujoco.MjSpec:
 
     Raises:
         ModelError: the file is missing, unreadable or malformed, or names a missing asset
-            (the messages of :func:`reorient.model_io.load_mjcf`).
+            (the messages of :func:`reorient.model.model_io.load_mjcf`).
     """
     load_mjcf(path)  # the project's one-line errors for every bad file
     try:

@@ -1,6 +1,6 @@
 """Initial grasp synthesis for any hand (issue 12, item 4).
 
-Given a compiled model, its :class:`~reorient.hand_description.HandDescription` (object,
+Given a compiled model, its :class:`~reorient.model.hand_description.HandDescription` (object,
 contact geoms, finger chains, joints, torque limits, friction) and a
 :class:`numpy.random.Generator`, :func:`synthesize_grasp` finds joint angles ``q`` and an
 object position ``x`` (the object keeps its initial orientation) such that
@@ -26,7 +26,7 @@ object position ``x`` (the object keeps its initial orientation) such that
 
 Frames and conventions:
     * ``{B}``, the world frame of the model: positions, normals, forces, wrenches.
-    * ``{LOi}``, the contact frame (as in :mod:`reorient.contact_forces`): ``z_i`` is the
+    * ``{LOi}``, the contact frame (as in :mod:`reorient.connect.contact_forces`): ``z_i`` is the
       object's outward normal at contact ``i``; ``f_i`` is the force of the finger ON the
       object (``f_z < 0`` pushes).
     * Required wrench (eq. (11) at rest): ``w = -m g`` at the centre of mass ``c``.
@@ -68,14 +68,14 @@ import quadprog
 from numpy.typing import NDArray
 from scipy.optimize import least_squares, linprog
 
-from reorient.contact_forces import (
+from reorient.connect.contact_forces import (
     build_contact_force_problem,
     solve_contact_forces,
 )
-from reorient.contact_kinematics import ContactMode
 from reorient.errors import ModelError, ReorientError
-from reorient.hand_description import ActuatorKind, HandDescription
-from reorient.simulation import ContactParameters
+from reorient.execution.simulation import ContactParameters
+from reorient.model.contact_kinematics import ContactMode
+from reorient.model.hand_description import ActuatorKind, HandDescription
 
 FloatArray = NDArray[np.float64]
 
@@ -343,7 +343,7 @@ def checked_pairs(model: mujoco.MjModel) -> list[tuple[int, int]]:
     compatibility, not on the same weld body, not weld parent and child (unless the
     ``filterparent`` flag is disabled or one of them is the world), not excluded by
     ``<contact><exclude>``, and a collision function exists for the two types; plus every
-    explicit ``<pair>``. ``tests/test_grasp.py`` checks this against MuJoCo's own
+    explicit ``<pair>``. ``tests/grasp/test_grasp.py`` checks this against MuJoCo's own
     ``mj_collision`` with large margins.
 
     Args:
@@ -553,7 +553,8 @@ class HoldProblem:
                     lower <= tau0 + J_t x <= upper    (joint torques, eqs. (10), (12))
 
     Attributes:
-        forces: the force problem of :func:`reorient.contact_forces.build_contact_force_problem`.
+        forces: the force problem of
+        :func:`reorient.connect.contact_forces.build_contact_force_problem`.
         torque_map: shape (n_joints, 3 n_c), ``J_t = [J_1^T R_1, ...]``.
         tau0: shape (n_joints,), gravity torques of the hand [N m].
         lower, upper: shape (n_joints,), torque bounds [N m].
@@ -701,7 +702,7 @@ def simulation_model(
 ) -> mujoco.MjModel:
     """A copy of ``model`` with the contact and integrator options ``reorient simulate`` uses.
 
-    :class:`reorient.simulation.ContactParameters` (defaults: stiff, critically damped
+    :class:`reorient.execution.simulation.ContactParameters` (defaults: stiff, critically damped
     contacts, elliptic cones, no-slip iterations, 0.5 ms implicitfast steps) applied to the
     options and to the contact geoms and the object geom.
     """
@@ -1189,7 +1190,7 @@ def find_object(
     Raises:
         ModelError: naming what the model has.
     """
-    from reorient.hand_description import _Reader  # the one reader of model names
+    from reorient.model.hand_description import _Reader  # the one reader of model names
 
     return _Reader(model, source).find_object(object_body)
 

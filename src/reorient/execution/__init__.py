@@ -1,0 +1,1 @@
+"""Execution in physics: the simulation of a plan, its controllers and playback."""

@@ -1,0 +1,1 @@
+"""Media: the report, video, viewer and export of a plan."""

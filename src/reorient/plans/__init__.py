@@ -1,0 +1,1 @@
+"""Plans as data: the plan file, its validating reader, and ``reorient validate``."""

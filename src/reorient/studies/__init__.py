@@ -1,0 +1,1 @@
+"""Studies: benchmarks, reach, sweeps, robustness and the executor that runs their tasks."""
