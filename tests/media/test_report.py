@@ -120,9 +120,9 @@ def test_contact_points_lie_on_the_plate_faces(paper_plan_path: Path, built: Any
 
     hand = HandModel.from_xml_string(plan.model["xml"])
     local = report.contact_points_in_plates(plan, hand)
-    np.testing.assert_allclose(local[..., 2], hand.plate_half_size[2], atol=1e-7)
-    assert np.all(np.abs(local[..., 0]) <= hand.plate_half_size[0])
-    assert np.all(np.abs(local[..., 1]) <= hand.plate_half_size[1])
+    np.testing.assert_allclose(local[..., 2], hand.contact_box_half_size[2], atol=1e-7)
+    assert np.all(np.abs(local[..., 0]) <= hand.contact_box_half_size[0])
+    assert np.all(np.abs(local[..., 1]) <= hand.contact_box_half_size[1])
     f_n, f_t = report.contact_force_components(plan)
     assert f_n.min() > 0
     assert np.max(f_t / (hand.friction * f_n)) <= 1 + 1e-6
@@ -366,7 +366,7 @@ def test_allegro_figure_data_against_the_geometry(allegro_plan_path: Path) -> No
     # Contact points in the fingertip frames lie on the capsules (distance r from the axis
     # segment), within the validate tolerance.
     local = report.contact_points_in_fingers(plan, hand)
-    for i, g in enumerate(hand.plate_geom_ids):
+    for i, g in enumerate(hand.contact_geom_ids):
         assert int(m.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_CAPSULE)
         r, h = m.geom_size[g, 0], m.geom_size[g, 1]
         foot = np.zeros_like(local[:, i])
@@ -383,7 +383,7 @@ def test_allegro_figure_data_against_the_geometry(allegro_plan_path: Path) -> No
     a = m.geom_size[hand.object_geom_id]
     R = report.object_rotations(plan)
     for n in (0, plan.n_samples // 2, plan.n_samples - 1):
-        for j in range(len(hand.plate_geom_ids)):
+        for j in range(len(hand.contact_geom_ids)):
             p = R[n].T @ (plan.contact_points[n, j] - plan.object_pos[n])
             assert abs(float(np.sum((p / a) ** 2)) - 1.0) < 1e-9  # on the ellipsoid
             grad = R[n] @ (p / a**2)
@@ -399,6 +399,6 @@ def test_allegro_figure_data_against_the_geometry(allegro_plan_path: Path) -> No
     hand.set_state(plan.q[-1], R[-1], plan.object_pos[-1])
     for i, chain in enumerate(chains):
         np.testing.assert_allclose(chain[-1, :-1], hand.data.xpos[bodies[i]], atol=1e-12)
-        np.testing.assert_allclose(chain[-1, -1], hand.data.geom_xpos[hand.plate_geom_ids[i]])
+        np.testing.assert_allclose(chain[-1, -1], hand.data.geom_xpos[hand.contact_geom_ids[i]])
     assert len(set(report.finger_colours(4))) == 4
     assert report.finger_colours(3) == list(report.FINGER_COLOURS)

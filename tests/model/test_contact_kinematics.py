@@ -79,7 +79,7 @@ def geometric_contact(
     hand.set_state(q, R, x)
     R_plate, p_plate = hand.contact_geom_pose(i)
     n = R_plate[:, 2]
-    face = p_plate + hand.plate_half_size[2] * n
+    face = p_plate + hand.contact_box_half_size[2] * n
     foot = x - float((x - face) @ n) * n
     return R.T @ (-hand.object_radius * n), R_plate.T @ (foot - p_plate), n
 

@@ -21,8 +21,8 @@ from reorient.model.hand_model import (
     HandModel,
     InitialGrasp,
     check_grasp,
+    contact_face_gap,
     contact_jacobian,
-    plate_face_gap,
 )
 from reorient.so3 import exp_map, log_map, matrix_to_quat, quat_to_matrix
 
@@ -72,7 +72,7 @@ def test_paper_dimensions_masses_friction_gravity(hand: HandModel) -> None:
         assert np.allclose(m.body(f"f{i}_link3").pos, [0, 0, 0.2], rtol=0, atol=1e-12)  # link 2
         # joint 1 at the palm origin
         assert np.allclose(m.body(f"f{i}_link1").pos, 0.0, rtol=0, atol=1e-12)
-    assert np.allclose(hand.plate_half_size, [0.075, 0.035, 0.005], rtol=0, atol=1e-12)
+    assert np.allclose(hand.contact_box_half_size, [0.075, 0.035, 0.005], rtol=0, atol=1e-12)
     assert hand.object_radius == pytest.approx(0.1, abs=1e-12)
     assert hand.object_mass == pytest.approx(1.0, abs=1e-12)
     assert np.allclose(hand.object_inertia, 0.4 * 1.0 * 0.1**2 * np.eye(3), rtol=0, atol=1e-12)
@@ -126,8 +126,9 @@ def test_initial_grasp_is_tangent_at_plate_centres(hand: HandModel, grasp: Initi
     hand.set_state(grasp.q, grasp.R_base_object, grasp.p_base_object)
     for i in range(3):
         assert abs(hand.contact_object_distance(i)) < 1e-9
-        assert abs(plate_face_gap(hand, i)) < 1e-9
-        assert np.allclose(grasp.contact_points_in_plate[i], [0, 0, 0.005], rtol=0, atol=1e-9)
+        assert abs(contact_face_gap(hand, i)) < 1e-9
+        in_geom = grasp.contact_points_in_contact_geom[i]
+        assert np.allclose(in_geom, [0, 0, 0.005], rtol=0, atol=1e-9)
         normal = grasp.contact_normals_in_base[i]
         assert math.degrees(math.asin(-normal[2])) == pytest.approx(-30.0, abs=1e-9)
         on_sphere = grasp.contact_points_in_object[i]
@@ -156,12 +157,12 @@ def test_initial_grasp_is_immutable(grasp: InitialGrasp) -> None:
         grasp.q = np.zeros(9)  # type: ignore[misc]
 
 
-def test_plate_object_distance_is_signed(hand: HandModel, grasp: InitialGrasp) -> None:
+def test_contact_object_distance_is_signed(hand: HandModel, grasp: InitialGrasp) -> None:
     normal = grasp.contact_normals_in_base[0]
     for delta in (1e-3, -1e-3):
         hand.set_state(grasp.q, grasp.R_base_object, grasp.p_base_object + delta * normal)
         assert hand.contact_object_distance(0) == pytest.approx(delta, abs=1e-12)
-        assert plate_face_gap(hand, 0) == pytest.approx(delta, abs=1e-12)
+        assert contact_face_gap(hand, 0) == pytest.approx(delta, abs=1e-12)
 
 
 # ----------------------------------------------------------------------------- collisions
@@ -468,3 +469,30 @@ def test_unknown_contact_name_lists_the_colliding_geoms() -> None:
     with pytest.raises(ModelError) as err:
         HandModel.from_xml_string(ASSET.read_text(), contacts=["thumb", "f1_plate", "f2_plate"])
     _assert_one_line(err, "no geom or body 'thumb'", "'f0_plate'", "'object_geom'")
+
+
+# ----------------------------------------------------------------------------- 0.1 names
+
+
+def test_the_plate_names_of_release_0_1_warn_and_answer_as_the_new_ones(
+    hand: HandModel, grasp: InitialGrasp
+) -> None:
+    from reorient.model import hand_model as hm
+
+    hand.set_state(grasp.q, grasp.R_base_object, grasp.p_base_object)
+    pairs = [
+        (lambda: hand.plate_geom_names, lambda: hand.contact_geom_names),
+        (lambda: hand.plate_geom_ids, lambda: hand.contact_geom_ids),
+        (lambda: hand.plate_body_ids, lambda: hand.contact_body_ids),
+        (lambda: hand.plate_half_size, lambda: hand.contact_box_half_size),
+        (lambda: hand.plate_pose(1), lambda: hand.contact_geom_pose(1)),
+        (lambda: hand.plate_object_distance(1), lambda: hand.contact_object_distance(1)),
+        (lambda: grasp.contact_points_in_plate, lambda: grasp.contact_points_in_contact_geom),
+        (lambda: hm.contact_point_on_plate(hand, 1), lambda: hm.contact_point_on_face(hand, 1)),
+        (lambda: hm.plate_face_gap(hand, 1), lambda: hm.contact_face_gap(hand, 1)),
+    ]
+    for old, new in pairs:
+        with pytest.warns(DeprecationWarning, match="deprecated; use"):
+            value = old()
+        np.testing.assert_equal(value, new())
+    assert hm.PLATE_OBJECT_DISTMAX == hm.CONTACT_OBJECT_DISTMAX

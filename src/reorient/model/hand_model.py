@@ -4,14 +4,16 @@ Frames used throughout:
 
 * ``base``: the palm frame {U} = MuJoCo's world frame; z up, gravity along -z.
 * ``object``: the object frame {O}, fixed at the object's centre of mass (the body frame of
-  MuJoCo body ``object``; the model must put its inertial frame there).
-* ``plate``: the frame of finger i's third link, the plate box geom ``f{i}_plate``: x along the
-  link (the long side), y across it (the width), z the plate normal; the face that touches the
-  object is the +z face, at ``plate_half_size[2]`` along z.
+  the object's MuJoCo body; the model must put its inertial frame there).
+* ``contact_geom``: the frame of finger i's contact geom, MuJoCo's geom frame (for the
+  paper's hand, its plate ``f{i}_plate``: x along the link (the long side), y across it (the
+  width), z the plate normal; the face that touches the object is the +z face, at
+  ``contact_box_half_size[2]`` along z).
 
-The 9-vector ``q`` of hand joint angles [rad] is ordered as :attr:`HandModel.joint_names`
-(``f0_j1, f0_j2, f0_j3, f1_j1, ...``) everywhere: in ``set_state``, in the columns of every
-Jacobian, and in the rows/columns of the mass matrix.
+The vector ``q`` of the nq hand joint angles [rad] is ordered as :attr:`HandModel.joint_names`
+(finger by finger, palm to tip; the paper's hand: ``f0_j1, f0_j2, f0_j3, f1_j1, ...``)
+everywhere: in ``set_state``, in the columns of every Jacobian, and in the rows/columns of
+the mass matrix.
 
 :class:`HandModel` runs only the engine calls needed to bring derived quantities up to date:
 ``set_state`` runs ``mj_kinematics`` + ``mj_comPos`` (poses and Jacobians), ``update_dynamics``
@@ -21,6 +23,7 @@ adds the mass matrix and bias forces. Nobody else calls ``mj_*`` on the model's 
 from __future__ import annotations
 
 import copy
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from importlib import resources
@@ -50,9 +53,11 @@ IntArray = NDArray[np.intp]
 #: hand without a null space (the paper's: 9 joints, 9 rolling constraints) is unaffected.
 DEFAULT_NULLSPACE_GAIN = 1.0
 
-#: Bound passed to ``mj_geomDistance`` by :meth:`HandModel.plate_object_distance` [m]: farther
+#: Bound passed to ``mj_geomDistance`` by :meth:`HandModel.contact_object_distance` [m]: farther
 #: distances are reported as this value.
-PLATE_OBJECT_DISTMAX = 1.0
+CONTACT_OBJECT_DISTMAX = 1.0
+#: Deprecated: the 0.1 name of :data:`CONTACT_OBJECT_DISTMAX`; goes in the next release.
+PLATE_OBJECT_DISTMAX = CONTACT_OBJECT_DISTMAX
 
 _OBJ = mujoco.mjtObj
 
@@ -86,8 +91,8 @@ class HandModel:
         object_radius: the object geom's bounding radius [m] (a sphere's radius).
         object_mass: [kg].
         object_inertia: shape (3, 3), about the centre of mass, in the object frame [kg m^2].
-        plate_half_size: shape (3,), half extents of the box contact geoms (plates) in their
-            frame [m]; zeros without box contacts.
+        contact_box_half_size: shape (3,), half extents of the box contact geoms in their
+            frame [m] (the paper's hand: its plates); zeros without box contacts.
         friction: Coulomb friction coefficient of the finger-object contacts (MuJoCo's
             combination of each pair's sliding friction; the smallest pair's).
         joint_range: shape (nq, 2), [lower, upper] joint limits [rad] (+-inf if unlimited).
@@ -141,7 +146,7 @@ class HandModel:
             [j.torque_limit for j in desc.joints], dtype=np.float64
         )
 
-        # --- contact geoms ("plates" in the paper's hand) -----------------------------------
+        # --- contact geoms (the paper's hand: its plates) -----------------------------------
         self.contact_geom_names: tuple[str, ...] = desc.contact_geoms
         self.contact_geom_ids: IntArray = np.array(
             [f.contact_geom_id for f in desc.fingers], dtype=np.intp
@@ -162,13 +167,13 @@ class HandModel:
                 f"{desc.object_geom_type}; CONNECT plans for a sphere or ellipsoid object"
             )
         boxes = [f.contact_geom_id for f in desc.fingers if f.contact_geom_type == "box"]
-        #: Half extents of the plate boxes (the paper's hand); zeros without box contacts.
-        self.plate_half_size: FloatArray = (
+        #: Half extents of the box contact geoms (the paper's plates); zeros without boxes.
+        self.contact_box_half_size: FloatArray = (
             m.geom_size[boxes[0]].astype(np.float64).copy() if boxes else np.zeros(3)
         )
-        if boxes and not np.allclose(m.geom_size[boxes], self.plate_half_size, atol=1e-12):
+        if boxes and not np.allclose(m.geom_size[boxes], self.contact_box_half_size, atol=1e-12):
             raise ModelError(
-                f"model {source}: the contact plates differ in size: "
+                f"model {source}: the box contact geoms differ in size: "
                 f"{m.geom_size[boxes].tolist()}"
             )
 
@@ -239,10 +244,10 @@ class HandModel:
         # so that mj_collision reports near contacts without changing self.model.
         self._collision_model = copy.deepcopy(m)
         self._collision_margin = -1.0
-        # In that copy the plates and the object do not collide with each other (their
+        # In that copy the contact geoms and the object do not collide with each other (their
         # contacts are the planned ones, never reported), so mj_collision skips them; every
         # other pair keeps colliding: links collide with everything (bits 1|2|4), the object
-        # only with bit 2, the plates only with bit 4.
+        # only with bit 2, the contact geoms only with bit 4.
         cm = self._collision_model
         colliding = (cm.geom_contype != 0) | (cm.geom_conaffinity != 0)
         cm.geom_contype[colliding] = 7
@@ -384,7 +389,7 @@ class HandModel:
         return cls.from_xml_string(xml, source="reorient/assets/hand.xml")
 
     def _candidate_pairs(self) -> list[tuple[int, int]]:
-        """Geom pairs MuJoCo's collision filter lets collide, less the plate-object contacts.
+        """Geom pairs MuJoCo's collision filter lets collide, less the finger-object contacts.
 
         The filter is MuJoCo's: contype/conaffinity, different weld bodies, parent-child pairs
         (unless the parent is the world or the filter is disabled) and ``<exclude>`` pairs.
@@ -447,10 +452,10 @@ class HandModel:
         so the angular part is written as ``R_base_object^T omega``.
 
         Args:
-            q: shape (9,), hand joint angles [rad], in the order of :attr:`joint_names`.
+            q: shape (n_joints,), hand joint angles [rad], in the order of :attr:`joint_names`.
             R_base_object: shape (3, 3), object orientation (object -> base coordinates).
             p_base_object: shape (3,), object centre in the base frame [m].
-            qd: shape (9,), joint velocities [rad/s]; zero if None.
+            qd: shape (n_joints,), joint velocities [rad/s]; zero if None.
             V_object: shape (6,), ``(v_base, omega_base)`` [m/s, rad/s]; zero if None.
 
         ``R_base_object`` is not validated here (this runs ~10^5 times per plan; the
@@ -482,19 +487,19 @@ class HandModel:
         self._dynamics_current = False
 
     def joint_positions(self) -> FloatArray:
-        """Current hand joint angles, shape (9,) [rad] (a copy)."""
+        """Current hand joint angles, shape (n_joints,) [rad] (a copy)."""
         return self.data.qpos[self._hand_qpos_adr]
 
     def joint_velocities(self) -> FloatArray:
-        """Current hand joint velocities, shape (9,) [rad/s] (a copy)."""
+        """Current hand joint velocities, shape (n_joints,) [rad/s] (a copy)."""
         return self.data.qvel[self._hand_dof_adr]
 
     # ------------------------------------------------------------------ kinematics
     def contact_geom_pose(self, i: int) -> tuple[FloatArray, FloatArray]:
-        """Pose of finger i's contact geom frame (a plate's frame for the paper's hand).
+        """Pose of finger i's contact geom frame (the paper's hand: its plate's frame).
 
         Returns:
-            ``(R_base_geom, p_base_geom)``: shape (3, 3) and (3,) [m], copies.
+            ``(R_base_contact_geom, p_base_contact_geom)``: shape (3, 3) and (3,) [m], copies.
         """
         g = self.contact_geom_ids[i]
         return self.data.geom_xmat[g].reshape(3, 3).copy(), self.data.geom_xpos[g].copy()
@@ -505,14 +510,14 @@ class HandModel:
         return self.data.xmat[b].reshape(3, 3).copy(), self.data.xpos[b].copy()
 
     def point_jacobian(self, i: int, point_in_base: ArrayLike) -> tuple[FloatArray, FloatArray]:
-        """Jacobians of a point fixed to finger i's plate link, from ``mj_jac``.
+        """Jacobians of a point fixed to finger i's contact link, from ``mj_jac``.
 
         Args:
-            i: finger index 0..2.
+            i: finger index 0..n_fingers-1.
             point_in_base: shape (3,), the point's current position in the base frame [m].
 
         Returns:
-            ``(jacp, jacr)``, each shape (3, 9): the point's linear velocity [m/s] and the
+            ``(jacp, jacr)``, each shape (3, n_joints): the point's linear velocity [m/s] and the
             link's angular velocity [rad/s], both in the base frame, per unit joint velocity;
             columns in the order of :attr:`joint_names` (other fingers' columns are zero).
         """
@@ -523,7 +528,7 @@ class HandModel:
 
     @property
     def hand_dof_indices(self) -> NDArray[np.int64]:
-        """Indices of the 9 hand dofs among MuJoCo's nv velocity coordinates (order of q)."""
+        """Indices of the hand's dofs among MuJoCo's nv velocity coordinates (order of q)."""
         return self._hand_dof_adr  # type: ignore[no-any-return]
 
     def finger_kinematics(
@@ -534,7 +539,7 @@ class HandModel:
         Returns ``(geom_xmat (ngeom, 9), geom_xpos (ngeom, 3), xpos (nbody, 3),
         jacp_body (n_fingers, 3, nv), jacr_body (n_fingers, 3, nv))``: MuJoCo's own arrays
         (index them with :attr:`contact_geom_ids` / :attr:`contact_body_ids`) and ``mj_jacBody``
-        of each finger's plate body at its origin, in buffers the next call overwrites
+        of each finger's contact body at its origin, in buffers the next call overwrites
         (not updated when ``jacobians`` is False).
         """
         if not hasattr(self, "_pk_jp"):
@@ -626,7 +631,8 @@ class HandModel:
         self._dynamics_current = True
 
     def hand_mass_matrix(self) -> FloatArray:
-        """Joint-space inertia of the hand, shape (9, 9) [kg m^2], order of ``joint_names``.
+        """Joint-space inertia of the hand, shape (n_joints, n_joints) [kg m^2], order of
+        ``joint_names``.
 
         Calls :meth:`update_dynamics` first if the state changed since it last ran.
         """
@@ -636,7 +642,8 @@ class HandModel:
         return self._M_full[self._hand_dof_ix]
 
     def hand_bias_forces(self) -> FloatArray:
-        """Coriolis, centrifugal and gravity torques ``c(q, qd)`` of the hand, shape (9,) [N m].
+        """Coriolis, centrifugal and gravity torques ``c(q, qd)`` of the hand [N m], shape
+        (n_joints,).
 
         ``M qdd + c = tau + J^T f_ext``; at ``qd = 0`` this is the gravity torque. Calls
         :meth:`update_dynamics` first if the state changed since it last ran.
@@ -647,12 +654,13 @@ class HandModel:
 
     # ------------------------------------------------------------------ collisions
     def unexpected_contacts(self, margin: float = 0.0) -> list[tuple[str, str, float]]:
-        """Every contact or near contact other than the three plate-object contacts.
+        """Every contact or near contact other than the finger-object contacts.
 
         Runs MuJoCo's collision detection (``mj_collision``, on a private copy of the model
         whose geom margins equal ``margin``) for the current state and keeps the pairs listed
-        in :attr:`checked_geom_pairs`: links, plates and the object (the palm disc is drawn
-        only). Overwrites ``data.contact``. Costs about 5 us when nothing is near.
+        in :attr:`checked_geom_pairs`: links, contact geoms and the object (geoms that do not
+        collide, like the paper's palm disc, are drawn only). Overwrites ``data.contact``.
+        Costs about 5 us when nothing is near.
 
         Args:
             margin: report pairs closer than this [m]; 0 reports touching or penetrating pairs.
@@ -689,7 +697,7 @@ class HandModel:
     def contact_object_distance(self, i: int) -> float:
         """Signed distance between finger i's contact geom and the object, ``mj_geomDistance`` [m].
 
-        Negative means penetration; distances beyond :data:`PLATE_OBJECT_DISTMAX` are clipped.
+        Negative means penetration; distances beyond :data:`CONTACT_OBJECT_DISTMAX` are clipped.
         """
         return float(
             mujoco.mj_geomDistance(
@@ -697,7 +705,7 @@ class HandModel:
                 self.data,
                 int(self.contact_geom_ids[i]),
                 self.object_geom_id,
-                PLATE_OBJECT_DISTMAX,
+                CONTACT_OBJECT_DISTMAX,
                 None,
             )
         )
@@ -712,18 +720,19 @@ class HandModel:
     ) -> FloatArray:
         """Joint torques from MuJoCo's inverse dynamics (``mj_inverse``), a second path to eq. (12).
 
-        Each plate i feels the reaction ``-f_i`` of the force ``f_i`` it applies ON the object
-        at ``points_in_base[i]``; it is applied as an external wrench on the plate body
-        (``xfrc_applied``: force and moment about the body's centre of mass). Runs on a
+        Each finger i feels the reaction ``-f_i`` of the force ``f_i`` it applies ON the object
+        at ``points_in_base[i]``; it is applied as an external wrench on its contact body
+        (``mj_applyFT``: force and moment about the body's centre of mass). Runs on a
         private MjData, so the main state is untouched.
 
         Args:
-            q, qd, qdd: shape (9,), hand joint angles, velocities, accelerations.
+            q, qd, qdd: shape (n_joints,), hand joint angles [rad], velocities [rad/s],
+                accelerations [rad/s^2].
             points_in_base: shape (n_fingers, 3), contact points [m].
-            forces_on_object: shape (n_fingers, 3), forces of the plates on the object [N].
+            forces_on_object: shape (n_fingers, 3), forces of the fingers on the object [N].
 
         Returns:
-            Shape (9,), the actuator torques [N m] that produce ``qdd``.
+            Shape (n_joints,), the actuator torques [N m] that produce ``qdd``.
         """
         if not hasattr(self, "_inverse_model"):
             # A private copy without constraints: the contacts are represented by the given
@@ -739,7 +748,7 @@ class HandModel:
         d.qvel[self._hand_dof_adr] = qd
         d.qacc[self._hand_dof_adr] = qdd
         mujoco.mj_inverse(m, d)
-        # qfrc_inverse is the total generalized force needed; the plates' reactions supply
+        # qfrc_inverse is the total generalized force needed; the fingers' reactions supply
         # J^T (-f_i) of it (mapped by mj_applyFT), the actuators the rest.
         external = np.zeros(m.nv)
         points = np.asarray(points_in_base, dtype=np.float64)
@@ -756,7 +765,7 @@ class HandModel:
         For a curved contact geom (sphere, capsule, ellipsoid, cylinder) in the current state:
         the distance [m] from the point to the nearest point of the surface, and the unit
         outward normal there (base frame), the direction the finger pushes along.
-        Box (plate) contacts are checked against their face by the callers.
+        Box contacts (plates) are checked against their face by the callers.
         """
         g = int(self.contact_geom_ids[i])
         cache = self.__dict__.setdefault("_finger_surfaces", {})
@@ -791,8 +800,8 @@ class HandModel:
     def contact_points(self) -> tuple[FloatArray, FloatArray]:
         """Every finger's contact with the object in the current state.
 
-        A plate (box face): the foot of the perpendicular from the object's centre onto the
-        face plane, normal the face's; a curved geom: the object's nearest point from
+        A box (the paper's plate): the foot of the perpendicular from the object's centre onto
+        its face plane, normal the face's; a curved geom: the object's nearest point from
         ``mj_geomDistance``, normal the finger surface's outward normal there.
 
         Returns:
@@ -805,15 +814,16 @@ class HandModel:
             if int(self.model.geom_type[self.contact_geom_ids[i]]) != box:
                 points[i], normals[i] = self._curved_contact(i)
             else:
-                points[i] = contact_point_on_plate(self, i)
+                points[i] = contact_point_on_face(self, i)
                 normals[i] = self.contact_geom_pose(i)[0][:, 2]
         return points, normals
 
     def initial_grasp(self) -> InitialGrasp:
         """The initial grasp C_init: keyframe ``init`` if the model has one, else qpos0.
 
-        Leaves the model's state at that grasp (zero velocities). Contact points are the feet
-        of the perpendiculars from the sphere's centre onto each plate's face plane.
+        Leaves the model's state at that grasp (zero velocities). Contact points are those of
+        :meth:`contact_points` (for the paper's plates: the feet of the perpendiculars from the
+        sphere's centre onto each face plane).
         """
         m = self.model
         key = self.description.keyframe
@@ -823,70 +833,91 @@ class HandModel:
         p_base_object = qpos[self._obj_pos].astype(np.float64)
         self.set_state(q, R_base_object, p_base_object)
         points_in_base, normals = self.contact_points()
-        points_in_plate = np.empty_like(points_in_base)
+        points_in_geom = np.empty_like(points_in_base)
         for i in range(self.n_fingers):
             R_base_geom, p_base_geom = self.contact_geom_pose(i)
-            points_in_plate[i] = R_base_geom.T @ (points_in_base[i] - p_base_geom)
+            points_in_geom[i] = R_base_geom.T @ (points_in_base[i] - p_base_geom)
         points_in_object = (points_in_base - p_base_object) @ R_base_object
         return InitialGrasp(
             R_base_object=R_base_object,
             p_base_object=p_base_object,
             q=q,
             contact_points_in_base=points_in_base,
-            contact_points_in_plate=points_in_plate,
+            contact_points_in_contact_geom=points_in_geom,
             contact_points_in_object=points_in_object,
             contact_normals_in_base=normals,
         )
 
-    # The paper's names of the contact geoms ("plates"), kept for code written against
-    # them; new code uses the contact_* names above.
+    # The 0.1 names ("plate" for any contact geom), deprecated: each warns and goes in the
+    # next release; new code uses the contact_* names above.
     @property
     def plate_geom_names(self) -> tuple[str, ...]:
-        """Alias of :attr:`contact_geom_names`."""
+        """Deprecated alias of :attr:`contact_geom_names`."""
+        _renamed("HandModel.plate_geom_names", "contact_geom_names")
         return self.contact_geom_names
 
     @property
     def plate_geom_ids(self) -> IntArray:
-        """Alias of :attr:`contact_geom_ids`."""
+        """Deprecated alias of :attr:`contact_geom_ids`."""
+        _renamed("HandModel.plate_geom_ids", "contact_geom_ids")
         return self.contact_geom_ids
 
     @property
     def plate_body_ids(self) -> IntArray:
-        """Alias of :attr:`contact_body_ids`."""
+        """Deprecated alias of :attr:`contact_body_ids`."""
+        _renamed("HandModel.plate_body_ids", "contact_body_ids")
         return self.contact_body_ids
 
+    @property
+    def plate_half_size(self) -> FloatArray:
+        """Deprecated alias of :attr:`contact_box_half_size`."""
+        _renamed("HandModel.plate_half_size", "contact_box_half_size")
+        return self.contact_box_half_size
+
     def plate_pose(self, i: int) -> tuple[FloatArray, FloatArray]:
-        """Alias of :meth:`contact_geom_pose`."""
+        """Deprecated alias of :meth:`contact_geom_pose`."""
+        _renamed("HandModel.plate_pose", "contact_geom_pose")
         return self.contact_geom_pose(i)
 
     def plate_object_distance(self, i: int) -> float:
-        """Alias of :meth:`contact_object_distance`."""
+        """Deprecated alias of :meth:`contact_object_distance`."""
+        _renamed("HandModel.plate_object_distance", "contact_object_distance")
         return self.contact_object_distance(i)
+
+
+def _renamed(old: str, new: str) -> None:
+    """Warn that ``old`` is the deprecated 0.1 name of ``new`` (the caller's caller is named)."""
+    warnings.warn(
+        f"{old} is deprecated; use {new} (the old name goes in the next release)",
+        DeprecationWarning,
+        stacklevel=3,
+    )
 
 
 @dataclass(frozen=True)
 class InitialGrasp:
     """The initial grasp C_init = (R_init, x_init, theta_init, contact points).
 
-    Row i of each (3, 3) array belongs to finger i. Arrays are read-only copies.
+    Row i of each (n_fingers, 3) array belongs to finger i. Arrays are read-only copies.
 
     Attributes:
-        R_base_object: shape (3, 3), object orientation R_init (the identity for our model).
+        R_base_object: shape (3, 3), object orientation R_init (the identity for the paper's
+            task).
         p_base_object: shape (3,), object centre x_init in the base frame [m].
-        q: shape (9,), hand joint angles theta_init [rad], order of ``joint_names``.
-        contact_points_in_base: shape (3, 3) [m].
-        contact_points_in_plate: shape (3, 3), in each plate frame [m]; (0, 0, 0.005) at the
-            plate centre's face.
-        contact_points_in_object: shape (3, 3), in the object frame [m].
-        contact_normals_in_base: shape (3, 3), unit normals from each plate into the object
-            (the plate's +z axis).
+        q: shape (n_joints,), hand joint angles theta_init [rad], order of ``joint_names``.
+        contact_points_in_base: shape (n_fingers, 3) [m].
+        contact_points_in_contact_geom: shape (n_fingers, 3), in each finger's contact geom
+            frame [m] (the paper's plates: (0, 0, 0.005), the centre of the face).
+        contact_points_in_object: shape (n_fingers, 3), in the object frame [m].
+        contact_normals_in_base: shape (n_fingers, 3), unit normals from each finger into the
+            object (a plate's +z axis).
     """
 
     R_base_object: FloatArray
     p_base_object: FloatArray
     q: FloatArray
     contact_points_in_base: FloatArray
-    contact_points_in_plate: FloatArray
+    contact_points_in_contact_geom: FloatArray
     contact_points_in_object: FloatArray
     contact_normals_in_base: FloatArray
 
@@ -896,29 +927,48 @@ class InitialGrasp:
             arr.setflags(write=False)
             object.__setattr__(self, f.name, arr)
 
+    @property
+    def contact_points_in_plate(self) -> FloatArray:
+        """Deprecated alias of :attr:`contact_points_in_contact_geom`."""
+        _renamed("InitialGrasp.contact_points_in_plate", "contact_points_in_contact_geom")
+        return self.contact_points_in_contact_geom
 
-def contact_point_on_plate(hand: HandModel, i: int) -> FloatArray:
-    """Foot of the perpendicular from the sphere's centre onto plate i's face plane.
 
-    Uses the current state of ``hand``. Shape (3,), base frame [m].
+def contact_point_on_face(hand: HandModel, i: int) -> FloatArray:
+    """Foot of the perpendicular from the object's centre onto finger i's box face plane.
+
+    The face is the +z face of the box contact geom (the paper's plate). Uses the current
+    state of ``hand``. Shape (3,), base frame [m].
     """
-    R_base_plate, p_base_plate = hand.contact_geom_pose(i)
+    R_base_contact_geom, p_base_contact_geom = hand.contact_geom_pose(i)
     _, centre = hand.object_pose()
-    normal = R_base_plate[:, 2]
-    face = p_base_plate + hand.plate_half_size[2] * normal
+    normal = R_base_contact_geom[:, 2]
+    face = p_base_contact_geom + hand.contact_box_half_size[2] * normal
     return centre - float(normal @ (centre - face)) * normal
 
 
-def plate_face_gap(hand: HandModel, i: int) -> float:
-    """Signed distance from the sphere's surface to plate i's face plane, by geometry [m].
+def contact_face_gap(hand: HandModel, i: int) -> float:
+    """Signed distance from the sphere's surface to finger i's box face plane, by geometry [m].
 
     ``(centre - face point) . normal - radius`` for the current state; 0 at tangency.
     """
-    R_base_plate, p_base_plate = hand.contact_geom_pose(i)
+    R_base_contact_geom, p_base_contact_geom = hand.contact_geom_pose(i)
     _, centre = hand.object_pose()
-    normal = R_base_plate[:, 2]
-    face = p_base_plate + hand.plate_half_size[2] * normal
+    normal = R_base_contact_geom[:, 2]
+    face = p_base_contact_geom + hand.contact_box_half_size[2] * normal
     return float(normal @ (centre - face)) - hand.object_radius
+
+
+def contact_point_on_plate(hand: HandModel, i: int) -> FloatArray:
+    """Deprecated alias of :func:`contact_point_on_face`."""
+    _renamed("contact_point_on_plate", "contact_point_on_face")
+    return contact_point_on_face(hand, i)
+
+
+def plate_face_gap(hand: HandModel, i: int) -> float:
+    """Deprecated alias of :func:`contact_face_gap`."""
+    _renamed("plate_face_gap", "contact_face_gap")
+    return contact_face_gap(hand, i)
 
 
 def contact_jacobian(hand: HandModel, points_in_base: ArrayLike) -> FloatArray:
@@ -943,16 +993,18 @@ def contact_jacobian(hand: HandModel, points_in_base: ArrayLike) -> FloatArray:
 
 
 def check_grasp(hand: HandModel, grasp: InitialGrasp, margin: float = 1e-3) -> dict[str, float]:
-    """Validity checks of a grasp (issue 3, section 1), for the hand's model.
+    """Validity checks of a grasp of box contact geoms (the paper's plates; issue 3, section 1).
 
     Sets ``hand`` to the grasp's state (zero velocities) and measures:
 
-    * ``gap_mujoco_f{i}``: plate i - sphere signed distance by ``mj_geomDistance`` [m];
-    * ``gap_geometric_f{i}``: the same by geometry (:func:`plate_face_gap`) [m];
-    * ``offset_from_centre_f{i}``: distance of the contact point from the plate face's centre,
+    * ``gap_mujoco_f{i}``: finger i's contact geom - sphere signed distance by
+      ``mj_geomDistance`` [m];
+    * ``gap_geometric_f{i}``: the same by geometry (:func:`contact_face_gap`) [m];
+    * ``offset_from_centre_f{i}``: distance of the contact point from the box face's centre,
       measured in the face plane [m];
     * ``max_abs_gap_mujoco``, ``max_abs_gap_geometric``, ``max_offset_from_centre``;
-    * ``n_unexpected_contacts``: pairs other than the three contacts closer than ``margin``;
+    * ``n_unexpected_contacts``: pairs other than the finger-object contacts closer than
+      ``margin``;
     * ``min_unexpected_distance``: the smallest such distance [m] (``margin`` if none);
     * ``contact_jacobian_cond``: 2-norm condition number of :func:`contact_jacobian`.
 
@@ -966,11 +1018,11 @@ def check_grasp(hand: HandModel, grasp: InitialGrasp, margin: float = 1e-3) -> d
     points = np.empty((hand.n_fingers, 3))
     for i in range(hand.n_fingers):
         checks[f"gap_mujoco_f{i}"] = hand.contact_object_distance(i)
-        checks[f"gap_geometric_f{i}"] = plate_face_gap(hand, i)
-        R_base_plate, p_base_plate = hand.contact_geom_pose(i)
-        points[i] = contact_point_on_plate(hand, i)
-        in_plate = R_base_plate.T @ (points[i] - p_base_plate)
-        checks[f"offset_from_centre_f{i}"] = float(np.hypot(in_plate[0], in_plate[1]))
+        checks[f"gap_geometric_f{i}"] = contact_face_gap(hand, i)
+        R_base_contact_geom, p_base_contact_geom = hand.contact_geom_pose(i)
+        points[i] = contact_point_on_face(hand, i)
+        in_geom = R_base_contact_geom.T @ (points[i] - p_base_contact_geom)
+        checks[f"offset_from_centre_f{i}"] = float(np.hypot(in_geom[0], in_geom[1]))
     n = range(hand.n_fingers)
     checks["max_abs_gap_mujoco"] = max(abs(checks[f"gap_mujoco_f{i}"]) for i in n)
     checks["max_abs_gap_geometric"] = max(abs(checks[f"gap_geometric_f{i}"]) for i in n)

@@ -241,7 +241,7 @@ def _figure_specs(plan: PlanFile, hand: HandModel) -> list[tuple[str, str, str, 
 def _contact_paths_caption(hand: HandModel) -> str:
     kinds = {f.contact_geom_type for f in hand.description.fingers}
     if kinds == {"box"}:
-        hx, hy = 2e3 * hand.plate_half_size[0], 2e3 * hand.plate_half_size[1]
+        hx, hy = 2e3 * hand.contact_box_half_size[0], 2e3 * hand.contact_box_half_size[1]
         return ("Each contact point's path on the contact face of its finger's third link, in "
                 "the plate frame (x along the link, y across it); the rectangle is the plate "
                 f"face ({hx:.0f} x {hy:.0f} mm).")
