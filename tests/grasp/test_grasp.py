@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from cli_helpers import run_cli
-from model_paths import ALLEGRO  # noqa: E402
+from model_paths import ALLEGRO, shared_models  # noqa: E402
 from reorient import cli
 from reorient.connect.contact_forces import build_contact_force_problem, solve_contact_forces
 from reorient.execution.simulation import ContactParameters
@@ -35,6 +35,7 @@ from reorient.model.hand_description import HandDescription
 from reorient.model.model_io import compile_model, load_mjcf
 
 SCENE = ALLEGRO / "scene_right.xml"
+LEAP_SCENE = shared_models() / "leap_hand" / "scene_sphere.xml"
 TIPS = ["ff_tip", "mf_tip", "rf_tip", "th_tip"]
 TORQUE_LIMIT = 0.7
 needs_allegro = pytest.mark.skipif(not SCENE.is_file(), reason=f"{SCENE} not present")
@@ -140,6 +141,10 @@ def test_written_model_is_found_touching_at_its_keyframe(written: Any) -> None:
     assert desc.contacts_from == "touching"
     assert [f.link_body for f in desc.fingers] == TIPS
     assert list(desc.contact_geoms) == result["contact_geoms"]
+    assert result["contacts_from"] == "distal"
+    assert result["fingertips"] == [
+        {"geom": f"body:{b}#1", "body": b, "rule": None} for b in TIPS
+    ]
 
 
 def test_forces_hold_the_object_in_the_cones_within_the_torque_limits(written: Any) -> None:
@@ -261,9 +266,11 @@ def test_same_seed_same_file_bit_for_bit(grasp_folder: Path, tmp_path: Path) -> 
     path, _ = _write("ellipsoid", grasp_folder)
     again = tmp_path / "again.xml"
     argv = ["grasp", "--model", str(SCENE), "--torque-limit", str(TORQUE_LIMIT)]
-    code, _ = _grasp_cli([*argv, "--out", str(again)])
+    code, text = _grasp_cli([*argv, "--out", str(again)])
     assert code == 0
     assert again.read_bytes() == path.read_bytes()
+    contacts = ", ".join(f"'body:{b}#1' on '{b}'" for b in TIPS)
+    assert f"  contacts                    distal: {contacts}\n" in text
     model = mujoco.MjModel.from_xml_path(str(again))
     assert model.nkey == 1 and model.key(0).name == "grasp"
 
@@ -296,6 +303,74 @@ def test_default_contacts_are_the_fingertips() -> None:
     assert default_contact_geoms(model, model.body("object").id) == TIPS
     desc = describe_for_grasp(model, "allegro", torque_limit=TORQUE_LIMIT)
     assert desc.contacts_from == "distal" and [f.link_body for f in desc.fingers] == TIPS
+    # One colliding geom per distal body: the rule had nothing to decide.
+    assert [f.fingertip_rule for f in desc.fingers] == [""] * 4
+
+
+@pytest.mark.skipif(not LEAP_SCENE.is_file(), reason=f"{LEAP_SCENE} not present")
+def test_leap_default_contacts_are_its_tips_without_contacts_option() -> None:
+    """LEAP's distal bodies have 4 colliding geoms each; the grasp takes the tip meshes by
+    the fingertip rule (named ``*tip*``) and says so, where it used to need --contacts."""
+    model = compile_model(load_mjcf(LEAP_SCENE))
+    names = ["if_tip", "mf_tip", "rf_tip", "th_tip"]
+    assert default_contact_geoms(model, model.body("object").id) == names
+    desc = describe_for_grasp(model, "leap", torque_limit=0.5)
+    assert desc.contacts_from == "distal" and list(desc.contact_geoms) == names
+    rule = "named *tip*, 1 of 4 colliding geoms"
+    assert [f.fingertip_rule for f in desc.fingers] == [rule] * 4
+    assert desc.contacts_line().startswith(f"distal: 'if_tip' on 'if_ds' ({rule}), ")
+
+
+def test_grasp_prints_the_fingertips_it_chose(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A three-finger hand built here whose distal bodies carry a pad (8 mm from the last
+    joint) and a nail (30 mm): the grasp's contacts are the nails, and its output says why
+    (found or not; two restarts keep this fast)."""
+    model = tmp_path / "three.xml"
+    model.write_text(THREE_FINGERS)
+    out = tmp_path / "g.xml"
+    code, stdout, _ = run_cli(["grasp", "--model", str(model), "--restarts", "2",
+                               "--out", str(out)], capsys)  # fmt: skip
+    assert code in (0, 1), stdout
+    rule = "farthest from joint 'f{i}_j1': 30.0 mm (next 8.0 mm), 1 of 2 colliding geoms"
+    expected = ", ".join(f"'f{i}_nail' on 'f{i}_distal' ({rule.format(i=i)})" for i in range(3))
+    assert f"contacts                    distal: {expected}\n" in stdout
+    # --contacts overrides the rule.
+    code, stdout, _ = run_cli(["grasp", "--model", str(model), "--restarts", "1", "--contacts",
+                               "f0_pad,f1_distal,f2_nail", "--out", str(out)], capsys)  # fmt: skip
+    assert code in (0, 1)
+    assert (f"given: 'f0_pad' on 'f0_distal', 'f1_nail' on 'f1_distal' ({rule.format(i=1)}), "
+            "'f2_nail' on 'f2_distal'\n") in stdout  # fmt: skip
+
+
+def _three_fingers() -> str:
+    fingers = []
+    for i in range(3):
+        a = 2 * math.pi * i / 3
+        c, s = math.cos(a), math.sin(a)
+        axis = f"{-s:.6f} {c:.6f} 0"
+        fingers.append(
+            f'<body name="f{i}_base" pos="{0.06 * c:.6f} {0.06 * s:.6f} 0">'
+            f'<joint name="f{i}_j0" type="hinge" axis="{axis}" range="-1 1"/>'
+            '<geom type="capsule" fromto="0 0 0 0 0 0.05" size="0.006"/>'
+            f'<body name="f{i}_distal" pos="0 0 0.05">'
+            f'<joint name="f{i}_j1" type="hinge" axis="{axis}" range="-1.5 1.5"/>'
+            f'<geom name="f{i}_pad" type="box" size="0.005 0.005 0.005" pos="0 0 0.008"/>'
+            f'<geom name="f{i}_nail" type="sphere" size="0.008" pos="0 0 0.03"/>'
+            "</body></body>"
+        )
+    motors = "".join(f'<motor joint="f{i}_j{k}" ctrlrange="-1 1"/>'
+                     for i in range(3) for k in range(2))  # fmt: skip
+    return (
+        "<mujoco><worldbody>" + "".join(fingers)
+        + '<body name="ball" pos="0 0 0.07"><freejoint/>'
+        '<geom type="sphere" size="0.03" mass="0.05"/></body>'
+        f"</worldbody><actuator>{motors}</actuator></mujoco>"
+    )  # fmt: skip
+
+
+THREE_FINGERS = _three_fingers()
 
 
 def test_distance_jacobians_match_finite_differences() -> None:

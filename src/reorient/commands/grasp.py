@@ -85,8 +85,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         type=_contact_list,
         default=None,
         metavar="G1,G2,...",
-        help="contact geoms (or bodies with one colliding geom); default: the "
-        "geoms touching the object, else the distal geom of every finger",
+        help="contact geoms (a body stands for its fingertip); default: the geoms touching "
+        "the object, else the fingertip of every finger (its only colliding geom, else the "
+        "one named *tip*, else the one farthest from the finger's last joint)",
     )
     parser.add_argument(
         "--torque-limit",
@@ -159,6 +160,7 @@ def summary(grasp: Grasp, desc: HandDescription, out: Path, key: str, seed: int)
             f"mu {c.friction:g}"
         )
     lines += [
+        f"  contacts                    {desc.contacts_line()}",
         f"  least friction that holds   {100 * grasp.friction_used:.0f} % of mu",
         f"  largest torque              {100 * grasp.torque_ratio:.0f} % of its limit",
         f"  resists                     {grasp.quality:.2f} object weights in any direction",
@@ -212,6 +214,7 @@ def run(args: argparse.Namespace) -> int:
                               "failures": exc.failures}))  # fmt: skip
         else:
             print(f"grasp NOT FOUND (seed {args.seed}): {exc}")
+            print(f"  contacts                    {desc.contacts_line()}")
         sys.stdout.flush()
         return EXIT_NOT_FOUND
     progress.close()
@@ -220,7 +223,13 @@ def run(args: argparse.Namespace) -> int:
         handle.write(xml)
     if args.json:
         head = {"found": True, "out": str(out), "key": args.key, "seed": args.seed}
-        print(json.dumps({**head, "contact_geoms": list(desc.contact_geoms), **grasp.to_json()}))
+        fingertips = [
+            {"geom": f.contact_geom, "body": f.link_body, "rule": f.fingertip_rule or None}
+            for f in desc.fingers
+        ]
+        print(json.dumps({**head, "contact_geoms": list(desc.contact_geoms),
+                          "contacts_from": desc.contacts_from, "fingertips": fingertips,
+                          **grasp.to_json()}))  # fmt: skip
     else:
         print(summary(grasp, desc, out, args.key, args.seed))
     sys.stdout.flush()

@@ -117,8 +117,10 @@ def add_planner_arguments(parser: argparse.ArgumentParser) -> None:
         type=_contact_list,
         default=None,
         metavar="G1,G2,...",
-        help="contact geoms (or bodies with one colliding geom), one per finger (default: the "
-        "model's custom text 'reorient:contacts', else the geoms touching the object)",
+        help="contact geoms, one per finger; a body stands for its fingertip (its only "
+        "colliding geom, else the one named *tip*, else the one farthest from its last joint); "
+        "default: the model's custom text 'reorient:contacts', else the geoms touching the "
+        "object",
     )
     parser.add_argument(
         "--torque-limit",
@@ -301,6 +303,7 @@ def summary(plan: Plan, out: Path | None) -> str:
         f"  wall time             {s.wall_time_s:.3f} s",
         f"  strategy              {plan.task.parameters.strategy} "
         f"(sampler {plan.task.parameters.sampler})",
+        f"  contacts              {plan.task.hand.description.contacts_line()}",
     ]
     if s.searches > 1:
         lines.append(f"  searches (best of)    {s.searches}")

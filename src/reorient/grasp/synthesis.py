@@ -75,7 +75,7 @@ from reorient.connect.contact_forces import (
 from reorient.errors import ModelError, ReorientError
 from reorient.execution.simulation import ContactParameters
 from reorient.model.contact_kinematics import ContactMode
-from reorient.model.hand_description import ActuatorKind, HandDescription
+from reorient.model.hand_description import ActuatorKind, HandDescription, distal_fingertips
 
 FloatArray = NDArray[np.float64]
 
@@ -332,10 +332,6 @@ def _geom_name(model: mujoco.MjModel, g: int) -> str:
     return f"body:{body}#{int(g - model.body_geomadr[b])}"
 
 
-def _colliding(model: mujoco.MjModel, g: int) -> bool:
-    return bool(model.geom_contype[g] or model.geom_conaffinity[g])
-
-
 def checked_pairs(model: mujoco.MjModel) -> list[tuple[int, int]]:
     """The geom pairs MuJoCo's collision detection checks, ``(g1, g2)`` with ``g1 < g2``.
 
@@ -436,45 +432,25 @@ def contact_frame(normal: FloatArray) -> FloatArray:
 
 
 def default_contact_geoms(model: mujoco.MjModel, object_body: int) -> list[str]:
-    """The distal colliding geom of every finger: the default contacts of a grasp.
+    """The fingertip of every finger: the default contacts of a grasp.
 
-    For every leaf of the kinematic tree that some joint moves (outside the object's
-    subtree), the deepest body on the way to the world that carries colliding geoms;
-    its one colliding geom (named by the geom's name, or by the body's name when the
-    geom has none). Ordered by geom id.
+    The geoms of :func:`reorient.model.hand_description.distal_fingertips` (for every leaf of
+    the kinematic tree that some joint moves, outside the object's subtree, the deepest body
+    on the way to the world with colliding geoms, and its fingertip by the fingertip rule),
+    ordered by geom id; each named by the geom's name, or by the body's name when the geom is
+    unnamed and the body's only colliding geom, else by its ``body:<body>#<k>`` label.
 
     Raises:
-        ModelError: such a body carries several colliding geoms, or no finger is found.
+        ModelError: no finger is found, or the fingertip rule cannot decide.
     """
-    m = model
-    children = np.zeros(m.nbody, dtype=int)
-    for b in range(1, m.nbody):
-        children[int(m.body_parentid[b])] += 1
-    object_root = int(m.body_rootid[object_body])
-    found: dict[int, str] = {}
-    for leaf in range(1, m.nbody):
-        if children[leaf] or int(m.body_rootid[leaf]) == object_root:
-            continue
-        b = leaf
-        while b != 0 and int(m.body_weldid[b]) != 0:
-            first, count = int(m.body_geomadr[b]), int(m.body_geomnum[b])
-            geoms = [g for g in range(first, first + count) if _colliding(m, g)]
-            if len(geoms) > 1:
-                body = mujoco.mj_id2name(m, _OBJ.mjOBJ_BODY, b)
-                raise ModelError(
-                    f"body '{body}' at the end of a finger has {len(geoms)} colliding geoms "
-                    f"({', '.join(_geom_name(m, g) for g in geoms)}); name the contacts with "
-                    "--contacts"
-                )
-            if geoms:
-                g = geoms[0]
-                name = mujoco.mj_id2name(m, _OBJ.mjOBJ_GEOM, g)
-                found[g] = name or str(mujoco.mj_id2name(m, _OBJ.mjOBJ_BODY, b))
-                break
-            b = int(m.body_parentid[b])
-    if not found:
-        raise ModelError("no finger with a colliding geom moved by a joint; pass --contacts")
-    return [found[g] for g in sorted(found)]
+    names = []
+    for choice in distal_fingertips(model, object_body):
+        g = choice.geom_id
+        name = mujoco.mj_id2name(model, _OBJ.mjOBJ_GEOM, g)
+        if not name and not choice.decided:
+            name = mujoco.mj_id2name(model, _OBJ.mjOBJ_BODY, choice.body_id)
+        names.append(str(name) if name else _geom_name(model, g))
+    return names
 
 
 # ------------------------------------------------------------------------------ torques
@@ -1204,10 +1180,12 @@ def describe_for_grasp(
 ) -> HandDescription:
     """The hand description a grasp is synthesized for.
 
-    Contacts: ``contacts`` if given; else the model's custom text or the geoms touching the
-    object in its initial state (as :meth:`HandDescription.from_model` finds them); else,
-    when none touches, :func:`default_contact_geoms` (the distal geom of every finger),
-    with ``contacts_from = "distal"``.
+    Contacts: ``contacts`` if given (a body named there stands for its fingertip); else the
+    model's custom text or the geoms touching the object in its initial state (as
+    :meth:`HandDescription.from_model` finds them); else, when none touches, the fingertip of
+    every finger (:func:`reorient.model.hand_description.distal_fingertips`), with
+    ``contacts_from = "distal"`` and each finger's :attr:`FingerDescription.fingertip_rule`
+    saying how its geom was chosen.
 
     Raises:
         ModelError: as :meth:`HandDescription.from_model`.
@@ -1220,6 +1198,11 @@ def describe_for_grasp(
         if "no geom touches the object" not in str(first):
             raise
     body = find_object(model, object_body, source)[0]
-    names = default_contact_geoms(model, body)
+    choices = distal_fingertips(model, body, source)
+    names = [_geom_name(model, c.geom_id) for c in choices]
     desc = HandDescription.from_model(model, source, object_body, names, torque_limit)
-    return replace(desc, contacts_from="distal")
+    fingers = tuple(
+        replace(f, fingertip_rule=c.rule if c.decided else "")
+        for f, c in zip(desc.fingers, choices, strict=True)
+    )
+    return replace(desc, fingers=fingers, contacts_from="distal")

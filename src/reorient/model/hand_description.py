@@ -9,6 +9,13 @@ finds, with as little user input as possible:
   ``reorient:contacts`` (``<custom><text name="reorient:contacts" data="g1 g2 g3"/></custom>``),
   or else the geoms that touch the object in the initial state (the keyframe asked for, the
   keyframe ``init`` when the model has one, else ``qpos0``);
+* the **fingertip** of a body with several colliding geoms (a body named as a contact, or a
+  finger's distal body when ``reorient grasp`` picks the contacts), by one stated rule
+  (:func:`choose_fingertip`): its only colliding geom; else the one geom whose name contains
+  ``tip`` (any case); else, among all of them (or among those named ``*tip*`` when several
+  are), the geom whose centre is farthest from the anchor of the last joint that moves the
+  body (that distance does not depend on the joint angles). A tie within
+  :data:`FINGERTIP_TIE` is an error naming the tied geoms; ``--contacts`` overrides;
 * the **fingers**: the kinematic chain from the world to each contact geom's body, and the
   hinge or slide joints on it, root to tip. ``q`` lists every chain's joints, finger by finger
   (a joint shared by two chains, such as a wrist, appears once, in the first finger's block);
@@ -50,6 +57,10 @@ _JOINT_TYPES = {
 CUSTOM_CONTACTS = "reorient:contacts"
 #: Name of the model's custom text that names the object body.
 CUSTOM_OBJECT = "reorient:object"
+#: A geom whose name contains this, in any case, is taken as its body's fingertip.
+FINGERTIP_MARK = "tip"
+#: Two geoms' distances from the last joint closer than this tie in the fingertip rule [m].
+FINGERTIP_TIE = 1e-6
 #: Name of the keyframe used as the initial grasp when the user names none.
 DEFAULT_KEYFRAME = "init"
 #: A geom within this distance of the object in the initial state touches it [m].
@@ -117,6 +128,9 @@ class FingerDescription:
         link_body_id: its MuJoCo id.
         joints: indices into :attr:`HandDescription.joints` of the chain's joints, root first.
         friction: sliding friction coefficient of this geom against the object's geom.
+        fingertip_rule: how the geom was picked among its body's colliding geoms by the
+            fingertip rule (:class:`FingertipChoice`), e.g. ``"named *tip*, 1 of 4 colliding
+            geoms"``; empty when the geom itself was named or found touching.
     """
 
     index: int
@@ -127,6 +141,7 @@ class FingerDescription:
     link_body_id: int
     joints: tuple[int, ...]
     friction: float
+    fingertip_rule: str = ""
 
 
 @dataclass(frozen=True)
@@ -144,7 +159,8 @@ class HandDescription:
             chains meet only at the world).
         keyframe: the keyframe the initial state was read from, ``None`` for ``qpos0``.
         contacts_from: how the contact geoms were found (``"given"``, ``"custom"``,
-            ``"touching"``).
+            ``"touching"``; ``"distal"`` for :func:`reorient.grasp.describe_for_grasp`'s
+            fingertips).
     """
 
     source: str
@@ -194,11 +210,22 @@ class HandDescription:
                 f"{self.joints[j].name} (|tau| <= {self.joints[j].torque_limit:g})"
                 for j in f.joints
             )
+            rule = f" ({f.fingertip_rule})" if f.fingertip_rule else ""
             lines.append(
                 f"  finger {f.index}: {f.contact_geom_type} '{f.contact_geom}' on "
-                f"'{f.link_body}', mu {f.friction:g}; joints {joints}"
+                f"'{f.link_body}'{rule}, mu {f.friction:g}; joints {joints}"
             )
         return "\n".join(lines)
+
+    def contacts_line(self) -> str:
+        """One line: where the contacts come from and each one, with its fingertip rule, e.g.
+        ``distal: 'if_tip' on 'if_ds' (named *tip*, 1 of 4 colliding geoms), ...``."""
+        parts = [
+            f"'{f.contact_geom}' on '{f.link_body}'"
+            + (f" ({f.fingertip_rule})" if f.fingertip_rule else "")
+            for f in self.fingers
+        ]
+        return f"{self.contacts_from}: {', '.join(parts)}"
 
     @classmethod
     def from_model(
@@ -217,9 +244,9 @@ class HandDescription:
             source: how the model is named in error messages.
             object_body: the object's body; default the one body with a free joint (or the
                 model's custom text ``reorient:object``).
-            contacts: contact geoms by geom name, or by body name when the body has exactly
-                one colliding geom; default the custom text ``reorient:contacts``, else the
-                geoms touching the object in the initial state.
+            contacts: contact geoms by geom name, or by body name (the body's fingertip:
+                :func:`choose_fingertip`); default the custom text ``reorient:contacts``,
+                else the geoms touching the object in the initial state.
             torque_limit: symmetric torque limit [N m] for joints whose model gives none.
             keyframe: the keyframe holding the initial state; default ``init`` if present.
 
@@ -227,6 +254,59 @@ class HandDescription:
             ModelError: what is missing, naming what the model does have.
         """
         return _Reader(model, source).describe(object_body, contacts, torque_limit, keyframe)
+
+
+@dataclass(frozen=True)
+class FingertipChoice:
+    """The fingertip of a body with colliding geoms, and the step of the rule that chose it.
+
+    The rule (the module docstring): the body's only colliding geom; else its one geom named
+    ``*tip*`` (:data:`FINGERTIP_MARK`, any case); else, among all its colliding geoms (or
+    those named ``*tip*`` when several are), the one whose centre (``geom_xpos``; a mesh's
+    centroid) is farthest from the anchor of the last joint that moves the body.
+
+    Attributes:
+        geom_id: the chosen geom; body_id: its body.
+        candidates: the body's colliding geoms, by id.
+        rule: the step that decided, in words (``"its only colliding geom"``, ``"named *tip*,
+            1 of 4 colliding geoms"``, ``"farthest from joint 'if_dip': 36.6 mm (next
+            30.6 mm), 1 of 4 colliding geoms"``).
+    """
+
+    geom_id: int
+    body_id: int
+    candidates: tuple[int, ...]
+    rule: str
+
+    @property
+    def decided(self) -> bool:
+        """Whether the rule had a choice to make (the body has several colliding geoms)."""
+        return len(self.candidates) > 1
+
+
+def choose_fingertip(model: mujoco.MjModel, body: int, source: str = "<model>") -> FingertipChoice:
+    """The fingertip of ``body`` by the fingertip rule (see :class:`FingertipChoice`).
+
+    Raises:
+        ModelError: the body has no colliding geom, no joint moves it while the rule needs
+            one, or two geoms tie (naming them; pass ``--contacts``).
+    """
+    return _Reader(model, source).fingertip(body)
+
+
+def distal_fingertips(
+    model: mujoco.MjModel, object_body: int, source: str = "<model>"
+) -> list[FingertipChoice]:
+    """The fingertip of every finger: the contacts ``reorient grasp`` uses by default.
+
+    For every leaf of the kinematic tree that some joint moves (outside the object's
+    subtree), the deepest body on the way to the world that carries colliding geoms, and its
+    fingertip (:func:`choose_fingertip`). Ordered by geom id.
+
+    Raises:
+        ModelError: no finger is found, or the fingertip rule cannot decide.
+    """
+    return _Reader(model, source).distal_fingertips(object_body)
 
 
 def geom_label(model: mujoco.MjModel, g: int) -> str:
@@ -334,8 +414,10 @@ class _Reader:
         return m.key_qpos[k].copy(), name
 
     # ------------------------------------------------------------------ contacts
-    def resolve_geom(self, name: str, object_body: int) -> int:
+    def resolve_geom(self, name: str, object_body: int) -> tuple[int, str]:
+        """The geom a contact name means, and the fingertip rule's words when it chose one."""
         m = self.m
+        rule = ""
         g = int(mujoco.mj_name2id(m, _OBJ.mjOBJ_GEOM, name))
         if g < 0 and name.startswith("body:") and "#" in name:
             # The name this module gives an unnamed geom: body:<body>#<k>.
@@ -350,20 +432,86 @@ class _Reader:
                 raise self.error(
                     f"no geom or body '{name}' for a contact (colliding geoms: {_listing(named)})"
                 )
-            on_body = [
-                i
-                for i in range(int(m.body_geomadr[b]), int(m.body_geomadr[b] + m.body_geomnum[b]))
-                if self.colliding(i)
-            ]
-            if len(on_body) != 1:
-                raise self.error(
-                    f"body '{name}' has {len(on_body)} colliding geoms "
-                    f"({_listing([self.geom_name(i) for i in on_body])}); name the geom"
-                )
-            g = on_body[0]
+            choice = self.fingertip(b)
+            g = choice.geom_id
+            rule = choice.rule if choice.decided else ""
         if int(m.geom_bodyid[g]) == object_body:
             raise self.error(f"contact geom '{name}' belongs to the object")
-        return g
+        return g, rule
+
+    def body_colliding(self, b: int) -> list[int]:
+        m = self.m
+        first, count = int(m.body_geomadr[b]), int(m.body_geomnum[b])
+        return [g for g in range(first, first + count) if self.colliding(g)]
+
+    def last_joint(self, body: int) -> int:
+        """The joint nearest the tip on the chain from the world to ``body`` (-1: none)."""
+        m = self.m
+        b = body
+        while b != 0:
+            if int(m.body_jntnum[b]):
+                return int(m.body_jntadr[b]) + int(m.body_jntnum[b]) - 1
+            b = int(m.body_parentid[b])
+        return -1
+
+    def fingertip(self, b: int) -> FingertipChoice:
+        m = self.m
+        geoms = self.body_colliding(b)
+        if not geoms:
+            raise self.error(f"body '{self.body_name(b)}' has no colliding geom for a contact")
+        of = f"1 of {len(geoms)} colliding geoms"
+        if len(geoms) == 1:
+            return FingertipChoice(geoms[0], b, tuple(geoms), "its only colliding geom")
+        named = [g for g in geoms if FINGERTIP_MARK in (_name(m, _OBJ.mjOBJ_GEOM, g) or "").lower()]
+        if len(named) == 1:
+            return FingertipChoice(named[0], b, tuple(geoms), f"named *{FINGERTIP_MARK}*, {of}")
+        pool = named or geoms
+        j = self.last_joint(b)
+        if j < 0:
+            raise self.error(
+                f"body '{self.body_name(b)}' has {len(geoms)} colliding geoms "
+                f"({_listing([self.geom_name(g) for g in geoms])}) and no joint moves it; "
+                "name the contact geom"
+            )
+        d = mujoco.MjData(m)
+        mujoco.mj_kinematics(m, d)
+        reach = {g: float(np.linalg.norm(d.geom_xpos[g] - d.xanchor[j])) for g in pool}
+        ranked = sorted(pool, key=lambda g: (-reach[g], g))
+        best, second = ranked[0], ranked[1]
+        if reach[best] - reach[second] < FINGERTIP_TIE:
+            tied = [g for g in ranked if reach[best] - reach[g] < FINGERTIP_TIE]
+            raise self.error(
+                f"body '{self.body_name(b)}': the fingertip rule cannot choose between "
+                f"{_listing([self.geom_name(g) for g in tied])} (each {reach[best] * 1e3:.3f} mm "
+                f"from joint '{self.joint_name(j)}'); name the contact geom with --contacts"
+            )
+        among = f"of {len(named)} named *{FINGERTIP_MARK}*, " if named else ""
+        return FingertipChoice(
+            best, b, tuple(geoms),
+            f"farthest from joint '{self.joint_name(j)}': {reach[best] * 1e3:.1f} mm (next "
+            f"{reach[second] * 1e3:.1f} mm), {among}{of}",
+        )  # fmt: skip
+
+    def distal_fingertips(self, object_body: int) -> list[FingertipChoice]:
+        m = self.m
+        children = np.zeros(m.nbody, dtype=int)
+        for b in range(1, m.nbody):
+            children[int(m.body_parentid[b])] += 1
+        object_root = int(m.body_rootid[object_body])
+        found: dict[int, FingertipChoice] = {}
+        for leaf in range(1, m.nbody):
+            if children[leaf] or int(m.body_rootid[leaf]) == object_root:
+                continue
+            b = leaf
+            while b != 0 and int(m.body_weldid[b]) != 0:
+                if self.body_colliding(b):
+                    choice = self.fingertip(b)
+                    found[choice.geom_id] = choice
+                    break
+                b = int(m.body_parentid[b])
+        if not found:
+            raise self.error("no finger with a colliding geom moved by a joint; pass --contacts")
+        return [found[g] for g in sorted(found)]
 
     def touching(self, object_geom: int, object_body: int, qpos: np.ndarray) -> list[int]:
         m = self.m
@@ -504,6 +652,7 @@ class _Reader:
         return float(max(m.geom_friction[g1, 0], m.geom_friction[g2, 0]))
 
     # ------------------------------------------------------------------ all
+    # ------------------------------------------------------------------ all
     def describe(
         self,
         object_body: str | None,
@@ -517,14 +666,16 @@ class _Reader:
         ob, oj, og = self.find_object(object_body)
         qpos, key = self.initial_qpos(keyframe)
         if contacts:
-            geoms, how = [self.resolve_geom(c, ob) for c in contacts], "given"
+            chosen, how = [self.resolve_geom(c, ob) for c in contacts], "given"
         else:
             text = self.custom_text(CUSTOM_CONTACTS)
             if text and text.replace(",", " ").split():
                 names = text.replace(",", " ").split()
-                geoms, how = [self.resolve_geom(c, ob) for c in names], "custom"
+                chosen, how = [self.resolve_geom(c, ob) for c in names], "custom"
             else:
-                geoms, how = self.touching(og, ob, qpos), "touching"
+                chosen, how = [(g, "") for g in self.touching(og, ob, qpos)], "touching"
+        geoms = [g for g, _ in chosen]
+        rules = [rule for _, rule in chosen]
         if len(set(geoms)) != len(geoms):
             raise self.error(
                 f"a contact geom is listed twice ({_listing([self.geom_name(g) for g in geoms])})"
@@ -569,8 +720,9 @@ class _Reader:
                 link_body_id=int(m.geom_bodyid[g]),
                 joints=tuple(order.index(j) for j in chain),
                 friction=self.pair_friction(g, og),
+                fingertip_rule=rule,
             )
-            for i, (g, chain) in enumerate(zip(geoms, chains, strict=True))
+            for i, (g, chain, rule) in enumerate(zip(geoms, chains, rules, strict=True))
         )
         return HandDescription(
             source=self.source,
