@@ -174,7 +174,7 @@ def test_resume_refuses_a_file_of_another_task_function(tmp_path: Path) -> None:
     results = tmp_path / "r.jsonl"
     options = ExecutorOptions(results_path=results, resume=True)
     for header in (
-        {"reorient_results": 2, "run": "executor_tasks:task", "function": "other:thing"},
+        {"reorient_results": 2, "run": "task", "function": "other:thing"},
         {"reorient_results": 1, "function": "other:thing"},  # the older format, too
     ):
         results.write_text(json.dumps(header) + "\n")

@@ -390,7 +390,7 @@ def test_the_cut_and_garbage_lines_are_named(
     execute(CheckedTask(), items, 1, options=ExecutorOptions(results_path=results))
     _damage(results)
     monkeypatch.setattr(results_file, "MAX_NOTES", 10)
-    header = {"run": "executor_tasks:CheckedTask", "function": "executor_tasks:CheckedTask"}
+    header = {"run": "CheckedTask", "function": "executor_tasks:CheckedTask"}
     read = results_file.read_results(results, header)  # no check of the results: {} passes
     assert read.dropped == 6 and read.rewrite
     assert read.notes[4:6] == [
@@ -413,10 +413,10 @@ def test_a_row_of_another_run_refuses_the_file_in_one_line(tmp_path: Path) -> No
         execute(task, [(0, "ok", "")], 1, options=resume)
     message = str(caught.value)
     assert "\n" not in message
-    assert "line 3 is a row of reorient bench, not of reorient executor_tasks:task" in message
+    assert "line 3 is a row of reorient bench, not of reorient task" in message
     assert results.read_bytes() == before  # refused: untouched
     other = ExecutorOptions(results_path=results, resume=True, run_name="sweep other")
-    with pytest.raises(ReorientError, match="holds the tasks of reorient executor_tasks:task"):
+    with pytest.raises(ReorientError, match=r"holds the tasks of reorient task \(executor_tasks:"):
         execute(task, [(0, "ok", "")], 1, options=other)
 
 

@@ -327,5 +327,5 @@ def _open_log(
         return None if problem is None else str(problem)
 
     assert opts.results_path is not None
-    run = opts.run_name or describe_function(func)
+    run = opts.run_name or describe_function(func).split(":")[-1]
     return ResultsLog.open(opts.results_path, opts.resume, run, func, check)

@@ -28,7 +28,8 @@ class ExecutorOptions:
         results_path: the JSON-lines file every finished task is appended to (None: none).
         resume: reuse the finished tasks of ``results_path`` instead of starting a new file.
         run_name: what the run is (``"reach"``, ``"sweep NAME"``), written into the results
-            file; a file or a row of another run is refused (default: the task function).
+            file; a file or a row of another run is refused (default: the task function's
+            qualified name, without its module).
     """
 
     backend: str = "local"

@@ -360,6 +360,8 @@ def run_ray(
                         if not attempts.fault(task, reason, now - slot.started, record):
                             remaining -= 1
                         replace(i)
+        except SystemError as exc:  # a signal handler raised inside a Ray call (get, put, ...)
+            raise _unwrapped(exc) from None
         finally:
             for _, slot in live():
                 kill(slot)

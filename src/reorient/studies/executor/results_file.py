@@ -92,6 +92,12 @@ def describe_function(func: Callable[..., Any]) -> str:
     return f"{cls.__module__}:{cls.__qualname__}"
 
 
+def _same_function(written: Any, ours: str) -> bool:
+    """Whether a file's ``function`` names ours: the same qualname (the module may have moved,
+    as ``reorient.reach`` to ``reorient.studies.reach``)."""
+    return isinstance(written, str) and written.split(":")[-1] == ours.split(":")[-1]
+
+
 # ---------------------------------------------------------------------------- checks
 
 #: The JSON types of :func:`check_fields`: a name for each accepted Python type.
@@ -240,7 +246,8 @@ def read_results(
             f"results file {path} has format {version}; this reorient reads format "
             f"{RESULTS_FORMAT}: use another results file"
         )
-    if first.get("run") != header["run"] or first.get("function") != header["function"]:
+    if first.get("run") != header["run"] or not _same_function(first.get("function"),
+                                                              header["function"]):
         raise ReorientError(
             f"results file {path} holds the tasks of {_run_name(first)}, not of "
             f"{_run_name(header)}: use another results file"
@@ -312,10 +319,14 @@ def _run_name(header: Mapping[str, Any]) -> str:
 def _old_format(
     path: Path, first: dict[str, Any], header: dict[str, Any], rows: int, out: ResultsRead
 ) -> ResultsRead:
-    """A format-1 file of the same task module: its rows are reported, dropped, run again."""
+    """A format-1 file of the same task module: its rows are reported, dropped, run again.
+
+    (Format 1 named the function of a reach run ``reorient.reach:plan_reach_item``: the
+    module's last name is compared, ``reach``.)
+    """
     function = first.get("function")
-    module = header["function"].split(":")[0]
-    if not isinstance(function, str) or function.split(":")[0] != module:
+    module = header["function"].split(":")[0].split(".")[-1]
+    if not isinstance(function, str) or function.split(":")[0].split(".")[-1] != module:
         raise ReorientError(
             f"results file {path} holds the tasks of {function}, not of {header['function']}: "
             "use another results file"
@@ -447,8 +458,8 @@ class ResultsLog:
             raise ResultsWriteError(
                 f"task {outcome.index}'s result cannot be written as JSON: {exc}"
             ) from None
+        written = 0
         try:
-            written = 0
             while written < len(data):  # a short write (a disk filling up) goes on, or fails
                 n = os_write(self.fd, data[written:])
                 if n <= 0:
@@ -463,6 +474,13 @@ class ResultsLog:
                 f"cannot write results file {self.path}: {exc.strerror or exc} (it keeps the "
                 "rows written so far: --resume continues it)"
             ) from None
+        except BaseException:  # SIGINT or SIGTERM between two parts of a row: cut it back
+            if written < len(data):
+                with contextlib.suppress(OSError):
+                    os.ftruncate(self.fd, self.size)
+            else:
+                self.size += len(data)
+            raise
         self.size += len(data)
 
     def close(self) -> None:
