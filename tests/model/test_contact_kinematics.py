@@ -89,7 +89,7 @@ def geometric_psi(
 ) -> float:
     """psi from the object's chart frame at xi_O and the plate's frame (x_F = plate x)."""
     F_O = R @ pair.R_object_surface @ pair.object_surface.frame(xi_O)
-    x_F = R_plate @ pair.R_plate_surface[:, 0]
+    x_F = R_plate @ pair.R_contact_geom_surface[:, 0]
     return math.atan2(-float(x_F @ F_O[:, 1]), float(x_F @ F_O[:, 0]))
 
 
@@ -320,9 +320,8 @@ def assert_matches_geometry(hand: HandModel, result: ConnectResult, tol: float) 
             obj_geo, plate_geo, n = geometric_contact(hand, i, R, x, q)
             eta = s.eta[k, i]
             obj_int = pair.R_object_surface @ pair.object_surface.point(eta[0:2])
-            plate_int = pair.p_plate_surface + pair.R_plate_surface @ pair.finger_surface.point(
-                eta[2:4]
-            )
+            on_finger = pair.finger_surface.point(eta[2:4])
+            plate_int = pair.p_contact_geom_surface + pair.R_contact_geom_surface @ on_finger
             err = max(
                 float(np.linalg.norm(obj_int - obj_geo)),
                 float(np.linalg.norm(plate_int - plate_geo)),

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from reorient import so3
-from reorient.model.configuration import Configuration, plate_contact_pairs
+from reorient.model.configuration import Configuration, contact_pairs
 from reorient.model.contact_kinematics import (
     ContactMode,
     ContactSystem,
@@ -47,7 +47,7 @@ def _random_state(
 def test_kernel_rates_equal_reference(
     hand: HandModel, c_init: Configuration, modes: tuple[ContactMode, ...]
 ) -> None:
-    contacts = plate_contact_pairs(hand, modes)
+    contacts = contact_pairs(hand, modes)
     system = ContactSystem(hand, contacts)
     rng = np.random.default_rng(7)
     for _ in range(10):
@@ -91,3 +91,17 @@ def test_kernel_projection_equals_reference(hand: HandModel, c_init: Configurati
             ref_eta, ref_gap = eta_from_geometry(hand, pair, R, x, eta[i], iterations=3)
             np.testing.assert_allclose(fast_eta[i], ref_eta, atol=1e-13)
             assert fast_gaps[i] == pytest.approx(ref_gap, abs=1e-15)
+
+
+def test_the_plate_names_of_release_0_1_warn_and_answer_as_the_new_ones() -> None:
+    from reorient.model.configuration import plate_contact_pairs
+
+    hand = HandModel.default()
+    with pytest.warns(DeprecationWarning, match="plate_contact_pairs is deprecated"):
+        old = plate_contact_pairs(hand)
+    new = contact_pairs(hand)
+    for a, b in zip(old, new, strict=True):
+        with pytest.warns(DeprecationWarning, match="R_plate_surface is deprecated"):
+            np.testing.assert_array_equal(a.R_plate_surface, b.R_contact_geom_surface)
+        with pytest.warns(DeprecationWarning, match="p_plate_surface is deprecated"):
+            np.testing.assert_array_equal(a.p_plate_surface, b.p_contact_geom_surface)

@@ -52,6 +52,6 @@ def test_contact_row_layout(hand: HandModel, c_init: Configuration) -> None:
         np.testing.assert_array_equal(placed[:9], np.ravel(pair.R_object_surface))
         np.testing.assert_array_equal(placed[9:], pair.p_object_surface)
         placed = row[L.S_FINGER_PLACEMENT : L.S_FINGER_PLACEMENT + 12]
-        np.testing.assert_array_equal(placed[:9], np.ravel(pair.R_plate_surface))
-        np.testing.assert_array_equal(placed[9:], pair.p_plate_surface)
+        np.testing.assert_array_equal(placed[:9], np.ravel(pair.R_contact_geom_surface))
+        np.testing.assert_array_equal(placed[9:], pair.p_contact_geom_surface)
     assert L.S_FINGER_PLACEMENT + 12 == L.N_STATIC

@@ -9,7 +9,7 @@ import pytest
 
 from model_paths import ALLEGRO_SCENE as ALLEGRO  # noqa: E402
 from reorient.errors import ReorientError
-from reorient.model.configuration import plate_contact_pairs
+from reorient.model.configuration import contact_pairs
 from reorient.model.hand_model import HandModel
 from reorient.model.surfaces import (
     Capsule,
@@ -91,12 +91,12 @@ def test_box_face_is_the_face_as_a_bounded_plane(model: mujoco.MjModel, face: st
 
 def test_paper_plate_is_the_planes_the_planner_uses_bit_for_bit() -> None:
     hand = HandModel.default()
-    pairs = plate_contact_pairs(hand)
+    pairs = contact_pairs(hand)
     for pair, g in zip(pairs, hand.contact_geom_ids, strict=True):
         gs = surface_from_geom(hand.model, int(g), "+z")
         np.testing.assert_array_equal(gs.surface.params(), pair.finger_surface.params())
-        np.testing.assert_array_equal(gs.R_geom_surface, pair.R_plate_surface)
-        np.testing.assert_array_equal(gs.p_geom_surface, pair.p_plate_surface)
+        np.testing.assert_array_equal(gs.R_geom_surface, pair.R_contact_geom_surface)
+        np.testing.assert_array_equal(gs.p_geom_surface, pair.p_contact_geom_surface)
     obj = surface_from_geom(hand.model, _id(hand.model, "object_geom"))
     assert isinstance(obj.surface, Sphere) and obj.surface.radius == hand.object_radius
 

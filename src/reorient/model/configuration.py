@@ -22,6 +22,7 @@ from reorient.model.contact_kinematics import (
     surface_placements,
 )
 from reorient.model.hand_model import HandModel, InitialGrasp
+from reorient.model.renamed import warn_renamed
 from reorient.model.surfaces import PLANE, GeomSurface, Surface, surface_from_geom
 from reorient.so3 import quat_to_matrix
 
@@ -64,8 +65,8 @@ def _object_placement(hand: HandModel) -> tuple[GeomSurface, FloatArray, FloatAr
 
 def _box_face_towards(hand: HandModel, finger: int, target_in_base: FloatArray) -> str:
     """The face of finger's box geom whose outward normal points most towards a point."""
-    R_geom, p_geom = hand.contact_geom_pose(finger)
-    direction = R_geom.T @ (np.asarray(target_in_base) - p_geom)
+    R_base_contact_geom, p_base_contact_geom = hand.contact_geom_pose(finger)
+    direction = R_base_contact_geom.T @ (np.asarray(target_in_base) - p_base_contact_geom)
     k = int(np.argmax(np.abs(direction)))
     return ("+" if direction[k] >= 0.0 else "-") + "xyz"[k]
 
@@ -90,6 +91,14 @@ def contact_pairs(
     The object's chart for contact i puts the initial contact on its equator, far from the
     chart's poles. For the paper's sphere and plates this is exactly the paper's system: the
     sphere against the +z face of each plate box.
+
+    Args:
+        hand: the model (its state is left at the grasp's).
+        modes: one contact mode per finger; all rolling if None.
+        grasp: the grasp whose contacts are paired; the model's initial grasp if None.
+
+    Raises:
+        ReorientError: ``modes`` does not have one mode per finger.
     """
     grasp = grasp or hand.initial_grasp()
     modes = modes or tuple(ContactMode.ROLLING for _ in range(hand.n_fingers))
@@ -112,8 +121,10 @@ def contact_pairs(
             else None
         )
         fin = surface_from_geom(hand.model, g, face)
-        R_geom, p_geom = hand.contact_geom_pose(i)
-        local_F = fin.R_geom_surface.T @ (R_geom.T @ (point - p_geom) - fin.p_geom_surface)
+        R_base_contact_geom, p_base_contact_geom = hand.contact_geom_pose(i)
+        local_F = fin.R_geom_surface.T @ (
+            R_base_contact_geom.T @ (point - p_base_contact_geom) - fin.p_geom_surface
+        )
         finger_surface, _ = _regular_chart(fin.surface, local_F)
         pairs.append(
             ContactPair(
@@ -122,16 +133,22 @@ def contact_pairs(
                 finger_surface=finger_surface,
                 R_object_surface=np.array(R_object_surface),
                 p_object_surface=np.array(p_object_surface),
-                R_plate_surface=np.array(fin.R_geom_surface),
-                p_plate_surface=np.array(fin.p_geom_surface),
+                R_contact_geom_surface=np.array(fin.R_geom_surface),
+                p_contact_geom_surface=np.array(fin.p_geom_surface),
                 mode=modes[i],
             )
         )
     return tuple(pairs)
 
 
-#: The paper's name for :func:`contact_pairs` (the plates of its hand).
-plate_contact_pairs = contact_pairs
+def plate_contact_pairs(
+    hand: HandModel,
+    modes: tuple[ContactMode, ...] | None = None,
+    grasp: InitialGrasp | None = None,
+) -> tuple[ContactPair, ...]:
+    """Deprecated alias of :func:`contact_pairs` (the 0.1 name)."""
+    warn_renamed("plate_contact_pairs", "contact_pairs")
+    return contact_pairs(hand, modes, grasp)
 
 
 def initial_eta_guess(
@@ -166,7 +183,7 @@ def configuration_from_pose(
     """The configuration at a given pose and joint angles, contacts from geometry.
 
     Returns:
-        (configuration, gaps (n_contacts,) [m] of each plate from the object).
+        (configuration, gaps (n_contacts,) [m] of each finger's surface from the object).
     """
     hand.set_state(q, R_base_object, p_base_object)
     etas, gaps = [], []
@@ -191,7 +208,7 @@ def initial_configuration(
     """C_init: the model's initial grasp (for the paper's task, R_init = I)."""
     grasp = hand.initial_grasp()
     contacts = contact_pairs(hand, modes, grasp)
-    # Plate fingers converge from any start (alternating projections); curved fingers need
+    # Plane fingers converge from any start (alternating projections); curved fingers need
     # a start near the contact (Newton).
     curved = any(c.finger_surface.kind != PLANE for c in contacts)
     guess = initial_eta_guess(hand, contacts, grasp) if curved else None

@@ -1,16 +1,18 @@
-"""Contact kinematics between the object and the finger plates (paper eqs. (3)-(6)).
+"""Contact kinematics between the object and the fingers' contact geoms (paper eqs. (3)-(6)).
 
 Frames (all rotations map the named frame's coordinates to the base frame {U}):
 
 * {U}: base frame, fixed to the palm; z up.
 * {O}: object frame, at the object's centre of mass.
 * {S_O}, {S_F}: the frames in which the object's and the finger's contact surfaces
-  are described (a fixed placement in {O} and in the plate geom frame).
+  are described (a fixed placement in {O} and in the finger's contact geom frame, the
+  paper's plate).
 * {Oi}: contact frame on the object: the normalised Gauss frame of the object's
   surface at contact i; z = the object's outward normal. {LOi} is the frame fixed
   in {O} that coincides with {Oi} at the current instant.
 * {Fi}: contact frame on the finger, its z the finger's outward normal (= -z of
-  {Oi} at contact); {LFi} the frame fixed in the plate that coincides with it now.
+  {Oi} at contact); {LFi} the frame fixed in the finger's contact link that coincides with
+  it now.
 
 Contact coordinates (Montana): ``eta_i = (xi_Oi (2), xi_Fi (2), psi_i)``, chart
 coordinates of the contact point on each surface and the angle between the x axes,
@@ -19,7 +21,7 @@ coordinates of the contact point on each surface and the angle between the x axe
 
 Eq. (3): the velocity of {LOi} relative to {LFi} in {LOi}:
 ``v_i = R_Oi^T (v_O + omega_O x (p_i - x_O) - J_p theta_dot)``,
-``omega_i = R_Oi^T (omega_O - J_r theta_dot)``, with the plate's point Jacobians
+``omega_i = R_Oi^T (omega_O - J_r theta_dot)``, with the contact link's point Jacobians
 (J_p, J_r) at the contact point from MuJoCo. Eq. (4): Montana's equations give
 ``eta_dot`` from ``(v_i, omega_i)``. Eq. (5): the selection matrix B_i keeps
 ``(v_x, v_y, v_z)`` for a rolling contact and ``v_z`` for a sliding one; eq. (6)
@@ -46,6 +48,7 @@ from reorient.model.layouts import (
     S_OBJECT_END,
     S_OBJECT_PLACEMENT,
 )
+from reorient.model.renamed import warn_renamed
 from reorient.model.surfaces import (
     PLANE,
     Surface,
@@ -85,14 +88,15 @@ def _zero() -> FloatArray:
 
 @dataclass(frozen=True)
 class ContactPair:
-    """Contact i between the object's surface and the plate of finger ``finger``.
+    """Contact i between the object's surface and the contact geom of finger ``finger``.
 
     Attributes:
-        finger: index of the finger whose plate makes the contact.
+        finger: index of the finger whose contact geom makes the contact.
         object_surface: the object's surface in {S_O} (its current chart).
-        finger_surface: the plate's surface in {S_F}.
+        finger_surface: the contact geom's surface in {S_F} (its current chart).
         R_object_surface, p_object_surface: placement of {S_O} in {O}.
-        R_plate_surface, p_plate_surface: placement of {S_F} in the plate geom frame.
+        R_contact_geom_surface, p_contact_geom_surface: placement of {S_F} in the contact
+            geom's frame.
         mode: rolling or sliding (eq. (5)).
     """
 
@@ -101,14 +105,26 @@ class ContactPair:
     finger_surface: Surface
     R_object_surface: FloatArray = field(default_factory=_eye)
     p_object_surface: FloatArray = field(default_factory=_zero)
-    R_plate_surface: FloatArray = field(default_factory=_eye)
-    p_plate_surface: FloatArray = field(default_factory=_zero)
+    R_contact_geom_surface: FloatArray = field(default_factory=_eye)
+    p_contact_geom_surface: FloatArray = field(default_factory=_zero)
     mode: ContactMode = ContactMode.ROLLING
 
     @property
     def n_constraints(self) -> int:
         """Rows this contact adds to eq. (6): 3 rolling, 1 sliding."""
         return 3 if self.mode is ContactMode.ROLLING else 1
+
+    @property
+    def R_plate_surface(self) -> FloatArray:
+        """Deprecated alias of :attr:`R_contact_geom_surface` (the 0.1 name)."""
+        warn_renamed("ContactPair.R_plate_surface", "R_contact_geom_surface")
+        return self.R_contact_geom_surface
+
+    @property
+    def p_plate_surface(self) -> FloatArray:
+        """Deprecated alias of :attr:`p_contact_geom_surface` (the 0.1 name)."""
+        warn_renamed("ContactPair.p_plate_surface", "p_contact_geom_surface")
+        return self.p_contact_geom_surface
 
 
 @dataclass(frozen=True)
@@ -117,14 +133,14 @@ class ContactFrame:
 
     Attributes:
         p_base_object_point: shape (3,), the contact point on the object's surface [m].
-        p_base_finger_point: shape (3,), the contact point on the plate's surface [m].
+        p_base_finger_point: shape (3,), the contact point on the finger's surface [m].
         R_base_Oi: shape (3, 3), contact frame {Oi} (z = object's outward normal).
-        R_base_Fi: shape (3, 3), contact frame {Fi} (z = plate's outward normal).
+        R_base_Fi: shape (3, 3), contact frame {Fi} (z = finger's outward normal).
         forms_object, forms_finger: Montana's forms at the two chart points.
-        jacp, jacr: shape (3, n_joints), the plate body's translational and rotational
-            Jacobians at ``p_base_object_point``.
-        gap: signed distance [m] of the object's point above the plate surface, along
-            the plate's normal (> 0: separated, < 0: interpenetrating).
+        jacp, jacr: shape (3, n_joints), the contact body's translational [m/s] and
+            rotational [rad/s] Jacobians at ``p_base_object_point``, per unit joint velocity.
+        gap: signed distance [m] of the object's point above the finger's surface, along
+            the finger's normal (> 0: separated, < 0: interpenetrating).
     """
 
     p_base_object_point: FloatArray
@@ -159,9 +175,9 @@ def surface_placements(
     """(R_base_SO, p_base_SO, R_base_SF, p_base_SF): where the two surface frames are now."""
     R_base_SO = R_base_object @ pair.R_object_surface
     p_base_SO = p_base_object + R_base_object @ pair.p_object_surface
-    R_base_plate, p_base_plate = hand.contact_geom_pose(pair.finger)
-    R_base_SF = R_base_plate @ pair.R_plate_surface
-    p_base_SF = p_base_plate + R_base_plate @ pair.p_plate_surface
+    R_base_contact_geom, p_base_contact_geom = hand.contact_geom_pose(pair.finger)
+    R_base_SF = R_base_contact_geom @ pair.R_contact_geom_surface
+    p_base_SF = p_base_contact_geom + R_base_contact_geom @ pair.p_contact_geom_surface
     return R_base_SO, p_base_SO, R_base_SF, p_base_SF
 
 
@@ -306,8 +322,8 @@ def eta_from_geometry(
 ) -> tuple[FloatArray, float]:
     """Contact coordinates of the geometric contact near ``eta_guess``, and the gap [m].
 
-    The object's point is the one whose normal opposes the plate's normal (the inverse
-    Gauss map of the object's surface); the plate's point is the foot of the
+    The object's point is the one whose normal opposes the finger's normal (the inverse
+    Gauss map of the object's surface); the finger's point is the foot of the
     perpendicular from it; psi follows from the two frames. Alternating the two
     projections converges in one pass for a plane fingertip; a curved fingertip's contact is
     solved by Newton on both chart points instead (the alternation diverges when the finger
@@ -406,8 +422,8 @@ def needs_rechart_at(
 
 
 # ---------------------------------------------------------------------------------------
-# The compiled inner loop of CONNECT: all contacts at once, from MuJoCo's plate frames and
-# plate-body Jacobians. It implements the same equations as the functions above (which
+# The compiled inner loop of CONNECT: all contacts at once, from MuJoCo's contact geom frames
+# and contact-body Jacobians. It implements the same equations as the functions above (which
 # remain the readable, per-contact reference and are tested against it).
 
 
@@ -431,15 +447,16 @@ def _placement(
 @njit(cache=True)
 def _surface_frames(
     static: FloatArray, i: int, R: FloatArray, x: FloatArray, geom_xmat: FloatArray,
-    geom_xpos: FloatArray, g: int, R_plate: FloatArray, R_SO: FloatArray, p_SO: FloatArray,
+    geom_xpos: FloatArray, g: int, R_geom: FloatArray, R_SO: FloatArray, p_SO: FloatArray,
     R_SF: FloatArray, p_SF: FloatArray,
 ) -> None:  # pragma: no cover - compiled  # fmt: skip
-    """The poses of contact i's object surface frame and plate surface frame in {U}."""
+    """The poses of contact i's object surface frame and finger surface frame in {U}
+    (``R_geom``: scratch for the contact geom's rotation, (3, 3))."""
     _placement(static, i, S_OBJECT_PLACEMENT, R, x, R_SO, p_SO)
     for a in range(3):
         for b in range(3):
-            R_plate[a, b] = geom_xmat[g, 3 * a + b]
-    _placement(static, i, S_FINGER_PLACEMENT, R_plate, geom_xpos[g], R_SF, p_SF)
+            R_geom[a, b] = geom_xmat[g, 3 * a + b]
+    _placement(static, i, S_FINGER_PLACEMENT, R_geom, geom_xpos[g], R_SF, p_SF)
 
 
 @njit(cache=True)
@@ -590,10 +607,10 @@ def rates_kernel(
 
     ``kinds`` (n, 3): object surface kind, finger surface kind, rolling flag; ``static``
     (n, 44): the two surfaces' parameters and placements (see :class:`ContactSystem`);
-    MuJoCo's ``geom_xmat``, ``geom_xpos``, ``xpos`` with the plate geom / body ids, and
-    ``mj_jacBody`` of each plate body. Fills ``out`` (n_joints + 29 n) with theta_dot,
+    MuJoCo's ``geom_xmat``, ``geom_xpos``, ``xpos`` with the contact geom / body ids, and
+    ``mj_jacBody`` of each contact body. Fills ``out`` (n_joints + 29 n) with theta_dot,
     eta_dot (n, 5), then per contact point (3), R_Oi (9), R_Fi (9), gap, slip (2); ``J`` =
-    J_A; ``jacp`` the plate point Jacobians. Returns (residual of eq. (6), cond(J_A) or 0
+    J_A; ``jacp`` the contact point Jacobians. Returns (residual of eq. (6), cond(J_A) or 0
     when not wanted).
     """
     n = eta.shape[0]
@@ -607,7 +624,7 @@ def rates_kernel(
     p_SO = np.empty(3)
     R_SF = np.empty((3, 3))
     p_SF = np.empty(3)
-    R_plate = np.empty((3, 3))
+    R_geom = np.empty((3, 3))
     cO = np.empty(3)
     cF = np.empty(3)
     frO = np.empty((3, 3))
@@ -624,7 +641,7 @@ def rates_kernel(
     TF = np.empty(2)
     row = 0
     for i in range(n):
-        _surface_frames(static, i, R, x, geom_xmat, geom_xpos, finger_geoms[i], R_plate,
+        _surface_frames(static, i, R, x, geom_xmat, geom_xpos, finger_geoms[i], R_geom,
                         R_SO, p_SO, R_SF, p_SF)  # fmt: skip
         forms_kernel(kinds[i, 0], static[i, S_OBJECT:S_OBJECT_END], eta[i, 0:2], cO, frO,
                      forms[i, 0, 0], forms[i, 0, 1], TO)  # fmt: skip
@@ -713,8 +730,9 @@ def geometry_kernel(
 ) -> None:  # pragma: no cover - compiled  # fmt: skip
     """Move eta (in place) to the geometric contact near it; gaps := normal gaps [m].
 
-    For a plane finger the object's point is the one whose normal opposes the plate's
-    (inverse Gauss map), the plate's point the foot of the perpendicular from it; psi from
+    For a plane finger (the paper's plate) the object's point is the one whose normal opposes
+    the plane's (inverse Gauss map), the plane's point the foot of the perpendicular from it;
+    psi from
     the two frames. A curved finger's contact is solved by Newton on both chart points
     (``contact_newton_kernel``); a contact it cannot find gets an infinite gap.
     """
@@ -723,7 +741,7 @@ def geometry_kernel(
     p_SO = np.empty(3)
     R_SF = np.empty((3, 3))
     p_SF = np.empty(3)
-    R_plate = np.empty((3, 3))
+    R_geom = np.empty((3, 3))
     c = np.empty(3)
     frO = np.empty((3, 3))
     frF = np.empty((3, 3))
@@ -738,7 +756,7 @@ def geometry_kernel(
     nO = np.empty(3)
     local = np.empty(3)
     for i in range(n):
-        _surface_frames(static, i, R, x, geom_xmat, geom_xpos, finger_geoms[i], R_plate,
+        _surface_frames(static, i, R, x, geom_xmat, geom_xpos, finger_geoms[i], R_geom,
                         R_SO, p_SO, R_SF, p_SF)  # fmt: skip
         if kinds[i, 1] != PLANE:
             # Curved finger: alternating projections diverge when the finger is more curved
@@ -789,7 +807,7 @@ class KinematicRates:
         gaps: (n_c,) normal gaps [m]; slip: (n_c, 2) slip of sliding contacts in {Oi} [m/s].
     Attributes:
         J_A: (m, n_joints); residual: eq. (6) residual [m/s]; condition: cond(J_A) (0 if
-        not computed); jacp: (n_c, 3, n_joints) plate point Jacobians at the contacts.
+        not computed); jacp: (n_c, 3, n_joints) contact point Jacobians at the contacts.
     """
 
     __slots__ = ("_out", "_n", "_nq", "J_A", "residual", "condition", "jacp")
@@ -844,7 +862,7 @@ class ContactSystem:
     coordinates to the geometric contact (:meth:`project`). Per contact, ``kinds`` holds
     (object surface kind, finger surface kind, rolling) and ``static`` the object
     surface's parameters (10), its placement in {O} (R 9, p 3), the finger surface's
-    parameters (10) and its placement in the plate frame (R 9, p 3).
+    parameters (10) and its placement in the contact geom's frame (R 9, p 3).
     """
 
     def __init__(self, hand: HandModel, contacts: tuple[ContactPair, ...]) -> None:
@@ -861,7 +879,8 @@ class ContactSystem:
         self.static = np.array([
             np.concatenate((
                 c.object_surface.params(), np.ravel(c.R_object_surface), c.p_object_surface,
-                c.finger_surface.params(), np.ravel(c.R_plate_surface), c.p_plate_surface,
+                c.finger_surface.params(), np.ravel(c.R_contact_geom_surface),
+                c.p_contact_geom_surface,
             )) for c in contacts
         ], dtype=np.float64)  # fmt: skip
         self.n_rows = sum(c.n_constraints for c in contacts)
@@ -882,8 +901,8 @@ class ContactSystem:
             [[c.object_surface.chart_limit(), c.finger_surface.chart_limit()] for c in contacts],
             dtype=np.float64,
         ).reshape(len(contacts), 2)
-        # mj_jacBody of each contact's plate body, written by the compiled kernels: one
-        # (3, nv) slab per contact, so any number of contacts per plate fits.
+        # mj_jacBody of each contact's contact body, written by the compiled kernels: one
+        # (3, nv) slab per contact, so any number of contacts per finger fits.
         nv = hand.model.nv
         self.jacp_body = np.zeros((len(contacts), 3, nv))
         self.jacr_body = np.zeros((len(contacts), 3, nv))

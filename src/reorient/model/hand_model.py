@@ -23,7 +23,6 @@ adds the mass matrix and bias forces. Nobody else calls ``mj_*`` on the model's 
 from __future__ import annotations
 
 import copy
-import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from importlib import resources
@@ -39,6 +38,7 @@ from reorient.model import geom_bounds
 from reorient.model.hand_description import HandDescription, geom_label
 from reorient.model.model_io import ModelSource, compile_model, load_mjcf
 from reorient.model.mujoco_native import NativeHand
+from reorient.model.renamed import warn_renamed
 from reorient.model.surfaces import surface_from_geom
 from reorient.so3 import quat_to_matrix
 
@@ -848,50 +848,40 @@ class HandModel:
             contact_normals_in_base=normals,
         )
 
-    # The 0.1 names ("plate" for any contact geom), deprecated: each warns and goes in the
-    # next release; new code uses the contact_* names above.
+    # The 0.1 names ("plate" for any contact geom; reorient.model.renamed), for one release.
     @property
     def plate_geom_names(self) -> tuple[str, ...]:
         """Deprecated alias of :attr:`contact_geom_names`."""
-        _renamed("HandModel.plate_geom_names", "contact_geom_names")
+        warn_renamed("HandModel.plate_geom_names", "contact_geom_names")
         return self.contact_geom_names
 
     @property
     def plate_geom_ids(self) -> IntArray:
         """Deprecated alias of :attr:`contact_geom_ids`."""
-        _renamed("HandModel.plate_geom_ids", "contact_geom_ids")
+        warn_renamed("HandModel.plate_geom_ids", "contact_geom_ids")
         return self.contact_geom_ids
 
     @property
     def plate_body_ids(self) -> IntArray:
         """Deprecated alias of :attr:`contact_body_ids`."""
-        _renamed("HandModel.plate_body_ids", "contact_body_ids")
+        warn_renamed("HandModel.plate_body_ids", "contact_body_ids")
         return self.contact_body_ids
 
     @property
     def plate_half_size(self) -> FloatArray:
         """Deprecated alias of :attr:`contact_box_half_size`."""
-        _renamed("HandModel.plate_half_size", "contact_box_half_size")
+        warn_renamed("HandModel.plate_half_size", "contact_box_half_size")
         return self.contact_box_half_size
 
     def plate_pose(self, i: int) -> tuple[FloatArray, FloatArray]:
         """Deprecated alias of :meth:`contact_geom_pose`."""
-        _renamed("HandModel.plate_pose", "contact_geom_pose")
+        warn_renamed("HandModel.plate_pose", "contact_geom_pose")
         return self.contact_geom_pose(i)
 
     def plate_object_distance(self, i: int) -> float:
         """Deprecated alias of :meth:`contact_object_distance`."""
-        _renamed("HandModel.plate_object_distance", "contact_object_distance")
+        warn_renamed("HandModel.plate_object_distance", "contact_object_distance")
         return self.contact_object_distance(i)
-
-
-def _renamed(old: str, new: str) -> None:
-    """Warn that ``old`` is the deprecated 0.1 name of ``new`` (the caller's caller is named)."""
-    warnings.warn(
-        f"{old} is deprecated; use {new} (the old name goes in the next release)",
-        DeprecationWarning,
-        stacklevel=3,
-    )
 
 
 @dataclass(frozen=True)
@@ -930,7 +920,7 @@ class InitialGrasp:
     @property
     def contact_points_in_plate(self) -> FloatArray:
         """Deprecated alias of :attr:`contact_points_in_contact_geom`."""
-        _renamed("InitialGrasp.contact_points_in_plate", "contact_points_in_contact_geom")
+        warn_renamed("InitialGrasp.contact_points_in_plate", "contact_points_in_contact_geom")
         return self.contact_points_in_contact_geom
 
 
@@ -961,13 +951,13 @@ def contact_face_gap(hand: HandModel, i: int) -> float:
 
 def contact_point_on_plate(hand: HandModel, i: int) -> FloatArray:
     """Deprecated alias of :func:`contact_point_on_face`."""
-    _renamed("contact_point_on_plate", "contact_point_on_face")
+    warn_renamed("contact_point_on_plate", "contact_point_on_face")
     return contact_point_on_face(hand, i)
 
 
 def plate_face_gap(hand: HandModel, i: int) -> float:
     """Deprecated alias of :func:`contact_face_gap`."""
-    _renamed("plate_face_gap", "contact_face_gap")
+    warn_renamed("plate_face_gap", "contact_face_gap")
     return contact_face_gap(hand, i)
 
 
