@@ -26,6 +26,7 @@ from reorient.execution.simulation import (
     plot_orientation_error,
     reference_at,
     simulate_plan,
+    step_times,
 )
 from reorient.plans.plan_file import PlanFile, read_plan
 
@@ -207,3 +208,29 @@ def test_plot_orientation_error(
     data = path.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
     assert [p.name for p in tmp_path.iterdir()] == ["err.png"]
+
+
+def test_contact_positions_are_the_touching_plates(plan_file: PlanFile) -> None:
+    """One row per plate: MuJoCo's contact position where ``contacts`` sees a contact (the
+    plan's contact point within the contact's depth at the start), NaN elsewhere."""
+    run = PhysicsRun(plan_file.model["xml"], ContactParameters(margin=1e-4))
+    run.reset(plan_file.q[0], so3.quat_to_matrix(plan_file.object_quat[0]), plan_file.object_pos[0])
+    run.begin_step()
+    points = run.contact_positions()
+    assert points.shape == (run.hand.n_fingers, 3)
+    np.testing.assert_array_equal(np.isfinite(points).all(axis=1), run.contacts().in_contact)
+    assert run.contacts().in_contact.all()  # the plan starts touching with every plate
+    np.testing.assert_allclose(points, plan_file.contact_points[0], atol=1e-4)
+    run.hand.set_state(plan_file.q[0], np.eye(3), plan_file.object_pos[0] + [0, 0, 0.2])
+    run.begin_step()  # the object lifted out of the hand: no contact
+    assert np.isnan(run.contact_positions()).all() and not run.contacts().in_contact.any()
+
+
+def test_step_times_are_the_recorded_times(plan_file: PlanFile) -> None:
+    """The loop's steps: every dt from the plan's start to its end plus the hold time."""
+    dt = ContactParameters().timestep
+    t = step_times(plan_file, dt, hold_time=0.01)
+    assert t[0] == plan_file.t[0] and t[-1] == pytest.approx(plan_file.t[-1] + 0.01)
+    np.testing.assert_allclose(np.diff(t), dt, rtol=1e-9)
+    held = simulate_plan(plan_file, hold_time=0.01)  # recorded at 200 Hz: every 10th step
+    np.testing.assert_array_equal(held.t, t[np.unique(np.r_[0 : t.size : 10, t.size - 1])])

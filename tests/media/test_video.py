@@ -18,7 +18,12 @@ from cli_helpers import run_cli
 from reorient import so3
 from reorient.errors import ReorientError
 from reorient.execution.playback import frame_times, plan_track, simulation_track
-from reorient.execution.simulation import simulate_plan
+from reorient.execution.simulation import (
+    ContactParameters,
+    MonitorParameters,
+    simulate_plan,
+    step_times,
+)
 from reorient.media.video import CameraSettings, VideoSettings, draw_text, parse_size, write_video
 from reorient.model.hand_model import HandModel
 from reorient.plans.plan_file import PlanFile, read_plan
@@ -78,18 +83,33 @@ def test_plan_track_is_exact_at_the_samples(plan: PlanFile, hand: HandModel) -> 
 
 
 def test_simulation_track_is_simulate_plan_bit_for_bit(plan: PlanFile) -> None:
-    """The simulated states the video shows are those of `reorient simulate`."""
-    result = simulate_plan(plan)
+    """The simulated states the video shows are those of `reorient simulate`, at every step.
+
+    Both come out of simulate_plan's one step loop (the track through its recording hook):
+    recorded at every integration step, the track and the simulation's series are the same
+    arrays; a track that ends early (its recorder stops the loop) is their beginning.
+    """
+    dt = ContactParameters().timestep
+    result = simulate_plan(plan, monitor=MonitorParameters(record_rate=1.0 / dt))
+    np.testing.assert_array_equal(result.t, step_times(plan, dt))  # every step recorded
     track = simulation_track(plan, result.t)
+    np.testing.assert_array_equal(track.t, result.t)
     np.testing.assert_array_equal(track.q, result.q)
     np.testing.assert_array_equal(track.object_quat, result.object_quat)
     np.testing.assert_array_equal(track.object_pos, result.object_pos)
     touching = np.isfinite(track.contact_points[..., 0]).sum(axis=1)
     np.testing.assert_array_equal(touching, result.plates_in_contact)
     # MuJoCo's contact positions lie within the plate's tolerance of the planned ones
-    planned = plan_track(plan, HandModel.from_xml_string(plan.model["xml"]), result.t)
-    gap = np.linalg.norm(track.contact_points - planned.contact_points, axis=-1)
+    every = slice(None, None, 10)
+    planned = plan_track(plan, HandModel.from_xml_string(plan.model["xml"]), result.t[every])
+    gap = np.linalg.norm(track.contact_points[every] - planned.contact_points, axis=-1)
     assert np.nanmax(gap) < 0.01
+    # frame times between steps: the nearest step; an early end leaves the states unchanged
+    head = result.t.size // 8
+    early = simulation_track(plan, result.t[:head] + 0.4 * dt)
+    np.testing.assert_array_equal(early.q, result.q[:head])
+    np.testing.assert_array_equal(early.object_quat, result.object_quat[:head])
+    np.testing.assert_array_equal(early.contact_points, track.contact_points[:head])
 
 
 def test_mp4_decodes_with_the_frames_and_size(plan: PlanFile, tmp_path: Path) -> None:

@@ -4,9 +4,9 @@
 (hand joint angles, object pose, contact points) at the times of their frames, not at the
 plan's samples. This module gives those states as a :class:`Track`, for the plan itself
 (:func:`plan_track`, by the interpolation ``reorient simulate`` uses as its reference) and for
-its execution in MuJoCo's simulator (:func:`simulation_track`, the very run of
-:func:`reorient.execution.simulation.simulate_plan`, stepped here so that its contact points can be
-recorded at the frame times as well).
+its execution in MuJoCo's simulator (:func:`simulation_track`: the very run of
+:func:`reorient.execution.simulation.simulate_plan`, whose step loop calls a recorder here that
+keeps the states and contact points at the frame times).
 
 Frames: ``base`` is the palm frame {U} = MuJoCo's world frame; contact points are in it.
 Quaternions are (w, x, y, z).
@@ -34,6 +34,7 @@ from reorient.execution.simulation import (
     planned_position,
     reference_at,
     simulate_plan,
+    step_times,
 )
 from reorient.model.hand_model import HandModel
 from reorient.plans.plan_file import PlanFile
@@ -173,13 +174,15 @@ def simulation_track(
 ) -> Track:
     """The plan executed in MuJoCo's physics, its states at ``times``.
 
-    The run is the one :func:`reorient.execution.simulation.simulate_plan` makes with the same
-    controller, gains and contact options (no hold time): the same :class:`PhysicsRun`,
-    reference, controller and step sequence (``mj_step1``, control, ``mj_step2``), so its
-    states at the integration steps equal that function's recorded series bit for bit. Each
-    requested time is rounded to the nearest integration step (times outside the plan are
-    clamped to its ends); the plate-object contact points are MuJoCo's contact positions
-    (midway between the surfaces) at that step, NaN for a plate without contact.
+    The run is :func:`reorient.execution.simulation.simulate_plan`'s with the same controller,
+    gains and contact options (no hold time), its loop recording the states here through its
+    ``observer`` hook, so the track's states equal that function's recorded series bit for
+    bit; the run ends at the last requested time. Each requested time is rounded to the
+    nearest integration step (:func:`~reorient.execution.simulation.step_times`; times outside
+    the plan are clamped to its ends); the plate-object contact points are MuJoCo's contact
+    positions (midway between the surfaces) at that step
+    (:meth:`~reorient.execution.simulation.PhysicsRun.contact_positions`), NaN for a plate
+    without contact.
 
     Args:
         plan: a successful plan.
@@ -198,7 +201,9 @@ def simulation_track(
     if tk.size > 1 and np.any(np.diff(tk) < 0):
         raise ReorientError("times must be non-decreasing")
     recorder = _TrackRecorder(plan, tk)
-    simulate_plan(plan, controller, gains=gains, contact=contact, observer=recorder)
+    simulate_plan(
+        plan, controller, gains=gains, contact=contact, hold_time=0.0, observer=recorder
+    )
     q_out, quat_out, pos_out, points = recorder.arrays()
     nf = points.shape[1]
     return Track(
@@ -215,8 +220,9 @@ def simulation_track(
 
 
 class _TrackRecorder:
-    """``simulate_plan``'s observer for :func:`simulation_track`: records the state at the
-    integration step nearest each requested time; ends the run after the last one."""
+    """``simulate_plan``'s observer for :func:`simulation_track` (a run without hold time):
+    records the state at the integration step nearest each requested time; ends the run
+    after the last one."""
 
     def __init__(self, plan: PlanFile, times: FloatArray) -> None:
         self.plan, self.times, self.next = plan, times, 0
@@ -225,38 +231,25 @@ class _TrackRecorder:
         self.quat = np.empty((times.size, 4))
         self.pos = np.empty((times.size, 3))
         self.points = np.empty((0, 0, 3))
-        self.finger_of_geom: dict[int, int] = {}
 
     def _start(self, run: PhysicsRun) -> NDArray[np.int64]:
-        """At the first step: the run's time step, the hand's sizes and geoms are known."""
-        hand, n = run.hand, self.times.size
-        t0 = float(self.plan.t[0])
-        n_steps = int(round((float(self.plan.t[-1]) - t0) / run.timestep))
-        steps = np.clip(np.rint((self.times - t0) / run.timestep), 0, n_steps).astype(np.int64)
-        self.q = np.empty((n, hand.n_joints))
-        self.points = np.full((n, hand.n_fingers, 3), np.nan)
-        self.finger_of_geom = {int(g): i for i, g in enumerate(hand.contact_geom_ids)}
-        self.record_step = steps
-        return steps
+        """At the first step: the run's steps and the hand's sizes are known."""
+        grid = step_times(self.plan, run.timestep)
+        steps = np.rint((self.times - grid[0]) / run.timestep)
+        self.record_step = np.clip(steps, 0, grid.size - 1).astype(np.int64)
+        self.q = np.empty((self.times.size, run.hand.n_joints))
+        self.points = np.full((self.times.size, run.hand.n_fingers, 3), np.nan)
+        return self.record_step
 
     def __call__(self, k: int, run: PhysicsRun) -> bool:
         steps = self.record_step if self.record_step is not None else self._start(run)
         n, j = self.times.size, self.next
         if j < n and steps[j] == k:
-            hand = run.hand
             q, _ = run.joint_state()
             quat, p = run.object_state()
-            obj_geom = hand.object_geom_id
+            points = run.contact_positions()
             while j < n and steps[j] == k:
-                self.q[j], self.quat[j], self.pos[j] = q, quat, p
-                d = hand.data
-                for c in range(d.ncon):
-                    con = d.contact[c]
-                    g1, g2 = int(con.geom1), int(con.geom2)
-                    other = g2 if g1 == obj_geom else g1 if g2 == obj_geom else -1
-                    finger = self.finger_of_geom.get(other, -1)
-                    if finger >= 0 and np.isnan(self.points[j, finger, 0]):
-                        self.points[j, finger] = con.pos
+                self.q[j], self.quat[j], self.pos[j], self.points[j] = q, quat, p, points
                 j += 1
             self.next = j
         return j == n

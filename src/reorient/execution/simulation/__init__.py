@@ -33,10 +33,11 @@ Nothing here calls ``mj_*`` except :class:`PhysicsRun`, which owns the simulatio
 the options above written into its ``MjModel``).
 
 Modules, one concern each: :mod:`~reorient.execution.simulation.physics` (contact options,
-perturbations, gains, :class:`PhysicsRun`), :mod:`~reorient.execution.simulation.reference` (the
-plan
-as a tracking reference), :mod:`~reorient.execution.simulation.run` (:func:`simulate_plan` and its
-monitor), :mod:`~reorient.execution.simulation.result` (:class:`SimulationResult` and its figure).
+perturbations, gains, :class:`PhysicsRun`), :mod:`~reorient.execution.simulation.reference`
+(the plan as a tracking reference), :mod:`~reorient.execution.simulation.run`
+(:func:`simulate_plan`: the one step loop, with its monitor and the recording hook that
+:mod:`reorient.execution.playback` uses; :func:`step_times`, the times of its steps),
+:mod:`~reorient.execution.simulation.result` (:class:`SimulationResult` and its figure).
 Everything public is importable from ``reorient.execution.simulation``.
 """
 
@@ -65,7 +66,12 @@ from reorient.execution.simulation.reference import (
     reference_at,
 )
 from reorient.execution.simulation.result import SimulationResult, plot_orientation_error
-from reorient.execution.simulation.run import MonitorParameters, planned_friction_use, simulate_plan
+from reorient.execution.simulation.run import (
+    MonitorParameters,
+    planned_friction_use,
+    simulate_plan,
+    step_times,
+)
 
 __all__ = [
     "CONTROLLERS",
@@ -91,4 +97,5 @@ __all__ = [
     "reference_at",
     "simulate_plan",
     "stable_gains",
+    "step_times",
 ]

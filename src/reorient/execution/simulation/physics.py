@@ -5,7 +5,7 @@ chosen is in the package docstring, :mod:`reorient.execution.simulation`)."""
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -370,41 +370,58 @@ class PhysicsRun:
         return jac @ d.qvel
 
     def friction_use(self) -> FloatArray:
-        """Per plate, ``|f_t| / (mu f_n)`` of its contact force from the last step, shape (3,).
+        """Per plate, ``|f_t| / (mu f_n)`` of its contact force from the last step.
 
         Call after :meth:`end_step` (the contacts are those of the preceding
         :meth:`begin_step`, their forces the ones the step applied); 0 without contact.
+
+        Returns:
+            shape (n_fingers,), the ratio per plate (its largest over its contacts).
         """
-        hand, d = self.hand, self.hand.data
-        use = np.zeros(hand.n_fingers)
-        for k in range(d.ncon):
-            con = d.contact[k]
-            g1, g2 = int(con.geom1), int(con.geom2)
-            other = g2 if g1 == hand.object_geom_id else g1 if g2 == hand.object_geom_id else -1
-            finger = self._finger_of_geom.get(other, -1)
+        use = np.zeros(self.hand.n_fingers)
+        for k, finger, con in self._object_contacts():
             if finger < 0:
                 continue
-            mujoco.mj_contactForce(self.hand.model, d, k, self._wrench)
+            mujoco.mj_contactForce(self.hand.model, self.hand.data, k, self._wrench)
             f_n = float(self._wrench[0])
             if f_n > 0:
                 ratio = math.hypot(self._wrench[1], self._wrench[2]) / (float(con.mu) * f_n)
                 use[finger] = max(use[finger], ratio)
         return use
 
+    def _object_contacts(self) -> Iterator[tuple[int, int, Any]]:
+        """``(k, finger, contact)`` for each of MuJoCo's current contacts ``d.contact[k]``:
+        ``finger`` is the index of the plate it joins to the object, -1 for any other contact
+        (``contact`` is MuJoCo's struct view, with ``pos``, ``frame``, ``dist``, ``mu``)."""
+        d, obj_geom = self.hand.data, self.hand.object_geom_id
+        for k in range(d.ncon):
+            con = d.contact[k]
+            g1, g2 = int(con.geom1), int(con.geom2)
+            plate_geom = g2 if g1 == obj_geom else g1 if g2 == obj_geom else -1
+            yield k, self._finger_of_geom.get(plate_geom, -1), con
+
+    def contact_positions(self) -> FloatArray:
+        """Per plate, where it touches the object in the base frame [m], shape (n_fingers, 3).
+
+        MuJoCo's contact position (midway between the two surfaces) of the plate's first
+        contact with the object; NaN for a plate without one. Valid after :meth:`begin_step`.
+        """
+        points = np.full((self.hand.n_fingers, 3), np.nan)
+        for _, finger, con in self._object_contacts():
+            if finger >= 0 and np.isnan(points[finger, 0]):
+                points[finger] = con.pos
+        return points
+
     def contacts(self) -> ContactSnapshot:
         """The plate-object contacts of the current state (after :meth:`begin_step`)."""
-        hand, d = self.hand, self.hand.data
+        hand = self.hand
         n = hand.n_fingers
         in_contact = np.zeros(n, dtype=bool)
         slip = np.zeros(n)
         depth = np.zeros(n)
         others = 0
-        obj_geom, obj_body = hand.object_geom_id, hand.object_body_id
-        for k in range(d.ncon):
-            con = d.contact[k]
-            g1, g2 = int(con.geom1), int(con.geom2)
-            plate_geom = g2 if g1 == obj_geom else g1 if g2 == obj_geom else -1
-            finger = self._finger_of_geom.get(plate_geom, -1)
+        obj_body = hand.object_body_id
+        for _, finger, con in self._object_contacts():
             if finger < 0:
                 others += 1
                 continue

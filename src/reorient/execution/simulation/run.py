@@ -148,6 +148,26 @@ def planned_friction_use(plan: PlanFile, friction: float) -> float:
         use = np.where(f_n > 0, f_t / (friction * np.where(f_n > 0, f_n, 1.0)), np.inf)
     return float(use.max(initial=0.0))
 
+
+def step_times(plan: PlanFile, timestep: float, hold_time: float = 0.0) -> FloatArray:
+    """Times of the integration steps of :func:`simulate_plan`'s run of ``plan``.
+
+    Step k is at ``t_0 + k dt``, for k = 0 .. n with ``n = round((t_end - t_0 + hold) / dt)``
+    (the state of step k is the one before its control; the last step is not integrated).
+
+    Args:
+        plan: the plan (its first and last sample times t_0, t_end [s]).
+        timestep: the integration step dt [s] (:attr:`PhysicsRun.timestep`).
+        hold_time: the time the last sample is held after t_end [s].
+
+    Returns:
+        shape (n + 1,), the step times [s].
+    """
+    t0 = float(plan.t[0])
+    n_steps = int(round((float(plan.t[-1]) - t0 + hold_time) / timestep))
+    return t0 + timestep * np.arange(n_steps + 1, dtype=np.float64)
+
+
 def simulate_plan(
     plan: PlanFile,
     controller: str = DEFAULT_CONTROLLER,
@@ -184,9 +204,11 @@ def simulate_plan(
         perturbation: model errors of the simulated world (none by default).
         object_gains: gains of ``ff+pd+object``; :class:`ObjectGains` defaults if None.
         observer: called as ``observer(k, run)`` at every integration step k, after
-            ``mj_step1`` (the state of step k, before its control); returning True ends the
-            run there (the result then covers the steps run). It must not change the state
-            (:func:`reorient.execution.playback.simulation_track` records states with it).
+            ``mj_step1`` (the state of step k at ``step_times(plan, run.timestep,
+            hold_time)[k]``, before its control); returning True ends the run there (the
+            result then covers the steps run). It must not change the state: it is the
+            loop's recording hook, :func:`reorient.execution.playback.simulation_track`
+            records the states of its track with it.
 
     Returns:
         The :class:`SimulationResult`.
@@ -213,9 +235,8 @@ def simulate_plan(
     hand = run.hand
     kp, kd = gains.arrays(hand.n_joints)
     dt = run.timestep
-    t0 = float(plan.t[0])
-    n_steps = int(round((float(plan.t[-1]) - t0 + hold_time) / dt))
-    times = t0 + dt * np.arange(n_steps + 1)
+    times = step_times(plan, dt, hold_time)
+    n_steps = times.size - 1
     ref = reference_at(plan, times)
     ref_qd = np.where((times > plan.t[-1])[:, None], 0.0, ref.qd)
     record_every = max(1, int(round(1.0 / (monitor.record_rate * dt))))
