@@ -8,6 +8,7 @@ import copy
 import io
 import json
 import math
+import shlex
 from pathlib import Path
 from typing import Any
 
@@ -18,21 +19,27 @@ import pytest
 from cli_helpers import run_cli
 from model_paths import ALLEGRO, shared_models  # noqa: E402
 from reorient import cli
+from reorient.connect.checks import validation_check
 from reorient.connect.contact_forces import build_contact_force_problem, solve_contact_forces
 from reorient.execution.simulation import ContactParameters
 from reorient.grasp import (
+    GraspRecord,
     GraspSettings,
     build_hold_problem,
     checked_pairs,
     contact_frame,
     default_contact_geoms,
     describe_for_grasp,
+    read_grasp_record,
     solve_hold,
+    torque_limit_note,
 )
 from reorient.grasp.synthesis import _Synthesizer
 from reorient.model.contact_kinematics import ContactMode
-from reorient.model.hand_description import HandDescription
+from reorient.model.hand_description import SOURCE_GRASP_FILE, HandDescription
 from reorient.model.model_io import compile_model, load_mjcf
+from reorient.plans.plan_file import read_plan
+from reorient.plans.validation import validate_plan_file
 
 SCENE = ALLEGRO / "scene_right.xml"
 LEAP_SCENE = shared_models() / "leap_hand" / "scene_sphere.xml"
@@ -273,6 +280,60 @@ def test_same_seed_same_file_bit_for_bit(grasp_folder: Path, tmp_path: Path) -> 
     assert f"  contacts                    distal: {contacts}\n" in text
     model = mujoco.MjModel.from_xml_path(str(again))
     assert model.nkey == 1 and model.key(0).name == "grasp"
+
+
+# -------------------------------------------------------------- what the grasp file records
+
+
+def test_the_file_records_torque_limit_object_and_contacts(written: Any) -> None:
+    _, path, result = written
+    model = compile_model(load_mjcf(path))
+    record = read_grasp_record(model)
+    assert record == GraspRecord(TORQUE_LIMIT, "object", tuple(result["contact_geoms"]))
+    # Read back without any option: the recorded limit, the recorded contacts (they touch).
+    desc = HandDescription.from_model(model, str(path), keyframe="grasp")
+    assert {(j.torque_limit, j.torque_limit_source) for j in desc.joints} == {
+        (TORQUE_LIMIT, SOURCE_GRASP_FILE)
+    }
+    assert desc.contacts_recorded and list(desc.contact_geoms) == result["contact_geoms"]
+    assert torque_limit_note(model, desc) == (
+        "0.7 N m for 16 joints (recorded in the grasp file: reorient:grasp_torque_limit)"
+    )
+    # An explicit option overrides it, and the note says so.
+    desc = HandDescription.from_model(model, str(path), keyframe="grasp", torque_limit=0.6)
+    assert {j.torque_limit for j in desc.joints} == {0.6}
+    assert torque_limit_note(model, desc) == (
+        "0.6 N m for 16 joints (--torque-limit); overrides the 0.7 N m the grasp file records"
+    )
+    # The contacts touch to validate's tolerance (1e-9 m), not only 1e-6 m.
+    assert GraspSettings().distance_tolerance == validation_check("on_finger").tolerance == 1e-9
+    assert max(abs(c["distance"]) for c in result["contacts"]) <= 1e-9
+
+
+def test_plan_after_grasp_needs_no_torque_limit_and_validates(
+    grasp_folder: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``reorient grasp --torque-limit 0.7`` and then the printed ``next:`` command (a short
+    goal appended) plans with the recorded 0.7 N m, and the plan passes validate, at its
+    first sample too (the grasp's gap is within validate's 1e-9 m)."""
+    path, result = _write("ellipsoid", grasp_folder)
+    out = tmp_path / "plan.json"
+    planned = path.with_name("ellipsoid_plan.json")
+    assert result["next"] == f"reorient plan --model {path} --keyframe grasp --out {planned}"
+    argv = shlex.split(result["next"])[1:-2] + ["--out", str(out)]
+    goal = ["--goal-axis", "0", "1", "0", "--goal-angle", "10", "--r-max", "0.01",
+            "--max-candidates", "100"]  # fmt: skip
+    code, stdout, stderr = run_cli([*argv, *goal], capsys)
+    assert code == 0, (stdout, stderr)
+    assert "  torque limits         0.7 N m for 16 joints (recorded in the grasp file: " in stdout
+    assert "  contacts              touching (as the grasp file records): " in stdout
+    plan = read_plan(out)
+    assert "torque_limit" not in plan.model  # the embedded model carries the record itself
+    hand = plan.hand()
+    assert np.array_equal(hand.torque_limit, np.full(16, TORQUE_LIMIT))
+    checks = {c.key: c for c in validate_plan_file(plan)}
+    assert [c.name for c in checks.values() if not c.passed] == []
+    assert checks["on_finger"].worst <= 1e-9
 
 
 # ------------------------------------------------------------------------------ the parts

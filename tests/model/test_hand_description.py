@@ -15,6 +15,8 @@ from model_paths import ALLEGRO, shared_models  # noqa: E402
 from reorient.commands import plan as plan_command
 from reorient.errors import ModelError
 from reorient.model.hand_description import (
+    SOURCE_GRASP_FILE,
+    SOURCE_OPTION,
     ActuatorKind,
     HandDescription,
     choose_fingertip,
@@ -287,3 +289,49 @@ def test_leap_fingertips_are_its_tip_meshes_by_name_and_by_distance() -> None:
     assert desc.contact_geoms == ("if_ds_collision_2", "mf_end")
     assert desc.fingers[0].fingertip_rule == ""
     assert desc.fingers[1].fingertip_rule.startswith("farthest from joint 'mf_dip'")
+
+
+# ------------------------------------------------------------------ what a grasp file records
+
+
+def _with_texts(xml: str, **texts: str) -> mujoco.MjModel:
+    custom = "".join(f'<text name="reorient:{k}" data="{v}"/>' for k, v in texts.items())
+    return mujoco.MjModel.from_xml_string(
+        xml.replace("<worldbody>", f"<custom>{custom}</custom><worldbody>", 1)
+    )
+
+
+def test_a_recorded_torque_limit_is_the_fallback_and_an_option_overrides_it() -> None:
+    model = _with_texts(FINGERTIP_XML, grasp_torque_limit="0.25")
+    desc = HandDescription.from_model(model, "test", contacts=["farthest", "named"])
+    assert {j.torque_limit for j in desc.joints} == {0.25}
+    assert {j.torque_limit_source for j in desc.joints} == {SOURCE_GRASP_FILE}
+    assert desc.torque_limit_line() == (
+        "0.25 N m for 4 joints (recorded in the grasp file: reorient:grasp_torque_limit)"
+    )
+    desc = HandDescription.from_model(model, "test", contacts=["farthest"], torque_limit=0.5)
+    assert {(j.torque_limit, j.torque_limit_source) for j in desc.joints} == {(0.5, SOURCE_OPTION)}
+    # A model's own limit still comes first.
+    paper = _with_texts(HandModel.default().xml, grasp_torque_limit="0.25")
+    assert [j.torque_limit for j in HandDescription.from_model(paper).joints] == [2.0, 3.0, 3.0] * 3
+    for bad in ("abc", "-1", "nan", "0"):
+        with pytest.raises(ModelError, match="'reorient:grasp_torque_limit' must be a torque "
+                           f"limit > 0 N m, got '{bad}'"):  # fmt: skip
+            HandDescription.from_model(_with_texts(FINGERTIP_XML, grasp_torque_limit=bad),
+                                       "test", contacts=["farthest"])  # fmt: skip
+
+
+def test_recorded_contacts_give_the_grasps_order_when_they_all_touch() -> None:
+    xml = HandModel.default().xml
+    desc = HandDescription.from_model(_with_texts(xml, grasp_contacts="f2_plate f0_plate f1_plate"))
+    assert desc.contact_geoms == ("f2_plate", "f0_plate", "f1_plate")
+    assert desc.contacts_from == "touching" and desc.contacts_recorded
+    assert desc.contacts_line().startswith("touching (as the grasp file records): 'f2_plate'")
+    # A record that does not touch (another keyframe), or names nothing, is not used.
+    for record in ("f0_plate f0_link1", "f0_plate nothing", "f0_plate f0_plate"):
+        desc = HandDescription.from_model(_with_texts(xml, grasp_contacts=record))
+        assert desc.contact_geoms == ("f0_plate", "f1_plate", "f2_plate")
+        assert not desc.contacts_recorded
+    # The recorded object is the default object.
+    with pytest.raises(ModelError, match="body 'f0_link1' has no free joint"):
+        HandDescription.from_model(_with_texts(xml, grasp_object="f0_link1"))

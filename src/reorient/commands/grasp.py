@@ -29,6 +29,7 @@ from reorient.grasp import (
     DEFAULT_KEY,
     Grasp,
     GraspNotFound,
+    GraspRecord,
     GraspSettings,
     ObjectGeom,
     checked_pairs,
@@ -146,6 +147,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     parser.set_defaults(func=run)  # fmt: skip
 
 
+def next_command(out: Path, key: str) -> str:
+    """The ``reorient plan`` command that plans from the written grasp, in full: the file
+    records the torque limit, object and contacts, so nothing else needs repeating."""
+    plan = out.with_name(f"{out.stem}_plan.json")
+    return (
+        f"reorient plan --model {shlex.quote(str(out))} --keyframe {shlex.quote(key)} "
+        f"--out {shlex.quote(str(plan))}"
+    )
+
+
 def summary(grasp: Grasp, desc: HandDescription, out: Path, key: str, seed: int) -> str:
     """A readable summary of a grasp."""
     lines = [
@@ -159,8 +170,13 @@ def summary(grasp: Grasp, desc: HandDescription, out: Path, key: str, seed: int)
             f"{-c.force_in_contact[2]:.3f} N, tangential {100 * c.friction_ratio:.0f} % of "
             f"mu {c.friction:g}"
         )
+    limit = GraspRecord.of(desc).torque_limit
+    record = (f"the torque limit {limit:g} N m, " if limit is not None else "") + (
+        "the object and the contacts"
+    )
     lines += [
         f"  contacts                    {desc.contacts_line()}",
+        f"  torque limits               {desc.torque_limit_line()}",
         f"  least friction that holds   {100 * grasp.friction_used:.0f} % of mu",
         f"  largest torque              {100 * grasp.torque_ratio:.0f} % of its limit",
         f"  resists                     {grasp.quality:.2f} object weights in any direction",
@@ -169,8 +185,8 @@ def summary(grasp: Grasp, desc: HandDescription, out: Path, key: str, seed: int)
         f"  clearance                   {grasp.min_clearance * 1e3:.2f} mm "
         f"({grasp.closest_pair[0]} / {grasp.closest_pair[1]})",
         f"  object at                   {np.array2string(grasp.object_position, precision=4)} m",
-        f"  written to                  {out} (keyframe '{key}')",
-        f"  next: reorient plan --model {shlex.quote(str(out))} --keyframe {key}",
+        f"  written to                  {out} (keyframe '{key}'; it records {record})",
+        f"  next: {next_command(out, key)}",
     ]
     if grasp.failures:
         lines.insert(1, "  rejected: " + ", ".join(f"{v}x {k}" for k, v in grasp.failures.items()))
@@ -218,11 +234,13 @@ def run(args: argparse.Namespace) -> int:
         sys.stdout.flush()
         return EXIT_NOT_FOUND
     progress.close()
-    xml = grasp_model_xml(spec, grasp.qpos, grasp.ctrl, args.key, source)
+    xml = grasp_model_xml(spec, grasp.qpos, grasp.ctrl, args.key, source,
+                          GraspRecord.of(desc))  # fmt: skip
     with atomic_open(out) as handle:
         handle.write(xml)
     if args.json:
-        head = {"found": True, "out": str(out), "key": args.key, "seed": args.seed}
+        head = {"found": True, "out": str(out), "key": args.key, "seed": args.seed,
+                "next": next_command(out, args.key)}  # fmt: skip
         fingertips = [
             {"geom": f.contact_geom, "body": f.link_body, "rule": f.fingertip_rule or None}
             for f in desc.fingers

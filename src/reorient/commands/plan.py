@@ -16,6 +16,7 @@ from reorient.commands import _args
 from reorient.commands._progress import ProgressLine, with_compile_notice
 from reorient.connect.local_planner import PLAN_FRICTION_MARGIN, ConnectSettings, warm_up
 from reorient.errors import ReorientError
+from reorient.grasp.model_file import torque_limit_note
 from reorient.model.hand_model import DEFAULT_NULLSPACE_GAIN, HandModel
 from reorient.plans.plan_file import min_friction_margin, write_plan
 from reorient.plans.plan_schema import check_model_values
@@ -127,7 +128,8 @@ def add_planner_arguments(parser: argparse.ArgumentParser) -> None:
         type=_args.positive_float,
         default=None,
         metavar="N_M",
-        help="torque limit [N m] for joints whose model gives none (no forcerange)",
+        help="torque limit [N m] for joints whose model gives none (no forcerange); default: "
+        "the limit a grasp file records (reorient grasp --torque-limit)",
     )
     parser.add_argument(
         "--keyframe",
@@ -293,6 +295,7 @@ def parameters_from_args(args: argparse.Namespace) -> PlannerParameters:
 def summary(plan: Plan, out: Path | None) -> str:
     """A readable summary of a search."""
     s = plan.stats
+    hand = plan.task.hand
     lines = [
         f"plan {'FOUND' if plan.success else 'NOT FOUND'} (seed {plan.seed})",
         f"  candidates            {s.candidates} (limit {plan.task.parameters.max_candidates})",
@@ -303,7 +306,8 @@ def summary(plan: Plan, out: Path | None) -> str:
         f"  wall time             {s.wall_time_s:.3f} s",
         f"  strategy              {plan.task.parameters.strategy} "
         f"(sampler {plan.task.parameters.sampler})",
-        f"  contacts              {plan.task.hand.description.contacts_line()}",
+        f"  contacts              {hand.description.contacts_line()}",
+        f"  torque limits         {torque_limit_note(hand.model, hand.description)}",
     ]
     if s.searches > 1:
         lines.append(f"  searches (best of)    {s.searches}")

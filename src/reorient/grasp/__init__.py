@@ -3,11 +3,15 @@ written to. See :mod:`reorient.grasp.synthesis` and :mod:`reorient.grasp.model_f
 
 from reorient.grasp.model_file import (
     DEFAULT_KEY,
+    GraspRecord,
     ObjectGeom,
     compile_spec,
     grasp_model_xml,
     open_spec,
+    read_grasp_record,
+    record_grasp,
     replace_object_geom,
+    torque_limit_note,
 )
 from reorient.grasp.synthesis import (
     Grasp,
@@ -36,6 +40,7 @@ __all__ = [
     "GraspContact",
     "GraspFailure",
     "GraspNotFound",
+    "GraspRecord",
     "GraspSettings",
     "HoldProblem",
     "HoldSolution",
@@ -51,8 +56,11 @@ __all__ = [
     "grasp_model_xml",
     "object_normal",
     "open_spec",
+    "read_grasp_record",
+    "record_grasp",
     "replace_object_geom",
     "solve_hold",
     "synthesize_grasp",
     "torque_bounds",
+    "torque_limit_note",
 ]

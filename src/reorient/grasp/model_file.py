@@ -8,6 +8,21 @@
   default) holding the grasp's ``qpos`` and ``ctrl``, written to full double precision
   (MuJoCo's writer keeps 6 significant digits), and every asset folder (``meshdir``,
   ``texturedir``) made absolute, so the file loads from any folder on this machine.
+* The file carries what the grasp was made with (:class:`GraspRecord`): the torque limit
+  given to ``reorient grasp``, the object body and the contact geoms, as MJCF custom texts::
+
+      <custom>
+        <text name="reorient:grasp_torque_limit" data="0.5"/>
+        <text name="reorient:grasp_object" data="object"/>
+        <text name="reorient:grasp_contacts" data="if_tip mf_tip rf_tip th_tip"/>
+      </custom>
+
+  :class:`~reorient.model.hand_description.HandDescription` reads them back (the torque
+  limit for joints whose model gives none, unless ``--torque-limit`` is given; the object
+  unless ``--object``; the contacts, in the grasp's order, when they all touch the object
+  at the initial state), so ``reorient plan``, ``reach`` and ``robustness`` on the grasp file
+  need no options repeated. :func:`read_grasp_record` returns the record and
+  :func:`torque_limit_note` says, for a summary, which limit was used and where from.
 """
 
 from __future__ import annotations
@@ -23,6 +38,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from reorient.errors import ModelError, ReorientError
+from reorient.model.hand_description import (
+    CUSTOM_GRASP_CONTACTS,
+    CUSTOM_GRASP_OBJECT,
+    CUSTOM_GRASP_TORQUE_LIMIT,
+    SOURCE_OPTION,
+    HandDescription,
+    custom_text,
+)
 from reorient.model.model_io import load_mjcf, one_line
 
 #: Geom types an object can be replaced by, with the sizes they take.
@@ -142,6 +165,95 @@ def replace_object_geom(
         target.mass = float(mass)
 
 
+@dataclass(frozen=True)
+class GraspRecord:
+    """What a grasp file was made with: its custom texts (see the module docstring).
+
+    Attributes:
+        torque_limit: the ``--torque-limit`` ``reorient grasp`` was given [N m] (the limit of
+            the joints whose model gives none), None when it was given none.
+        object_body: the object's body.
+        contacts: the contact geoms, in the grasp's order (names or ``body:NAME#k`` labels).
+    """
+
+    torque_limit: float | None
+    object_body: str
+    contacts: tuple[str, ...]
+
+    @staticmethod
+    def of(desc: HandDescription) -> GraspRecord:
+        """The record of a grasp synthesized for ``desc`` (its ``--torque-limit``, if any
+        joint uses it, its object and its contacts)."""
+        given = {j.torque_limit for j in desc.joints if j.torque_limit_source == SOURCE_OPTION}
+        return GraspRecord(
+            torque_limit=given.pop() if given else None,
+            object_body=desc.object_body,
+            contacts=desc.contact_geoms,
+        )
+
+
+def record_grasp(spec: mujoco.MjSpec, record: GraspRecord) -> None:
+    """Write ``record`` into the spec's custom texts (replacing an earlier grasp's record).
+
+    The torque limit is written with Python's shortest round-trip digits, so the file gives
+    back the same float.
+
+    Raises:
+        ReorientError: a contact or body name with spaces (the list is space separated).
+    """
+    texts = {
+        CUSTOM_GRASP_OBJECT: record.object_body,
+        CUSTOM_GRASP_CONTACTS: " ".join(record.contacts),
+    }
+    if record.torque_limit is not None:
+        texts[CUSTOM_GRASP_TORQUE_LIMIT] = repr(float(record.torque_limit))
+    for name in (record.object_body, *record.contacts):
+        if not name or any(c.isspace() for c in name):
+            raise ReorientError(f"grasp record: name {name!r} is empty or has spaces")
+    for text in list(spec.texts):
+        if text.name in (CUSTOM_GRASP_OBJECT, CUSTOM_GRASP_CONTACTS, CUSTOM_GRASP_TORQUE_LIMIT):
+            spec.delete(text)
+    for name, data in texts.items():
+        spec.add_text(name=name, data=data)
+
+
+def read_grasp_record(model: mujoco.MjModel, source: str = "<model>") -> GraspRecord | None:
+    """The record a grasp file carries (None when the model has none: not written by
+    ``reorient grasp``).
+
+    Raises:
+        ModelError: a recorded torque limit that is not a number > 0.
+    """
+    from reorient.model.hand_description import _Reader  # the one reader of model names
+
+    contacts = custom_text(model, CUSTOM_GRASP_CONTACTS)
+    body = custom_text(model, CUSTOM_GRASP_OBJECT)
+    limit = _Reader(model, source).recorded_torque_limit()
+    if contacts is None and body is None and limit is None:
+        return None
+    return GraspRecord(limit, body or "", tuple((contacts or "").replace(",", " ").split()))
+
+
+def torque_limit_note(model: mujoco.MjModel, desc: HandDescription) -> str:
+    """The torque limits a description uses and where they come from, for a summary.
+
+    :meth:`HandDescription.torque_limit_line`, plus, when ``--torque-limit`` overrides the
+    limit the grasp file records, that fact: e.g. ``"0.5 N m for 16 joints (recorded in the
+    grasp file: reorient:grasp_torque_limit)"`` or ``"0.3 N m for 16 joints (--torque-limit);
+    overrides the 0.5 N m the grasp file records"``.
+
+    Raises:
+        ModelError: a recorded torque limit that is not a number > 0.
+    """
+    line = desc.torque_limit_line()
+    given = {j.torque_limit for j in desc.joints if j.torque_limit_source == SOURCE_OPTION}
+    record = read_grasp_record(model, desc.source)
+    if given and record is not None and record.torque_limit is not None:
+        if given != {record.torque_limit}:
+            line += f"; overrides the {record.torque_limit:g} N m the grasp file records"
+    return line
+
+
 def _absolute_asset_folders(spec: mujoco.MjSpec) -> None:
     base = Path(spec.modelfiledir or ".")
     uses_files = any(e.file for group in (spec.meshes, spec.hfields, spec.skins) for e in group)
@@ -164,12 +276,14 @@ def grasp_model_xml(
     ctrl: NDArray[np.float64],
     key: str = DEFAULT_KEY,
     source: str = "<model>",
+    record: GraspRecord | None = None,
 ) -> str:
     """The model with keyframe ``key`` = (qpos, ctrl), as one MJCF text.
 
-    Modifies ``spec``: adds (or overwrites) the keyframe and makes the asset folders
-    absolute. The keyframe's numbers are written with Python's shortest round-trip
-    representation, so the file gives back ``qpos`` and ``ctrl`` bit for bit.
+    Modifies ``spec``: adds (or overwrites) the keyframe, writes ``record`` into its custom
+    texts (:func:`record_grasp`) and makes the asset folders absolute. The keyframe's numbers
+    are written with Python's shortest round-trip representation, so the file gives back
+    ``qpos`` and ``ctrl`` bit for bit.
 
     Raises:
         ReorientError: a keyframe name with spaces or quotes.
@@ -183,6 +297,8 @@ def grasp_model_xml(
         existing[0].ctrl = ctrl.tolist()
     else:
         spec.add_key(name=key, qpos=qpos.tolist(), ctrl=ctrl.tolist())
+    if record is not None:
+        record_grasp(spec, record)
     _absolute_asset_folders(spec)
     compile_spec(spec, source)
     xml = str(spec.to_xml())
@@ -203,4 +319,6 @@ def grasp_model_xml(
     k = int(mujoco.mj_name2id(check, mujoco.mjtObj.mjOBJ_KEY, key))
     if not (np.array_equal(check.key_qpos[k], qpos) and np.array_equal(check.key_ctrl[k], ctrl)):
         raise ModelError(f"model {source}: keyframe '{key}' does not round-trip through MJCF")
+    if record is not None and read_grasp_record(check) != record:
+        raise ModelError(f"model {source}: the grasp record does not round-trip through MJCF")
     return xml

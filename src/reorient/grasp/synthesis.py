@@ -6,7 +6,8 @@ contact geoms, finger chains, joints, torque limits, friction) and a
 object position ``x`` (the object keeps its initial orientation) such that
 
 * every contact geom touches the object: signed distance ``|d_i| <= distance_tolerance``
-  (MuJoCo's ``mj_geomDistance``);
+  (MuJoCo's ``mj_geomDistance``; by default 1e-9 m, ``validate``'s tolerance of a contact on
+  the finger surface, so that a plan from the grasp passes ``validate`` at its first sample);
 * every other pair MuJoCo checks for collisions (links, palm, object, floor;
   :func:`checked_pairs`) is at least ``clearance`` apart;
 * every joint is inside its range;
@@ -68,6 +69,7 @@ import quadprog
 from numpy.typing import NDArray
 from scipy.optimize import least_squares, linprog
 
+from reorient.connect.checks import validation_check
 from reorient.connect.contact_forces import (
     build_contact_force_problem,
     solve_contact_forces,
@@ -97,6 +99,10 @@ HOLD_GAIN_P = 2.0
 HOLD_GAIN_D = 0.05
 #: Distances beyond this are not computed exactly (only "far") [m].
 _FAR = 1.0
+#: Largest gap of a grasp's contact geom from the object [m]: ``validate``'s tolerance of a
+#: contact point's distance from its finger surface (``on_finger``, 1e-9 m), so that a plan
+#: starting from the grasp passes ``validate`` at its first sample (with 1e-6 m it could not).
+GRASP_GAP_TOLERANCE = validation_check("on_finger").tolerance
 
 
 class GraspFailure(enum.Enum):
@@ -118,7 +124,8 @@ class GraspSettings:
     Attributes:
         restarts: random restarts tried at most.
         enough: stop once this many grasps were accepted (the best of them is returned).
-        distance_tolerance: largest ``|d_i|`` of a contact geom from the object [m].
+        distance_tolerance: largest ``|d_i|`` of a contact geom from the object [m]; by
+            default :data:`GRASP_GAP_TOLERANCE`, ``validate``'s.
         clearance: least distance of every other checked pair [m]; the optimizer aims at
             twice this.
         joint_margin: the optimizer keeps joints this far inside their ranges [rad or m].
@@ -143,7 +150,7 @@ class GraspSettings:
 
     restarts: int = 32
     enough: int = 4
-    distance_tolerance: float = 1e-6
+    distance_tolerance: float = GRASP_GAP_TOLERANCE
     #: 4 mm: with 1 mm the Allegro's distal links touch the object after a few degrees of
     #: rolling (2 of 8 goals of 30 deg found, 1000 candidates); with 4 mm 8 of 8 (docs/hands.md).
     clearance: float = 4e-3

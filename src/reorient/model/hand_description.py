@@ -8,7 +8,9 @@ finds, with as little user input as possible:
 * the **contact geoms**: given by the user, or listed in the model's custom text
   ``reorient:contacts`` (``<custom><text name="reorient:contacts" data="g1 g2 g3"/></custom>``),
   or else the geoms that touch the object in the initial state (the keyframe asked for, the
-  keyframe ``init`` when the model has one, else ``qpos0``);
+  keyframe ``init`` when the model has one, else ``qpos0``). A grasp file written by
+  ``reorient grasp`` records its contacts (``reorient:grasp_contacts``): when they all touch
+  the object in the initial state they are the contacts, in the grasp's order;
 * the **fingertip** of a body with several colliding geoms (a body named as a contact, or a
   finger's distal body when ``reorient grasp`` picks the contacts), by one stated rule
   (:func:`choose_fingertip`): its only colliding geom; else the one geom whose name contains
@@ -21,7 +23,9 @@ finds, with as little user input as possible:
   (a joint shared by two chains, such as a wrist, appears once, in the first finger's block);
 * the **torque limit** of each joint: the joint's ``actuatorfrcrange``, else its actuator's
   ``forcerange`` times the gear, else, for a motor (fixed gain, no bias), ``ctrlrange`` times
-  gain times gear, else the user's ``--torque-limit``; a clear error when none exists;
+  gain times gear, else the user's ``--torque-limit``, else the limit the grasp file records
+  (custom text ``reorient:grasp_torque_limit``, the ``--torque-limit`` that ``reorient grasp``
+  was given); a clear error when none exists;
 * the **friction** of each contact pair by MuJoCo's own rule: an explicit ``<pair>`` wins;
   otherwise the geom of higher ``priority`` gives its coefficients, and at equal priority
   each coefficient is the larger of the two.
@@ -57,6 +61,16 @@ _JOINT_TYPES = {
 CUSTOM_CONTACTS = "reorient:contacts"
 #: Name of the model's custom text that names the object body.
 CUSTOM_OBJECT = "reorient:object"
+#: Custom texts a grasp file carries (written by ``reorient grasp``, see
+#: :mod:`reorient.grasp.model_file`): the torque limit it was given [N m], its object body
+#: and its contact geoms (space separated).
+CUSTOM_GRASP_TORQUE_LIMIT = "reorient:grasp_torque_limit"
+CUSTOM_GRASP_OBJECT = "reorient:grasp_object"
+CUSTOM_GRASP_CONTACTS = "reorient:grasp_contacts"
+#: Where a torque limit the user gave comes from (:attr:`JointDescription.torque_limit_source`).
+SOURCE_OPTION = "--torque-limit"
+#: Where the torque limit a grasp file records comes from.
+SOURCE_GRASP_FILE = f"recorded in the grasp file: {CUSTOM_GRASP_TORQUE_LIMIT}"
 #: A geom whose name contains this, in any case, is taken as its body's fingertip.
 FINGERTIP_MARK = "tip"
 #: Two geoms' distances from the last joint closer than this tie in the fingertip rule [m].
@@ -93,7 +107,8 @@ class JointDescription:
         range: (lower, upper) limits, (-inf, inf) when unlimited.
         torque_limit: symmetric limit of the actuator torque (force for a slide) [N m] / [N].
         torque_limit_source: where the limit comes from (``"joint actuatorfrcrange"``,
-            ``"actuator forcerange"``, ``"motor ctrlrange"``, ``"--torque-limit"``).
+            ``"actuator forcerange"``, ``"motor ctrlrange"``, ``"--torque-limit"``
+            (:data:`SOURCE_OPTION`) or the grasp file's record (:data:`SOURCE_GRASP_FILE`)).
         actuator: the name of the actuator driving the joint (``None`` if there is none).
         actuator_id: its MuJoCo id (-1 if none).
         actuator_kind: see :class:`ActuatorKind`.
@@ -161,6 +176,8 @@ class HandDescription:
         contacts_from: how the contact geoms were found (``"given"``, ``"custom"``,
             ``"touching"``; ``"distal"`` for :func:`reorient.grasp.describe_for_grasp`'s
             fingertips).
+        contacts_recorded: the contacts are the ones the grasp file records
+            (``reorient:grasp_contacts``), all found touching.
     """
 
     source: str
@@ -176,6 +193,7 @@ class HandDescription:
     palm_body: str
     keyframe: str | None
     contacts_from: str
+    contacts_recorded: bool = False
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -220,12 +238,27 @@ class HandDescription:
     def contacts_line(self) -> str:
         """One line: where the contacts come from and each one, with its fingertip rule, e.g.
         ``distal: 'if_tip' on 'if_ds' (named *tip*, 1 of 4 colliding geoms), ...``."""
+        how = self.contacts_from + (" (as the grasp file records)" if self.contacts_recorded
+                                    else "")  # fmt: skip
         parts = [
             f"'{f.contact_geom}' on '{f.link_body}'"
             + (f" ({f.fingertip_rule})" if f.fingertip_rule else "")
             for f in self.fingers
         ]
-        return f"{self.contacts_from}: {', '.join(parts)}"
+        return f"{how}: {', '.join(parts)}"
+
+    def torque_limit_line(self) -> str:
+        """One line: the joints' torque limits grouped by where they come from, e.g.
+        ``0.5 N m for 16 joints (--torque-limit)`` or ``1, 2 N m for 14 joints (actuator
+        forcerange); 0.5 N m for 8 joints (--torque-limit)``."""
+        groups: dict[str, list[float]] = {}
+        for j in self.joints:
+            groups.setdefault(j.torque_limit_source, []).append(j.torque_limit)
+        return "; ".join(
+            f"{', '.join(f'{v:g}' for v in sorted(set(limits)))} N m for {len(limits)} "
+            f"joint{'s' if len(limits) > 1 else ''} ({origin})"
+            for origin, limits in groups.items()
+        )
 
     @classmethod
     def from_model(
@@ -246,8 +279,10 @@ class HandDescription:
                 model's custom text ``reorient:object``).
             contacts: contact geoms by geom name, or by body name (the body's fingertip:
                 :func:`choose_fingertip`); default the custom text ``reorient:contacts``,
-                else the geoms touching the object in the initial state.
-            torque_limit: symmetric torque limit [N m] for joints whose model gives none.
+                else the geoms touching the object in the initial state (the grasp file's
+                recorded contacts when they all touch).
+            torque_limit: symmetric torque limit [N m] for joints whose model gives none;
+                default the grasp file's record (``reorient:grasp_torque_limit``).
             keyframe: the keyframe holding the initial state; default ``init`` if present.
 
         Raises:
@@ -309,6 +344,11 @@ def distal_fingertips(
     return _Reader(model, source).distal_fingertips(object_body)
 
 
+def custom_text(model: mujoco.MjModel, name: str) -> str | None:
+    """The model's custom text ``name`` (``<custom><text name=... data=.../>``), or None."""
+    return _Reader(model, "").custom_text(name)
+
+
 def geom_label(model: mujoco.MjModel, g: int) -> str:
     """A geom's name, or ``body:<body name>#<k>`` for the k-th geom of a body if unnamed."""
     return _Reader(model, "").geom_name(g)
@@ -366,7 +406,9 @@ class _Reader:
         m = self.m
         free = [j for j in range(m.njnt) if int(m.jnt_type[j]) == int(_JNT.mjJNT_FREE)]
         free_bodies = [self.body_name(int(m.jnt_bodyid[j])) for j in free]
-        requested = requested or self.custom_text(CUSTOM_OBJECT)
+        requested = (
+            requested or self.custom_text(CUSTOM_OBJECT) or self.custom_text(CUSTOM_GRASP_OBJECT)
+        )
         if requested:
             b = int(mujoco.mj_name2id(m, _OBJ.mjOBJ_BODY, requested))
             if b < 0:
@@ -587,7 +629,7 @@ class _Reader:
 
     # ------------------------------------------------------------------ actuators
     def joint_actuation(
-        self, j: int, fallback: float | None
+        self, j: int, fallback: float | None, fallback_origin: str = SOURCE_OPTION
     ) -> tuple[float, str, str | None, int, ActuatorKind, float]:
         m = self.m
         acts = [
@@ -637,7 +679,7 @@ class _Reader:
                     f"no torque limit for joint '{self.joint_name(j)}': {what} and the joint "
                     "has no actuatorfrcrange; pass --torque-limit N_M"
                 )
-            limit, origin = float(fallback), "--torque-limit"
+            limit, origin = float(fallback), fallback_origin
         return limit, origin, aname, a, kind, gear
 
     # ------------------------------------------------------------------ friction
@@ -652,6 +694,37 @@ class _Reader:
         return float(max(m.geom_friction[g1, 0], m.geom_friction[g2, 0]))
 
     # ------------------------------------------------------------------ all
+    def recorded_torque_limit(self) -> float | None:
+        """The torque limit the grasp file records (custom text), or None."""
+        text = self.custom_text(CUSTOM_GRASP_TORQUE_LIMIT)
+        if text is None or not text.strip():
+            return None
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not (math.isfinite(value) and value > 0):
+            raise self.error(
+                f"custom text '{CUSTOM_GRASP_TORQUE_LIMIT}' must be a torque limit > 0 N m, "
+                f"got {text!r}"
+            )
+        return value
+
+    def recorded_contacts(self, object_body: int, touching: Sequence[int]) -> list[int] | None:
+        """The grasp file's recorded contacts, in its order, when every one of them is touching
+        (the initial state is the grasp), else None."""
+        text = self.custom_text(CUSTOM_GRASP_CONTACTS)
+        names = text.replace(",", " ").split() if text else []
+        if not names:
+            return None
+        try:
+            resolved = [self.resolve_geom(n, object_body)[0] for n in names]
+        except ModelError:
+            return None  # a record that does not resolve is not used
+        if len(set(resolved)) != len(resolved) or not set(resolved) <= set(touching):
+            return None
+        return resolved
+
     # ------------------------------------------------------------------ all
     def describe(
         self,
@@ -663,8 +736,12 @@ class _Reader:
         if torque_limit is not None and not (math.isfinite(torque_limit) and torque_limit > 0):
             raise self.error(f"torque limit must be > 0 N m, got {torque_limit!r}")
         m = self.m
+        fallback, fallback_origin = torque_limit, SOURCE_OPTION
+        if fallback is None:
+            fallback, fallback_origin = self.recorded_torque_limit(), SOURCE_GRASP_FILE
         ob, oj, og = self.find_object(object_body)
         qpos, key = self.initial_qpos(keyframe)
+        recorded = False
         if contacts:
             chosen, how = [self.resolve_geom(c, ob) for c in contacts], "given"
         else:
@@ -673,7 +750,11 @@ class _Reader:
                 names = text.replace(",", " ").split()
                 chosen, how = [self.resolve_geom(c, ob) for c in names], "custom"
             else:
-                chosen, how = [(g, "") for g in self.touching(og, ob, qpos)], "touching"
+                touching = self.touching(og, ob, qpos)
+                record = self.recorded_contacts(ob, touching)
+                recorded = record is not None
+                chosen = [(g, "") for g in (touching if record is None else record)]
+                how = "touching"
         geoms = [g for g, _ in chosen]
         rules = [rule for _, rule in chosen]
         if len(set(geoms)) != len(geoms):
@@ -690,7 +771,9 @@ class _Reader:
             order.extend(j for j in chain if j not in order)
         joints = []
         for j in order:
-            limit, origin, aname, a, kind, gear = self.joint_actuation(j, torque_limit)
+            limit, origin, aname, a, kind, gear = self.joint_actuation(
+                j, fallback, fallback_origin
+            )
             lo, hi = (float(v) for v in m.jnt_range[j])
             if not m.jnt_limited[j]:
                 lo, hi = -math.inf, math.inf
@@ -738,4 +821,5 @@ class _Reader:
             palm_body=self.palm([int(m.body_parentid[m.jnt_bodyid[c[0]]]) for c in chains]),
             keyframe=key,
             contacts_from=how,
+            contacts_recorded=recorded,
         )
