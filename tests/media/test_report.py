@@ -119,13 +119,20 @@ def test_contact_points_lie_on_the_plate_faces(paper_plan_path: Path, built: Any
     from reorient.model.hand_model import HandModel
 
     hand = HandModel.from_xml_string(plan.model["xml"])
-    local = report.contact_points_in_plates(plan, hand)
+    local = report.contact_points_in_fingers(plan, hand)
     np.testing.assert_allclose(local[..., 2], hand.contact_box_half_size[2], atol=1e-7)
     assert np.all(np.abs(local[..., 0]) <= hand.contact_box_half_size[0])
     assert np.all(np.abs(local[..., 1]) <= hand.contact_box_half_size[1])
     f_n, f_t = report.contact_force_components(plan)
     assert f_n.min() > 0
     assert np.max(f_t / (hand.friction * f_n)) <= 1 + 1e-6
+    # The 0.1 names warn and answer as the new ones.
+    for old, new in ((report.contact_points_in_plates, report.contact_points_in_fingers),
+                     (report.plate_indices, report.contact_finger_indices),
+                     (report.plate_faces, report.contact_face_corners)):  # fmt: skip
+        with pytest.warns(DeprecationWarning, match="is deprecated; use"):
+            value = old(plan, hand)
+        np.testing.assert_equal(value, new(plan, hand))
 
 
 def test_the_report_shows_validates_checks_one_suite(

@@ -11,7 +11,8 @@ pushing finger has ``f_z < 0``).
 * Contact forces, eqs. (7)-(9): the least-norm forces in the friction cones that make
   ``sum_i G_i f_i = w`` (:mod:`reorient.connect.contact_forces`).
 * Hand, eqs. (10), (12): ``tau = M_H theta_ddot + h_H - tau_H``, with
-  ``tau_H = -sum_i J_p,i^T f_i`` (the reaction of the object on each plate) and
+  ``tau_H = -sum_i J_p,i^T f_i`` (the reaction of the object on each finger's contact
+  link, ``J_p,i`` its point Jacobian at contact i) and
   M_H, h_H from MuJoCo.
 * theta_ddot: the time derivative of eq. (6)'s solution along the integrated flow,
   by a central difference of ``theta_dot(t, theta, eta)`` along ``(1, theta_dot, eta_dot)``

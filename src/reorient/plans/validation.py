@@ -29,8 +29,8 @@ report shows the same results, :mod:`reorient.media.report`):
   velocity at the segment ends, rounding propagated through the fit: 1e-10 m/s, rad/s.
 * contact on the object and on the finger: each contact point's distance to the object
   geom's surface and to the finger geom's surface (closest point of the surface, its
-  implicit equation); plates: the face plane and the face rectangle. The planner re-projects
-  every contact geometrically to 1e-12 m (``NEWTON_TOLERANCE``), so 1e-9 m.
+  implicit equation); boxes (the paper's plates): the face plane and the face rectangle. The
+  planner re-projects every contact geometrically to 1e-12 m (``NEWTON_TOLERANCE``), so 1e-9 m.
 * tangency: MuJoCo's own distance between the two geoms (``mj_geomDistance``): |d| <= 1e-9 m
   for a plate on a sphere (exact there); MuJoCo's convex solver for curved pairs stops at its
   own tolerance (``opt.ccd_tolerance``, 1e-6 m), so 1e-6 m there. And the two surfaces'
@@ -821,8 +821,8 @@ class _Contact:
     in_object: FloatArray  # the point in the object frame [m]
     in_geom: FloatArray  # the point in the finger geom's frame [m]
     off_object: float  # distance to the object's surface [m]
-    off_finger: float  # distance to the finger surface (plate: its face plane) [m]
-    outside_plate: float  # beyond the plate rectangle [m] (-inf for a curved finger)
+    off_finger: float  # distance to the finger surface (a box: its face plane) [m]
+    outside_face: float  # beyond a box's face rectangle [m] (-inf for a curved finger)
     normal_object: FloatArray  # the object's outward normal, base frame
     normal_finger: FloatArray  # the finger's outward normal (the push direction), base frame
     R_base_geom: FloatArray  # the finger geom's orientation
@@ -843,9 +843,9 @@ class _Geometry:
         self.object_size = m.geom_size[hand.object_geom_id].astype(np.float64)
         self.types = [int(m.geom_type[g]) for g in hand.contact_geom_ids]
         self.sizes = [m.geom_size[g].astype(np.float64) for g in hand.contact_geom_ids]
-        self.plates = [t == int(G.mjGEOM_BOX) for t in self.types]
+        self.boxes = [t == int(G.mjGEOM_BOX) for t in self.types]
         # MuJoCo's distance is closed-form for a box face on a sphere; else its convex solver.
-        exact = self.object_type == int(G.mjGEOM_SPHERE) and all(self.plates)
+        exact = self.object_type == int(G.mjGEOM_SPHERE) and all(self.boxes)
         self.tangency_limit = TANGENCY_TOLERANCE if exact else CCD_TANGENCY_TOLERANCE
 
     def contact(self, i: int, p: FloatArray) -> _Contact:
@@ -859,7 +859,7 @@ class _Geometry:
         in_geom = R_g.T @ (p - x_g)
         off_finger, n_f = surface_distance(self.types[i], self.sizes[i], in_geom)
         outside = -math.inf
-        if self.plates[i]:
+        if self.boxes[i]:
             half = self.sizes[i]
             outside = float(max(abs(in_geom[0]) - half[0], abs(in_geom[1]) - half[1]))
         return _Contact(R_b.T @ (p - x_b), in_geom, abs(off_object), abs(off_finger), outside,
@@ -966,8 +966,8 @@ def _sample_checks(
             at = f", contact {i}"
             note("on_object", c.off_object, k, at)
             note("on_finger", c.off_finger, k, at)
-            if c.outside_plate > -math.inf:
-                note("plate", c.outside_plate, k, at)
+            if c.outside_face > -math.inf:
+                note("plate", c.outside_face, k, at)
             note("tangency", abs(hand.contact_object_distance(i)), k, at)
             cos = float(np.clip(-c.normal_object @ c.normal_finger, -1.0, 1.0))
             note("normals", math.acos(cos) if cos < 1.0 - 1e-15 else
@@ -999,7 +999,7 @@ def _sample_checks(
         ratio = np.abs(plan.torques[k]) / hand.torque_limit
         note("torque_ratio", float(np.max(ratio)), k,
              f", joint {hand.joint_names[int(np.argmax(ratio))]}")  # fmt: skip
-    if worst["plate"] == -math.inf:  # a hand without plates
+    if worst["plate"] == -math.inf:  # a hand without box contact geoms
         worst["plate"], where["plate"] = 0.0, "no plate contact"
     arc, arc_limit, where_arc, spin, where_spin = _interval_checks(
         plan, R_all, in_object, in_geom, R_geom, normals, reach

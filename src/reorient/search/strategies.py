@@ -135,9 +135,10 @@ class GuidedSettings:
         screen_margin: the predicted distance [rad] every joint must keep from its limits
             for a draw to pass the screen (``inf``: always the draw of the largest margin).
         screen_plate: the screen also predicts the contact coordinates on the finger
-            plates (eq. (4)) and asks each contact to keep the plate margin from the plate's
-            edge (its distance counted as rotation of the object rolled over it:
-            metres / object radius). Measured within the noise (README), so off.
+            surfaces (eq. (4)) and asks each contact to keep CONNECT's ``plate_margin`` from
+            its finger surface's edge (a box's face rectangle, the paper's plate; curved
+            surfaces have none), its distance counted as rotation of the object rolled over
+            it: metres / object radius. Measured within the noise (README), so off.
         lazy_dynamics: a candidate segment gets CONNECT's kinematic pass when it is
             drawn and CONNECT's dynamic pass (on the same trajectory and samples, exactly
             as :func:`reorient.connect.local_planner.connect` runs it) only once it lies on the

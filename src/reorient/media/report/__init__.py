@@ -8,7 +8,8 @@ figures as PNG files beside it:
   rendered by MuJoCo offscreen from the model embedded in the plan (Figs. 2 and 13);
 * ``fig11_orientation.png``: (a) angular velocity about each segment's equivalent axis,
   (b) roll, pitch and yaw of the object, subgoal times marked;
-* ``fig12_contact_paths.png``: the contact points' paths on each plate (Figs. 12 and 14);
+* ``fig12_contact_paths.png``: the contact points' paths on each finger surface (Figs. 12
+  and 14);
 * ``fig15_gauss_sphere.png``: the Gauss spherical representation of the subgoals;
 * ``forces.png`` and ``torques.png``: contact forces with the friction limit, joint torques
   with their limits;
@@ -90,6 +91,8 @@ from reorient.media.report.quantities import (  # noqa: E402
     SurfaceChart,
     body_chains,
     chart_coordinates,
+    contact_face_corners,
+    contact_finger_indices,
     contact_force_components,
     contact_points_in_fingers,
     contact_points_in_plates,
@@ -142,6 +145,8 @@ __all__ = [
     "body_chains",
     "build_report",
     "chart_coordinates",
+    "contact_face_corners",
+    "contact_finger_indices",
     "contact_force_components",
     "contact_points_in_fingers",
     "contact_points_in_plates",
@@ -217,7 +222,7 @@ def _figure_specs(plan: PlanFile, hand: HandModel) -> list[tuple[str, str, str, 
          "the planned orientations); (b) roll, pitch and yaw of the object in the base frame "
          "(R = Rz(yaw) Ry(pitch) Rx(roll)). Dotted lines: arrival at subgoal S1, S2, ... and at "
          "the goal.", lambda: figure_orientation(plan)),
-        ("fig12_contact_paths.png", "Figs. 12/14: contact paths on the plates",
+        ("fig12_contact_paths.png", "Figs. 12/14: contact paths on the fingers",
          _contact_paths_caption(hand),
          lambda: figure_contact_paths(plan, hand)),
         ("fig15_gauss_sphere.png", "Fig. 15: Gauss spherical representation of the subgoals",

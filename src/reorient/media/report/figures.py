@@ -17,13 +17,13 @@ from reorient.atomic_io import atomic_write
 from reorient.media.report._common import AXIS_COLOURS, DPI
 from reorient.media.report.quantities import (
     chart_coordinates,
+    contact_finger_indices,
     contact_force_components,
     contact_points_in_fingers,
     equivalent_axis_speed,
     finger_chart,
     finger_colours,
     object_rotations,
-    plate_indices,
     roll_pitch_yaw_deg,
     segment_slices,
     subgoal_times,
@@ -97,12 +97,12 @@ def figure_orientation(plan: PlanFile) -> MplFigure:
 def figure_contact_paths(plan: PlanFile, hand: HandModel) -> MplFigure:
     """Figs. 12/14: each contact point's path on its finger surface, in that surface's chart.
 
-    A plate: its face plane in the plate frame [mm], the face's rectangle drawn; a capsule or
-    cylinder: its unrolled side [mm], the seams to a capsule's ends drawn; a sphere or
-    ellipsoid: longitude and latitude [deg] (:func:`finger_chart`).
+    A box (the paper's plate): its face plane in the contact geom's frame [mm], the face's
+    rectangle drawn; a capsule or cylinder: its unrolled side [mm], the seams to a capsule's
+    ends drawn; a sphere or ellipsoid: longitude and latitude [deg] (:func:`finger_chart`).
     """
     local = contact_points_in_fingers(plan, hand)
-    fingers = plate_indices(plan, hand)
+    fingers = contact_finger_indices(plan, hand)
     colours = finger_colours(hand.n_fingers)
     ends = [s.stop - 1 for s in segment_slices(plan)]
     charts = [finger_chart(hand, i) for i in fingers]
@@ -247,13 +247,13 @@ def _great_arc(a: FloatArray, b: FloatArray, n: int = 24) -> FloatArray:
 def figure_forces(plan: PlanFile, hand: HandModel) -> MplFigure:
     """Contact forces: normal f_n, tangential |f_t| and the friction limit mu f_n [N]."""
     f_n, f_t = contact_force_components(plan, hand)
-    plates = plate_indices(plan, hand)
+    fingers = contact_finger_indices(plan, hand)
     colours = finger_colours(hand.n_fingers)
     mu = hand.friction
-    fig = _new_figure(8.0, 2.3 * len(plates) + 0.6)
-    axes = np.atleast_1d(fig.subplots(len(plates), 1, sharex=True))
+    fig = _new_figure(8.0, 2.3 * len(fingers) + 0.6)
+    axes = np.atleast_1d(fig.subplots(len(fingers), 1, sharex=True))
     times = subgoal_times(plan)
-    for j, (ax, i) in enumerate(zip(axes, plates, strict=True)):
+    for j, (ax, i) in enumerate(zip(axes, fingers, strict=True)):
         ax.plot(plan.t, f_n[:, j], color=colours[i], lw=1.6, label="normal $f_n$")
         ax.plot(plan.t, f_t[:, j], color="k", lw=1.2, ls="--", label=r"tangential $|f_t|$")
         ax.plot(plan.t, mu * f_n[:, j], color="0.5", lw=1.0, ls=":",

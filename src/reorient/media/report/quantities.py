@@ -13,6 +13,7 @@ from numpy.typing import NDArray
 from reorient import so3
 from reorient.media.report._common import FINGER_COLORMAP, FINGER_COLOURS
 from reorient.model.hand_model import HandModel
+from reorient.model.renamed import warn_renamed
 from reorient.plans.plan_file import PlanFile
 from reorient.plans.validation import CheckResult, surface_distance, validate_plan_file
 
@@ -79,7 +80,7 @@ def finger_colours(n: int) -> list[str]:
     return [to_hex(cmap(k % cmap.N)) for k in range(n)]
 
 
-def plate_indices(plan: PlanFile, hand: HandModel) -> list[int]:
+def contact_finger_indices(plan: PlanFile, hand: HandModel) -> list[int]:
     """Index of the finger of each contact, from ``model.contact_geoms``."""
     names = list(hand.contact_geom_names)
     return [names.index(g) if g in names else j for j, g in enumerate(plan.model["contact_geoms"])]
@@ -92,7 +93,7 @@ def contact_points_in_fingers(plan: PlanFile, hand: HandModel) -> FloatArray:
     base-frame contact point is mapped by the inverse of the contact geom's pose (for the
     paper's hand: the plate frame).
     """
-    fingers = plate_indices(plan, hand)
+    fingers = contact_finger_indices(plan, hand)
     R_all = object_rotations(plan)
     out = np.zeros_like(plan.contact_points)
     for n in range(plan.n_samples):
@@ -101,10 +102,6 @@ def contact_points_in_fingers(plan: PlanFile, hand: HandModel) -> FloatArray:
             R_base_geom, p_base_geom = hand.contact_geom_pose(i)
             out[n, j] = R_base_geom.T @ (plan.contact_points[n, j] - p_base_geom)
     return out
-
-
-#: The paper's name of :func:`contact_points_in_fingers` (its fingers carry plates).
-contact_points_in_plates = contact_points_in_fingers
 
 
 @dataclass(frozen=True)
@@ -252,10 +249,11 @@ def body_chains(plan: PlanFile, hand: HandModel) -> list[FloatArray]:
     return out
 
 
-def plate_faces(plan: PlanFile, hand: HandModel) -> dict[int, FloatArray]:
-    """Corners of each plate's contact face per sample [m]: finger -> shape (N, 4, 3).
+def contact_face_corners(plan: PlanFile, hand: HandModel) -> dict[int, FloatArray]:
+    """Corners of each box contact geom's contact face per sample [m], base frame: finger ->
+    shape (N, 4, 3).
 
-    Only the fingers whose contact geom is a box (plate) have a face.
+    Only the fingers whose contact geom is a box (the paper's plates) have a face.
     """
     R_all = object_rotations(plan)
     boxes = [f.index for f in hand.description.fingers if f.contact_geom_type == "box"]
@@ -267,9 +265,28 @@ def plate_faces(plan: PlanFile, hand: HandModel) -> dict[int, FloatArray]:
     for n in range(plan.n_samples):
         hand.set_state(plan.q[n], R_all[n], plan.object_pos[n])
         for i in boxes:
-            R_base_plate, p_base_plate = hand.contact_geom_pose(i)
-            out[i][n] = p_base_plate + local[i] @ R_base_plate.T
+            R_base_contact_geom, p_base_contact_geom = hand.contact_geom_pose(i)
+            out[i][n] = p_base_contact_geom + local[i] @ R_base_contact_geom.T
     return out
+
+
+# ============================================================================ 0.1 names
+def plate_indices(plan: PlanFile, hand: HandModel) -> list[int]:
+    """Deprecated alias of :func:`contact_finger_indices` (the 0.1 name)."""
+    warn_renamed("plate_indices", "contact_finger_indices")
+    return contact_finger_indices(plan, hand)
+
+
+def contact_points_in_plates(plan: PlanFile, hand: HandModel) -> FloatArray:
+    """Deprecated alias of :func:`contact_points_in_fingers` (the 0.1 name)."""
+    warn_renamed("contact_points_in_plates", "contact_points_in_fingers")
+    return contact_points_in_fingers(plan, hand)
+
+
+def plate_faces(plan: PlanFile, hand: HandModel) -> dict[int, FloatArray]:
+    """Deprecated alias of :func:`contact_face_corners` (the 0.1 name)."""
+    warn_renamed("plate_faces", "contact_face_corners")
+    return contact_face_corners(plan, hand)
 
 
 # ============================================================================ checks

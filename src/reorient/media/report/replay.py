@@ -13,10 +13,10 @@ from numpy.typing import ArrayLike, NDArray
 from reorient.media.report._common import AXIS_COLOURS, MAX_REPLAY_FRAMES
 from reorient.media.report.quantities import (
     body_chains,
+    contact_face_corners,
+    contact_finger_indices,
     finger_colours,
     object_rotations,
-    plate_faces,
-    plate_indices,
 )
 from reorient.model.hand_model import HandModel
 from reorient.plans.plan_file import PlanFile
@@ -69,7 +69,7 @@ class _ReplayData:
     """Per-sample geometry of the replay, base frame [m]."""
 
     chains: list[FloatArray]  # per finger (N, k_i, 3) finger polylines
-    faces: dict[int, FloatArray]  # per plate finger (N, 4, 3) face corners
+    faces: dict[int, FloatArray]  # per box finger (the paper's plates) (N, 4, 3) face corners
     R: FloatArray  # (N, 3, 3) object orientations
     centre: FloatArray  # (N, 3) object centres
     contacts: FloatArray  # (N, n_contacts, 3) contact points
@@ -104,7 +104,8 @@ def _replay_traces(d: _ReplayData, n: int, pattern: FloatArray, grid: FloatArray
 
 
 def replay_figure(plan: PlanFile, hand: HandModel) -> dict[str, Any]:
-    """The interactive 3D replay: links, plates, sphere with its axes, contact traces.
+    """The interactive 3D replay: links, box faces (plates), the object with its axes, contact
+    traces.
 
     A plotly figure as a plain dict (``data``, ``layout``, ``frames``): one frame per shown
     sample; a slider scrubs the frames and Play/Pause buttons animate them. The sphere carries
@@ -114,15 +115,15 @@ def replay_figure(plan: PlanFile, hand: HandModel) -> dict[str, Any]:
     size = hand.model.geom_size[g].astype(np.float64)
     kind = hand.description.object_geom_type
     semi_axes = size[:3].copy() if kind == "ellipsoid" else np.full(3, hand.object_radius)
-    d = _ReplayData(body_chains(plan, hand), plate_faces(plan, hand), object_rotations(plan),
-                    plan.object_pos, plan.contact_points, semi_axes,
+    d = _ReplayData(body_chains(plan, hand), contact_face_corners(plan, hand),
+                    object_rotations(plan), plan.object_pos, plan.contact_points, semi_axes,
                     tuple(finger_colours(hand.n_fingers)))
     grid = _sphere_grid()
     pattern = np.sign(grid[..., 0]) * np.sign(grid[..., 1]) * np.sign(grid[..., 2])
     idx = _replay_frame_indices(plan.n_samples)
-    plates = plate_indices(plan, hand)
+    fingers = contact_finger_indices(plan, hand)
     static = [
-        _lines(d.contacts[:, j], d.colours[plates[j]], 2, "whole contact path",
+        _lines(d.contacts[:, j], d.colours[fingers[j]], 2, "whole contact path",
                opacity=0.6, showlegend=j == 0, legendgroup="path")
         for j in range(d.contacts.shape[1])
     ]

@@ -216,7 +216,8 @@ class Plane(Surface):
     """The plane z = 0 of {S}, outward normal +z, bounded to a rectangle.
 
     Chart: ``c(u, v) = (u, v, 0)``; ``M = I``, ``K = 0``, ``T = 0``.
-    ``half_extents`` (a, b) bound the rectangle |u| <= a, |v| <= b (the finger plate).
+    ``half_extents`` (a, b) bound the rectangle |u| <= a, |v| <= b (a box contact geom's face,
+    the paper's plate).
     """
 
     kind: ClassVar[int] = PLANE
