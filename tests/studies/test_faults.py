@@ -142,6 +142,21 @@ def test_a_lock_left_by_a_killed_run_is_taken_over(tmp_path: Path) -> None:
     assert not lock_path(results).exists()
 
 
+def test_one_lock_for_every_name_of_a_results_file(tmp_path: Path) -> None:
+    from reorient.studies.executor.file_lock import FileLock
+
+    results = tmp_path / "r.jsonl"
+    results.write_text("")
+    (tmp_path / "link.jsonl").symlink_to(results)
+    held = FileLock.acquire(results)
+    try:
+        with pytest.raises(ReorientError, match=f"in use by process {os.getpid()} "):
+            FileLock.acquire(tmp_path / "link.jsonl")
+    finally:
+        held.release()
+    FileLock.acquire(tmp_path / "link.jsonl").release()
+
+
 # ------------------------------------------------------------ 2. I/O errors during the appends
 
 
@@ -248,6 +263,21 @@ def test_an_out_folder_on_a_read_only_file_system_is_one_line_and_exit_2(
     code, out, err = run_cli(["sweep", str(spec), "--out", str(out_dir)], capsys)
     assert code == 2 and out == ""
     _one_error_line(err, "reorient sweep: error: cannot create --out", "Read-only file system")
+
+
+def test_an_io_error_anywhere_in_a_command_is_one_line_and_exit_2(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """E.g. numba's cache written while the kernels compile, on a full disk."""
+    import reorient.commands.reach
+
+    def full(*args: Any) -> None:
+        raise OSError(errno.EFBIG, os.strerror(errno.EFBIG), "kernels.nbc")
+
+    monkeypatch.setattr(reorient.commands.reach, "warm_up", full)
+    code, out, err = run_cli(REACH, capsys)
+    assert code == 2 and out == ""
+    _one_error_line(err, "reorient reach: error: File too large: kernels.nbc")
 
 
 # ------------------------------------------------------------ 6. failed tasks are rows

@@ -213,7 +213,8 @@ def _shown(value: Any) -> str:
 def io_errors_in_one_line() -> Iterator[None]:
     """Turn an operating-system error of the block into a one-line ReorientError (exit 2).
 
-    A closed stdout (BrokenPipeError) is left to the CLI (exit 141, quietly).
+    Also a decorator (``@io_errors_in_one_line()`` on a command's ``run``). A closed stdout
+    (BrokenPipeError) is left to the CLI (exit 141, quietly).
     """
     try:
         yield

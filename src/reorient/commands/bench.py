@@ -17,6 +17,7 @@ from reorient.commands._executor import (
     executor_options_from_args,
     failed_tasks,
     failure_lines,
+    io_errors_in_one_line,
     note_to_stderr,
 )
 from reorient.commands._progress import ProgressLine, bar, with_compile_notice
@@ -63,6 +64,7 @@ def _scenarios(args: argparse.Namespace) -> list[Scenario]:
                      args.normal_force_ratio)]  # fmt: skip
 
 
+@io_errors_in_one_line()
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``reorient bench``: exit 0, or 1 when some trials' tasks failed."""
     json_path = check_writable(args.json) if args.json else None
@@ -130,6 +132,8 @@ def run(args: argparse.Namespace) -> int:
             "trials": rows,
             "failed_tasks": failed,
             "retried": sum(r.retried for r in reports),
+            "retry_reasons": {f"{n}: {reason}": k for n, r in zip(summaries, reports, strict=True)
+                              for reason, k in r.retry_reasons().items()},
         }
         with atomic_open(json_path) as handle:
             json.dump(data, handle, indent=1, allow_nan=True)

@@ -17,6 +17,7 @@ from reorient.commands._executor import (
     executor_options_from_args,
     failed_tasks,
     failure_lines,
+    io_errors_in_one_line,
     note_to_stderr,
 )
 from reorient.commands._progress import ProgressLine, bar, with_compile_notice
@@ -75,6 +76,7 @@ def _print_tables(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return summaries
 
 
+@io_errors_in_one_line()
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``reorient reach``: exit 0, or 1 when some plans' tasks failed."""
     json_path = check_writable(args.json) if args.json else None

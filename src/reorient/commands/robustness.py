@@ -85,6 +85,7 @@ def bounds_from_args(args: argparse.Namespace) -> PerturbationBounds:
     )
 
 
+@io_errors_in_one_line()
 def run(args: argparse.Namespace) -> int:
     """Body of ``reorient robustness``; returns the exit code (1 when some runs' tasks failed)."""
     bounds = bounds_from_args(args)
@@ -131,6 +132,8 @@ def run(args: argparse.Namespace) -> int:
         "jobs": args.jobs,
         "runs": rows,
         "failed_tasks": failed,
+        "retried": report.retried,
+        "retry_reasons": report.retry_reasons(),
     }
     print(format_summary(summary, bounds, args.controller))
     print(f"({len(rows)} runs in {elapsed:.1f} s on {args.jobs} process(es))")
@@ -143,8 +146,7 @@ def run(args: argparse.Namespace) -> int:
             json.dump(nan_as_null(data), handle, allow_nan=False)
             handle.write("\n")
     if report_dir is not None and rows:
-        with io_errors_in_one_line():
-            report_dir.mkdir(parents=True, exist_ok=True)
+        report_dir.mkdir(parents=True, exist_ok=True)
         figure = plot_report(
             rows, report_dir / "robustness.png",
             f"{len(paths)} plan(s) x {args.trials} trials, controller {args.controller}",

@@ -11,6 +11,7 @@ from reorient.commands import _args
 from reorient.commands._executor import (
     add_executor_arguments,
     executor_options_from_args,
+    io_errors_in_one_line,
     nan_as_null,
     note_to_stderr,
 )
@@ -35,6 +36,7 @@ RESULTS_NAME = "results.jsonl"
 SUMMARY_NAME = "summary.json"
 
 
+@io_errors_in_one_line()
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``reorient sweep``; exit 0 when every task finished, 1 when some failed."""
     if args.backend == "ray":

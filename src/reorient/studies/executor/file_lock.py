@@ -22,7 +22,8 @@ from reorient.errors import ReorientError
 
 
 def lock_path(path: Path) -> Path:
-    """The lock file of ``path``: ``.NAME.lock`` in the same folder."""
+    """The lock file of ``path``: ``.NAME.lock`` in the same folder (of the file a symlink
+    names: :meth:`FileLock.acquire` resolves ``path`` first)."""
     return path.with_name(f".{path.name}.lock")
 
 
@@ -50,7 +51,7 @@ class FileLock:
             ReorientError: another process holds the lock (the message names its PID), or
                 the lock file cannot be created (a read-only folder, ...).
         """
-        target = lock_path(path)
+        target = lock_path(Path(os.path.realpath(path)))  # one lock for every name of the file
         for _ in range(100):  # another owner may remove the file between open and lock
             try:
                 fd = os.open(target, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
@@ -90,7 +91,7 @@ class FileLock:
         if self.fd is None:
             return
         with contextlib.suppress(OSError):
-            os.unlink(lock_path(self.path))
+            os.unlink(lock_path(Path(os.path.realpath(self.path))))
         with contextlib.suppress(OSError):
             os.close(self.fd)
         self.fd = None
