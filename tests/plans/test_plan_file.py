@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -13,11 +14,23 @@ import mujoco
 import numpy as np
 import pytest
 
+from cli_helpers import run_cli
+from model_paths import ALLEGRO_SCENE, shared_models
 from reorient import so3
 from reorient.errors import PlanFileError, ReorientError
+from reorient.model.hand_description import HandDescription, geom_label
+from reorient.model.hand_model import HandModel
+from reorient.model.model_io import (
+    ModelSource,
+    compile_model,
+    left_out_note,
+    load_mjcf,
+    without_visual_meshes,
+)
 from reorient.plans import plan_file
 from reorient.plans.plan_file import (
     TRAJECTORY_FIELDS,
+    embedded_model,
     plan_from_dict,
     plan_to_dict,
     read_plan,
@@ -478,3 +491,182 @@ def test_bad_friction_margin_field_is_rejected(paper_plan_path: Path, value: obj
     data["task"]["friction_margin"] = value
     with pytest.raises(PlanFileError, match="friction_margin"):
         plan_from_dict(data)
+
+
+# ---------------------------------------------------------------- no dead weight (issue 24)
+
+LEAP_SCENE = shared_models() / "leap_hand" / "scene_sphere.xml"
+needs_leap = pytest.mark.skipif(not LEAP_SCENE.is_file(), reason=f"{LEAP_SCENE} not present")
+#: A tetrahedron of 1 cm.
+TET = b"v 0 0 0\nv 0.01 0 0\nv 0 0.01 0\nv 0 0 0.01\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n"
+
+
+def _same_colliding_geoms(m0: mujoco.MjModel, m1: mujoco.MjModel) -> None:
+    """Every geom that can collide is the same in ``m1``: id, name, type, size, pose, filters,
+    friction, and a mesh's vertices and faces; every other geom collides with nothing."""
+    assert m0.ngeom == m1.ngeom and m0.nbody == m1.nbody
+    obj = mujoco.mjtObj.mjOBJ_GEOM
+    for g in range(m0.ngeom):
+        assert mujoco.mj_id2name(m0, obj, g) == mujoco.mj_id2name(m1, obj, g)
+        if not (m0.geom_contype[g] or m0.geom_conaffinity[g]):
+            assert not (m1.geom_contype[g] or m1.geom_conaffinity[g])
+            continue
+        for key in ("geom_type", "geom_size", "geom_pos", "geom_quat", "geom_bodyid",
+                    "geom_contype", "geom_conaffinity", "geom_friction", "geom_margin",
+                    "geom_rbound"):  # fmt: skip
+            assert np.array_equal(getattr(m0, key)[g], getattr(m1, key)[g]), (g, key)
+        if m0.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH:
+            a, b = m0.geom_dataid[g], m1.geom_dataid[g]
+            v0 = m0.mesh_vert[m0.mesh_vertadr[a] : m0.mesh_vertadr[a] + m0.mesh_vertnum[a]]
+            v1 = m1.mesh_vert[m1.mesh_vertadr[b] : m1.mesh_vertadr[b] + m1.mesh_vertnum[b]]
+            assert np.array_equal(v0, v1)
+    for key in ("body_mass", "body_inertia", "body_ipos", "body_iquat"):
+        assert np.array_equal(getattr(m0, key), getattr(m1, key)), key
+
+
+def _same_physics(m0: mujoco.MjModel, m1: mujoco.MjModel, steps: int = 300) -> int:
+    """Both models stepped with the same random controls stay equal bit for bit; returns the
+    largest number of contacts met (the object falls on the hand)."""
+    d0, d1 = mujoco.MjData(m0), mujoco.MjData(m1)
+    rng = np.random.default_rng(0)
+    most = 0
+    for _ in range(steps):
+        d0.ctrl[:] = d1.ctrl[:] = rng.uniform(-0.3, 0.3, m0.nu)
+        mujoco.mj_step(m0, d0)
+        mujoco.mj_step(m1, d1)
+        most = max(most, int(d0.ncon))
+    assert np.array_equal(d0.qpos, d1.qpos) and np.array_equal(d0.qvel, d1.qvel)
+    return most
+
+
+@needs_leap
+def test_leap_model_embeds_without_its_visual_meshes() -> None:
+    """Menagerie's LEAP hand: 17 visual geoms (contype = conaffinity = 0, density 0) drawn with
+    8 meshes of 8.1 MB; the tip meshes collide and stay. Embedded in a plan, the model
+    section shrinks from 10.8 MB to 33 kB, compiles alone, has every colliding geom as it was
+    and steps bit for bit as the full model does."""
+    source = load_mjcf(LEAP_SCENE)
+    lean, left_out = without_visual_meshes(source)
+    assert left_out is not None and left_out.geoms == 17 and len(left_out.meshes) == 8
+    assert "palm_right.obj" in left_out.files and left_out.bytes > 8e6
+    assert set(lean.assets) == {"tip.obj", "thumb_tip.obj"}
+
+    def section(s: ModelSource) -> int:
+        return len(json.dumps({"xml": s.xml, "assets": s.assets_to_json()}))
+
+    before, after = section(source), section(lean)
+    assert before > 10e6 and after < 100e3  # a LEAP plan file is far below 2 MB
+    m0 = compile_model(source)
+    m1 = compile_model(ModelSource(lean.xml, lean.assets, "copy"))  # from memory alone
+    _same_colliding_geoms(m0, m1)
+    assert _same_physics(m0, m1) > 0
+    assert left_out_note(m1) == left_out.note() and left_out_note(m0) is None
+    assert left_out.note().startswith("left out of this model: 17 visual geoms drawn with 8 "
+                                      "meshes that collide with nothing (8.09 MB: ")  # fmt: skip
+    # The description reads the same hand from both.
+    a = HandDescription.from_model(m0, "full", contacts=["if_ds", "th_ds"], torque_limit=0.5)
+    b = HandDescription.from_model(m1, "lean", contacts=["if_ds", "th_ds"], torque_limit=0.5)
+    assert a.contact_geoms == b.contact_geoms == ("if_tip", "th_tip")
+    assert a.joint_names == b.joint_names
+
+
+def test_the_rule_of_what_is_left_out() -> None:
+    """Left out: a mesh whose every geom collides with nothing and adds no mass. Kept: a mesh
+    one colliding geom uses, a visual mesh that gives its body mass, one a sensor reads; an
+    unnamed geom after a placeholder keeps its ``body:NAME#k`` label."""
+    xml = """<mujoco><asset>
+      <mesh name="gone" file="gone.obj"/><mesh name="heavy" file="heavy.obj"/>
+      <mesh name="shared" file="shared.obj"/><mesh name="sensed" file="sensed.obj"/>
+    </asset><worldbody>
+      <body name="link"><joint type="hinge"/>
+        <inertial pos="0 0 0" mass="0.1" diaginertia="1e-4 1e-4 1e-4"/>
+        <geom type="mesh" mesh="gone" contype="0" conaffinity="0" group="3"/>
+        <geom type="capsule" size="0.01 0.02"/>
+        <geom type="mesh" mesh="shared" contype="0" conaffinity="0"/>
+        <geom type="mesh" mesh="shared" pos="0 0 0.05"/>
+        <geom name="sensed" type="mesh" mesh="sensed" contype="0" conaffinity="0"/>
+      </body>
+      <body name="massive" pos="0.1 0 0"><joint type="hinge"/>
+        <geom type="mesh" mesh="heavy" contype="0" conaffinity="0"/>
+        <geom type="sphere" size="0.01" mass="0"/>
+      </body>
+      <body name="ball" pos="0 0.1 0"><freejoint/>
+        <geom name="ball" type="sphere" size="0.02"/></body>
+    </worldbody>
+    <sensor><distance geom1="sensed" geom2="ball"/></sensor></mujoco>"""
+    names = ("gone", "heavy", "shared", "sensed")
+    source = ModelSource(xml, {f"{n}.obj": TET for n in names}, "test")
+    lean, left_out = without_visual_meshes(source)
+    assert left_out is not None
+    assert left_out.meshes == ("gone",) and left_out.files == ("gone.obj",) and left_out.geoms == 1
+    assert set(lean.assets) == {"heavy.obj", "shared.obj", "sensed.obj"}
+    m0, m1 = compile_model(source), compile_model(lean)
+    _same_colliding_geoms(m0, m1)
+    assert m1.geom_group[0] == 3 and m1.geom_size[0, 0] == 1e-6  # the placeholder
+    assert geom_label(m1, 1) == geom_label(m0, 1) == "body:link#1"  # the capsule
+    assert _same_physics(m0, m1, 50) >= 0
+    # Nothing to leave out: the model comes back as it is.
+    for kept in ("heavy", "shared", "sensed"):
+        only = xml.replace('mesh="gone" contype="0"', f'mesh="{kept}" contype="0"')
+        source = ModelSource(only, {f"{n}.obj": TET for n in names}, "test")
+        assert without_visual_meshes(source) == (source, None), kept
+
+
+def test_the_paper_hand_and_allegro_embed_as_they_are(hand: HandModel) -> None:
+    assert embedded_model(hand) == hand.plan_model()  # no assets: the packaged text
+    if ALLEGRO_SCENE.is_file():  # Allegro's visual meshes give its links their mass
+        source = load_mjcf(ALLEGRO_SCENE)
+        assert without_visual_meshes(source) == (source, None)
+
+
+def test_a_lean_plan_copied_alone_validates_simulates_and_draws(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """End to end on the Allegro hand with a visual mesh added (massless, colliding with
+    nothing, 92 kB): grasp, plan, and the plan file copied alone to another folder validates,
+    simulates and makes a video; the added mesh is not in it and the file says so."""
+    if not ALLEGRO_SCENE.is_file():
+        pytest.skip(f"{ALLEGRO_SCENE} not present")
+    grasp = tmp_path / "grasp.xml"
+    code, out, err = run_cli(["grasp", "--model", str(ALLEGRO_SCENE), "--torque-limit", "0.7",
+                              "--out", str(grasp)], capsys)  # fmt: skip
+    assert code == 0, (out, err)
+    rng = np.random.default_rng(0)
+    points = rng.normal(size=(2000, 3))
+    points *= 0.03 / np.linalg.norm(points, axis=1, keepdims=True)
+    mesh = tmp_path / "decoration.obj"
+    mesh.write_text("".join(f"v {a:.6f} {b:.6f} {c:.6f}\n" for a, b, c in points)
+                    + "".join(f"f {i} {i + 1} {i + 2}\n" for i in range(1, 1999)))  # fmt: skip
+    text = grasp.read_text().replace("<asset>", f'<asset><mesh name="decoration" file="{mesh}"/>',
+                                     1)  # fmt: skip
+    text = re.sub(r'(<body name="palm"[^>]*>)', r'\1<geom type="mesh" mesh="decoration" '
+                  'contype="0" conaffinity="0" density="0" group="1" pos="0 0 -0.1"/>', text,
+                  count=1)  # fmt: skip
+    decorated = tmp_path / "decorated.xml"
+    decorated.write_text(text)
+    plan_path = tmp_path / "plan.json"
+    code, out, err = run_cli(["plan", "--model", str(decorated), "--keyframe", "grasp",
+                              "--goal-axis", "0", "1", "0", "--goal-angle", "10", "--r-max",
+                              "0.01", "--max-candidates", "100", "--out", str(plan_path)],
+                             capsys)  # fmt: skip
+    assert code == 0, (out, err)
+    alone = tmp_path / "alone"
+    alone.mkdir()
+    copied = alone / "plan.json"
+    copied.write_bytes(plan_path.read_bytes())
+    plan_path.unlink()
+    plan = read_plan(copied)
+    assert "decoration.obj" not in plan.model["assets"] and "link_0.0.stl" in plan.model["assets"]
+    assert plan.left_out is not None and "1 visual geom drawn with 1 mesh" in plan.left_out
+    hand = HandModel.from_xml_path(decorated, keyframe="grasp")
+    full = len(json.dumps(hand.plan_model()))
+    assert len(json.dumps(plan.model)) < full - 100e3  # the mesh's 92 kB as base64
+    _same_colliding_geoms(hand.model, plan.hand().model)
+    for argv in (["validate", str(copied)], ["simulate", str(copied)],
+                 ["video", str(copied), "--out", str(alone / "v.gif"), "--fps", "1", "--size",
+                  "64x48", "--speed", "4", "--samples", "0"]):  # fmt: skip
+        code, out, err = run_cli(argv, capsys)
+        assert code == 0, (argv, out, err)
+        if argv[0] == "validate":
+            assert "VALID" in out and "INVALID" not in out
+    assert (alone / "v.gif").stat().st_size > 0

@@ -19,7 +19,14 @@ The schema (every field is written; SI units, radians except fields ending in ``
 
 The model is self-contained: ``xml`` names its mesh and texture files by bare names that are
 keys of ``assets`` (absent when the model names no file), so a plan file copied alone rebuilds
-it (:meth:`reorient.model.hand_model.HandModel.from_plan_model`).
+it (:meth:`reorient.model.hand_model.HandModel.from_plan_model`). It is embedded without dead
+weight (:func:`embedded_model`): meshes that only draw (every geom drawn with them has
+``contype`` = ``conaffinity`` = 0, no pair, sensor or tendon names it, and it adds no mass) are
+left out, their geoms replaced by invisible massless placeholders so that every geom keeps its
+id, and the embedded model says so in its custom text ``reorient:left_out``
+(:attr:`PlanFile.left_out`); the physics is checked to be the same bit for bit
+(:func:`reorient.model.model_io.without_visual_meshes`). A LEAP hand's plan embeds 29 kB of
+model instead of 8.1 MB of meshes (10.8 MB as base64).
 
 ``object_quat`` is (w, x, y, z) of the object frame in the base frame; ``contact_forces``
 are the forces of each finger ON the object, in the base frame; a segment's first
@@ -56,6 +63,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
+from xml.etree import ElementTree
 
 import numpy as np
 from numpy.typing import NDArray
@@ -63,6 +71,7 @@ from numpy.typing import NDArray
 from reorient import so3
 from reorient.atomic_io import atomic_open
 from reorient.errors import PlanFileError
+from reorient.model.model_io import CUSTOM_LEFT_OUT, ModelSource, without_visual_meshes
 from reorient.plans import plan_schema
 from reorient.search.subgoal_planner import Plan
 
@@ -111,6 +120,27 @@ def min_friction_margin(plan: Plan) -> float | None:
     return float(min(friction_margins(f, plan.task.hand.friction).min() for f in arrays))
 
 
+def embedded_model(hand: HandModel) -> dict[str, Any]:
+    """The ``model`` section of a plan of ``hand``: :meth:`HandModel.plan_model` without the
+    meshes that only draw (:func:`reorient.model.model_io.without_visual_meshes`).
+
+    A model without assets (the paper's hand) or whose meshes all collide or carry mass
+    (the Allegro hand's) is embedded as it is, byte for byte.
+    """
+    section = hand.plan_model()
+    if not hand.assets:
+        return section
+    lean, left_out = without_visual_meshes(ModelSource(hand.xml, hand.assets, hand.source))
+    if left_out is None:
+        return section
+    section["xml"] = lean.xml
+    if lean.assets:
+        section["assets"] = lean.assets_to_json()
+    else:
+        section.pop("assets", None)
+    return section
+
+
 def plan_to_dict(plan: Plan, *, timing: bool = True) -> dict[str, Any]:
     """The plan as a JSON-ready dict in the ``reorient-plan`` v1 schema.
 
@@ -131,7 +161,7 @@ def plan_to_dict(plan: Plan, *, timing: bool = True) -> dict[str, Any]:
         "format": FORMAT,
         "version": VERSION,
         "success": bool(plan.success),
-        "model": hand.plan_model(),
+        "model": embedded_model(hand),
         "task": {
             "R_init": start.R_base_object.tolist(),
             "x_init": start.p_base_object.tolist(),
@@ -238,6 +268,22 @@ class PlanFile:
 
         section = self.model if xml is None else {**self.model, "xml": xml}
         return HandModel.from_plan_model(section, source)
+
+    @property
+    def left_out(self) -> str | None:
+        """What was left out of the embedded model (its visual meshes, so that it draws its
+        colliding geoms only), None when it is the whole model (:func:`embedded_model`)."""
+        xml = self.model.get("xml")
+        if not isinstance(xml, str) or CUSTOM_LEFT_OUT not in xml:
+            return None
+        try:
+            root = ElementTree.fromstring(xml)
+        except ElementTree.ParseError:
+            return None
+        for text in root.iter("text"):
+            if text.get("name") == CUSTOM_LEFT_OUT:
+                return text.get("data")
+        return None
 
     @property
     def task(self) -> dict[str, Any]:
