@@ -105,3 +105,28 @@ def test_the_plate_names_of_release_0_1_warn_and_answer_as_the_new_ones() -> Non
             np.testing.assert_array_equal(a.R_plate_surface, b.R_contact_geom_surface)
         with pytest.warns(DeprecationWarning, match="p_plate_surface is deprecated"):
             np.testing.assert_array_equal(a.p_plate_surface, b.p_contact_geom_surface)
+
+
+def test_a_contact_system_is_built_once_per_hand_tuple_and_gain() -> None:
+    import gc
+
+    from reorient.model import contact_kinematics as ck
+    from reorient.model.configuration import initial_configuration
+    from reorient.model.hand_model import DEFAULT_NULLSPACE_GAIN
+
+    hand = HandModel.default()
+    contacts = initial_configuration(hand).contacts
+    first = ck.contact_system(hand, contacts)
+    assert ck.contact_system(hand, contacts) is first
+    assert ck.contact_system(hand, tuple(contacts)) is first  # the same tuple
+    assert ck.contact_system(hand, (*contacts,)) is not first  # an equal, other tuple
+    hand.set_nullspace_gain(0.5)
+    assert ck.contact_system(hand, contacts) is not first  # the gain is in the system
+    hand.set_nullspace_gain(DEFAULT_NULLSPACE_GAIN)
+    assert ck.contact_system(hand, contacts) is first  # still cached
+    other = HandModel.default()
+    assert ck.contact_system(other, contacts) is not first  # per hand
+    n = len(ck._SYSTEMS)
+    del other
+    gc.collect()
+    assert len(ck._SYSTEMS) == n - 1  # a hand's systems go with the hand

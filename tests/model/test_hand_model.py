@@ -471,6 +471,52 @@ def test_unknown_contact_name_lists_the_colliding_geoms() -> None:
     _assert_one_line(err, "no geom or body 'thumb'", "'f0_plate'", "'object_geom'")
 
 
+# ----------------------------------------------------------------------------- the hand at a state
+
+
+def test_set_configuration_is_set_state_at_the_poses_q_and_object_pose(
+    hand: HandModel, grasp: InitialGrasp
+) -> None:
+    rng = np.random.default_rng(3)
+    R, p = _random_rotation(rng), grasp.p_base_object + rng.normal(scale=0.01, size=3)
+    q = grasp.q + rng.normal(scale=0.1, size=9)
+    qd, V = rng.normal(size=9), rng.normal(size=6)
+    hand.set_state(q, R, p, qd, V)
+    expected = (hand.data.qpos.copy(), hand.data.qvel.copy(), hand.data.geom_xmat.copy())
+    hand.set_state(grasp.q, grasp.R_base_object, grasp.p_base_object)
+    pose = InitialGrasp(R, p, q, *(np.zeros((3, 3)) for _ in range(4)))
+    hand.set_configuration(pose, qd, V)
+    got = (hand.data.qpos, hand.data.qvel, hand.data.geom_xmat)
+    for a, b in zip(expected, got, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_contact_surfaces_and_their_placements(hand: HandModel, grasp: InitialGrasp) -> None:
+    """The paper's hand: the sphere's frame is the object frame, each finger's surface is the
+    +z face of its plate (the face towards the object), and a point goes into a finger
+    surface's frame and back by finger_surface_pose."""
+    hand.set_configuration(grasp)
+    obj, R_object_surface, p_object_surface = hand.object_surface()
+    assert obj.geom_id == hand.object_geom_id
+    np.testing.assert_array_equal(R_object_surface, np.eye(3))
+    np.testing.assert_array_equal(p_object_surface, np.zeros(3))
+    rng = np.random.default_rng(4)
+    for i in range(hand.n_fingers):
+        assert hand.contact_face_towards(i, grasp.p_base_object) == "+z"
+        surface = hand.contact_surface(i, "+z")
+        assert hand.contact_surface(i, "+z") is surface  # built once
+        assert surface.geom_id == hand.contact_geom_ids[i] and surface.face == "+z"
+        # The grasp's contact is the plate face's centre: (0, 0) on the face plane.
+        local = hand.point_in_contact_surface(i, surface, grasp.contact_points_in_base[i])
+        np.testing.assert_allclose(local, np.zeros(3), rtol=0, atol=1e-12)
+        point = rng.normal(scale=0.05, size=3)
+        local = hand.point_in_contact_surface(i, surface, point)
+        R_SF, p_SF = hand.finger_surface_pose(i, surface.R_geom_surface, surface.p_geom_surface)
+        np.testing.assert_allclose(p_SF + R_SF @ local, point, rtol=0, atol=1e-15)
+        R_geom, _ = hand.contact_geom_pose(i)
+        np.testing.assert_allclose(R_SF[:, 2], R_geom[:, 2], rtol=0, atol=1e-15)
+
+
 # ----------------------------------------------------------------------------- 0.1 names
 
 

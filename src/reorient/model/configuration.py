@@ -3,13 +3,17 @@
 A configuration also carries its contact pairs, because the object surface's chart
 (and so the meaning of xi_O) can change along a plan (see
 :func:`reorient.model.contact_kinematics.rechart_if_needed`).
+
+The top of the model layer: building a configuration walks down, through the contact
+kinematics (:mod:`reorient.model.contact_kinematics`: contact coordinates from geometry) to
+the hand (:class:`~reorient.model.hand_model.HandModel`: the state, the surfaces and where
+they are); neither calls back up.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
@@ -23,8 +27,7 @@ from reorient.model.contact_kinematics import (
 )
 from reorient.model.hand_model import HandModel, InitialGrasp
 from reorient.model.renamed import warn_renamed
-from reorient.model.surfaces import PLANE, GeomSurface, Surface, surface_from_geom
-from reorient.so3 import quat_to_matrix
+from reorient.model.surfaces import PLANE, Surface
 
 FloatArray = NDArray[np.float64]
 
@@ -53,24 +56,6 @@ class Configuration:
         return [c.mode for c in self.contacts]
 
 
-def _object_placement(hand: HandModel) -> tuple[GeomSurface, FloatArray, FloatArray]:
-    """The object's surface and the placement (R, p) of its frame {S_O} in {O}."""
-    m = hand.model
-    g = hand.object_geom_id
-    obj = surface_from_geom(m, g)
-    R_body_geom = quat_to_matrix(m.geom_quat[g])
-    p_body_geom = np.array(m.geom_pos[g], dtype=np.float64)
-    return obj, R_body_geom @ obj.R_geom_surface, p_body_geom + R_body_geom @ obj.p_geom_surface
-
-
-def _box_face_towards(hand: HandModel, finger: int, target_in_base: FloatArray) -> str:
-    """The face of finger's box geom whose outward normal points most towards a point."""
-    R_base_contact_geom, p_base_contact_geom = hand.contact_geom_pose(finger)
-    direction = R_base_contact_geom.T @ (np.asarray(target_in_base) - p_base_contact_geom)
-    k = int(np.argmax(np.abs(direction)))
-    return ("+" if direction[k] >= 0.0 else "-") + "xyz"[k]
-
-
 def _regular_chart(surface: Surface, local: FloatArray) -> tuple[Surface, FloatArray]:
     """``surface`` under a chart regular at the point nearest ``local``, and that point's u."""
     u = surface.project(local)
@@ -86,8 +71,9 @@ def contact_pairs(
 ) -> tuple[ContactPair, ...]:
     """The contact pairs of the hand's grasp: the object's surface against each contact geom.
 
-    Surfaces come from the geoms (:func:`reorient.model.surfaces.surface_from_geom`): the object's
-    geom, and each finger's contact geom (for a box, the face turned towards the object).
+    Surfaces and their placements come from the hand (:meth:`HandModel.object_surface`,
+    :meth:`HandModel.contact_surface`): the object's geom, and each finger's contact geom (for
+    a box, the face turned towards the object, :meth:`HandModel.contact_face_towards`).
     The object's chart for contact i puts the initial contact on its equator, far from the
     chart's poles. For the paper's sphere and plates this is exactly the paper's system: the
     sphere against the +z face of each plate box.
@@ -104,9 +90,9 @@ def contact_pairs(
     modes = modes or tuple(ContactMode.ROLLING for _ in range(hand.n_fingers))
     if len(modes) != hand.n_fingers:
         raise ReorientError(f"need {hand.n_fingers} contact modes, got {len(modes)}")
-    obj, R_object_surface, p_object_surface = _object_placement(hand)
+    obj, R_object_surface, p_object_surface = hand.object_surface()
     R_obj = np.asarray(grasp.R_base_object)
-    hand.set_state(grasp.q, grasp.R_base_object, grasp.p_base_object)
+    hand.set_configuration(grasp)
     pairs = []
     for i in range(hand.n_fingers):
         point = np.asarray(grasp.contact_points_in_base[i])
@@ -114,17 +100,8 @@ def contact_pairs(
         local_O = R_object_surface.T @ (in_object - p_object_surface)
         object_surface = obj.surface
         object_surface, _ = object_surface.rechart(object_surface.project(local_O))
-        g = int(hand.contact_geom_ids[i])
-        face = (
-            _box_face_towards(hand, i, grasp.p_base_object)
-            if int(hand.model.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_BOX)
-            else None
-        )
-        fin = surface_from_geom(hand.model, g, face)
-        R_base_contact_geom, p_base_contact_geom = hand.contact_geom_pose(i)
-        local_F = fin.R_geom_surface.T @ (
-            R_base_contact_geom.T @ (point - p_base_contact_geom) - fin.p_geom_surface
-        )
+        fin = hand.contact_surface(i, hand.contact_face_towards(i, grasp.p_base_object))
+        local_F = hand.point_in_contact_surface(i, fin, point)
         finger_surface, _ = _regular_chart(fin.surface, local_F)
         pairs.append(
             ContactPair(
@@ -156,7 +133,7 @@ def initial_eta_guess(
 ) -> FloatArray:
     """Contact coordinates near the grasp's contacts, shape (n_contacts, 5): a start for the
     geometric re-projection (the nearest chart points to the grasp's contact points)."""
-    hand.set_state(grasp.q, grasp.R_base_object, grasp.p_base_object)
+    hand.set_configuration(grasp)
     out = np.zeros((len(contacts), 5))
     for i, pair in enumerate(contacts):
         R_SO, p_SO, R_SF, p_SF = surface_placements(

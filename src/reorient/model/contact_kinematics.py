@@ -26,12 +26,17 @@ Eq. (3): the velocity of {LOi} relative to {LFi} in {LOi}:
 ``eta_dot`` from ``(v_i, omega_i)``. Eq. (5): the selection matrix B_i keeps
 ``(v_x, v_y, v_z)`` for a rolling contact and ``v_z`` for a sliding one; eq. (6)
 stacks all contacts: ``G_A^T V_O = J_A theta_dot``.
+
+Where the surfaces and the contact links are, and their Jacobians, come from the hand's
+current state (:class:`~reorient.model.hand_model.HandModel`: ``finger_surface_pose``,
+``point_jacobian``, ``finger_kinematics``); this module does the equations.
 """
 
 from __future__ import annotations
 
 import enum
 import math
+import weakref
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
@@ -172,12 +177,16 @@ def psi_rotation(psi: float) -> FloatArray:
 def surface_placements(
     hand: HandModel, pair: ContactPair, R_base_object: FloatArray, p_base_object: FloatArray
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """(R_base_SO, p_base_SO, R_base_SF, p_base_SF): where the two surface frames are now."""
+    """(R_base_SO, p_base_SO, R_base_SF, p_base_SF): where the two surface frames are now.
+
+    The object's from the given pose, the finger's from the hand's current state
+    (:meth:`HandModel.finger_surface_pose`).
+    """
     R_base_SO = R_base_object @ pair.R_object_surface
     p_base_SO = p_base_object + R_base_object @ pair.p_object_surface
-    R_base_contact_geom, p_base_contact_geom = hand.contact_geom_pose(pair.finger)
-    R_base_SF = R_base_contact_geom @ pair.R_contact_geom_surface
-    p_base_SF = p_base_contact_geom + R_base_contact_geom @ pair.p_contact_geom_surface
+    R_base_SF, p_base_SF = hand.finger_surface_pose(
+        pair.finger, pair.R_contact_geom_surface, pair.p_contact_geom_surface
+    )
     return R_base_SO, p_base_SO, R_base_SF, p_base_SF
 
 
@@ -955,24 +964,33 @@ class ContactSystem:
         return eta, gaps
 
 
-#: Most contact systems a hand keeps (the cache is emptied when full).
+#: Most contact systems a hand keeps (its cache is emptied when full).
 SYSTEMS_PER_HAND = 512
+
+#: The contact systems built so far, per hand: (id of the contact-pair tuple, null-space
+#: gain) -> (the tuple, its system). An entry holds its tuple, so the tuple's id is never
+#: reused while cached; a hand's entries go with the hand.
+_SYSTEMS: weakref.WeakKeyDictionary[
+    HandModel, dict[tuple[int, float], tuple[tuple[ContactPair, ...], ContactSystem]]
+] = weakref.WeakKeyDictionary()
 
 
 def contact_system(hand: HandModel, contacts: tuple[ContactPair, ...]) -> ContactSystem:
-    """The :class:`ContactSystem` of these contact pairs, built once per (hand, tuple).
+    """The :class:`ContactSystem` of these contact pairs, built once per (hand, tuple, gain).
 
     The planner connects from the same configuration (the same ``contacts`` tuple) many
-    times. The cache belongs to the hand (``hand.contact_systems``, emptied when anything
-    the systems depend on changes, e.g. the null-space gain); an entry holds its tuple, so
-    the tuple's id is never reused while cached.
+    times. A system carries the hand's null-space gain (:meth:`HandModel.set_nullspace_gain`),
+    so a new gain builds new systems; everything else it reads of the hand is fixed.
     """
-    cache = hand.contact_systems
-    hit = cache.get(id(contacts))
+    cache = _SYSTEMS.get(hand)
+    if cache is None:
+        cache = _SYSTEMS[hand] = {}
+    key = (id(contacts), float(getattr(hand, "nullspace_gain", 0.0)))
+    hit = cache.get(key)
     if hit is not None and hit[0] is contacts:
-        return hit[1]  # type: ignore[no-any-return]
+        return hit[1]
     if len(cache) >= SYSTEMS_PER_HAND:
         cache.clear()
     system = ContactSystem(hand, contacts)
-    cache[id(contacts)] = (contacts, system)
+    cache[key] = (contacts, system)
     return system

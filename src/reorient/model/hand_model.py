@@ -18,6 +18,18 @@ the mass matrix.
 :class:`HandModel` runs only the engine calls needed to bring derived quantities up to date:
 ``set_state`` runs ``mj_kinematics`` + ``mj_comPos`` (poses and Jacobians), ``update_dynamics``
 adds the mass matrix and bias forces. Nobody else calls ``mj_*`` on the model's data.
+
+It is the one owner of "the hand in a configuration": it sets the state
+(:meth:`~HandModel.set_state`, :meth:`~HandModel.set_configuration`) and answers, for that
+state, the poses (:meth:`~HandModel.object_pose`, :meth:`~HandModel.contact_geom_pose`), the
+contact surfaces and where they are (:meth:`~HandModel.object_surface`,
+:meth:`~HandModel.contact_surface`, :meth:`~HandModel.finger_surface_pose`,
+:meth:`~HandModel.point_in_contact_surface`), the contacts of a grasp
+(:meth:`~HandModel.contact_points`) and the Jacobians (:meth:`~HandModel.point_jacobian`,
+:meth:`~HandModel.finger_kinematics`). The layers above read them from here and never from
+each other's copies: :mod:`reorient.model.contact_kinematics` (eqs. (3)-(6)) and
+:mod:`reorient.model.configuration` (C = (R, x, theta, eta)) call this module, it calls
+neither; CONNECT's compiled kernels read the same ``MjData`` through :meth:`~HandModel.native`.
 """
 
 from __future__ import annotations
@@ -27,7 +39,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import mujoco
 import numpy as np
@@ -39,7 +51,7 @@ from reorient.model.hand_description import HandDescription, geom_label
 from reorient.model.model_io import ModelSource, compile_model, load_mjcf
 from reorient.model.mujoco_native import NativeHand
 from reorient.model.renamed import warn_renamed
-from reorient.model.surfaces import surface_from_geom
+from reorient.model.surfaces import GeomSurface, surface_from_geom
 from reorient.so3 import quat_to_matrix
 
 FloatArray = NDArray[np.float64]
@@ -64,6 +76,23 @@ _OBJ = mujoco.mjtObj
 
 def _names(model: mujoco.MjModel, objtype: mujoco.mjtObj, count: int) -> list[str]:
     return [mujoco.mj_id2name(model, objtype, j) or f"<unnamed {j}>" for j in range(count)]
+
+
+class HandPose(Protocol):
+    """What :meth:`HandModel.set_configuration` reads: the joint angles and the object's pose
+    (a :class:`~reorient.model.configuration.Configuration`, an :class:`InitialGrasp`)."""
+
+    @property
+    def q(self) -> FloatArray:
+        """Shape (n_joints,), joint angles [rad]."""
+
+    @property
+    def R_base_object(self) -> FloatArray:
+        """Shape (3, 3), the object's orientation."""
+
+    @property
+    def p_base_object(self) -> FloatArray:
+        """Shape (3,), the object's centre in the base frame [m]."""
 
 
 class HandModel:
@@ -225,9 +254,6 @@ class HandModel:
         #: Gain of the null-space motion of a redundant hand (0: the paper's pseudo-inverse
         #: solution; see reorient.model.contact_kinematics.nullspace_motion).
         self.nullspace_gain = DEFAULT_NULLSPACE_GAIN
-        #: CONNECT's contact systems of this hand by id of their contact-pair tuple
-        #: (reorient.model.contact_kinematics.contact_system owns the entries: (tuple, system)).
-        self.contact_systems: dict[int, tuple[Any, Any]] = {}
 
         # --- geom pairs checked by unexpected_contacts -----------------------------------
         pairs = self._candidate_pairs()
@@ -264,6 +290,7 @@ class HandModel:
         self._M_full = np.zeros((m.nv, m.nv))
         self._dynamics_current = False
         self._native: NativeHand | None = None
+        self._contact_surfaces: dict[tuple[int, str | None], GeomSurface] = {}
 
         self.set_state(
             self.data.qpos[self._hand_qpos_adr].copy(),
@@ -284,7 +311,6 @@ class HandModel:
         if not (np.isfinite(gain) and gain >= 0.0):
             raise ReorientError(f"null-space gain must be >= 0, got {gain!r}")
         self.nullspace_gain = float(gain)
-        self.contact_systems.clear()  # they carry the gain
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -486,6 +512,19 @@ class HandModel:
         mujoco.mj_comPos(self.model, d)
         self._dynamics_current = False
 
+    def set_configuration(
+        self, pose: HandPose, qd: ArrayLike | None = None, V_object: ArrayLike | None = None
+    ) -> None:
+        """:meth:`set_state` at a configuration's (or a grasp's) ``q`` and object pose.
+
+        Args:
+            pose: a :class:`~reorient.model.configuration.Configuration`, an
+                :class:`InitialGrasp` or anything with ``q``, ``R_base_object`` and
+                ``p_base_object``.
+            qd, V_object: as for :meth:`set_state`; zero if None.
+        """
+        self.set_state(pose.q, pose.R_base_object, pose.p_base_object, qd, V_object)
+
     def joint_positions(self) -> FloatArray:
         """Current hand joint angles, shape (n_joints,) [rad] (a copy)."""
         return self.data.qpos[self._hand_qpos_adr]
@@ -552,6 +591,106 @@ class HandModel:
             for i, body in enumerate(self._pk_bodies):
                 mujoco.mj_jacBody(self.model, d, self._pk_jp[i], self._pk_jr[i], body)
         return d.geom_xmat, d.geom_xpos, d.xpos, self._pk_jp, self._pk_jr
+
+    # ------------------------------------------------------------------ contact surfaces
+    def contact_surface(self, i: int, face: str | None = None) -> GeomSurface:
+        """Finger i's contact surface and the placement of its frame {S_F} in the geom frame.
+
+        Built once per (finger, face) by :func:`reorient.model.surfaces.surface_from_geom`.
+
+        Args:
+            i: finger index 0..n_fingers-1.
+            face: for a box contact geom, which face (``"+z"``: the paper's plates; see
+                :meth:`contact_face_towards`); None for every other geom type.
+        """
+        key = (int(i), face)
+        surface = self._contact_surfaces.get(key)
+        if surface is None:
+            surface = surface_from_geom(self.model, int(self.contact_geom_ids[i]), face)
+            self._contact_surfaces[key] = surface
+        return surface
+
+    def contact_face_towards(self, i: int, target_in_base: ArrayLike) -> str | None:
+        """The face of finger i's box contact geom whose outward normal points most towards a
+        point, in the current state (``"+z"``, ``"-x"``, ...); None for a geom that is no box.
+
+        Args:
+            i: finger index 0..n_fingers-1.
+            target_in_base: shape (3,), the point [m] (the object's centre).
+        """
+        if self.description.fingers[i].contact_geom_type != "box":
+            return None
+        R_base_contact_geom, p_base_contact_geom = self.contact_geom_pose(i)
+        direction = R_base_contact_geom.T @ (np.asarray(target_in_base) - p_base_contact_geom)
+        k = int(np.argmax(np.abs(direction)))
+        return ("+" if direction[k] >= 0.0 else "-") + "xyz"[k]
+
+    def object_surface(self) -> tuple[GeomSurface, FloatArray, FloatArray]:
+        """The object's surface and the placement of its frame {S_O} in the object frame.
+
+        Returns:
+            ``(surface, R_object_surface (3, 3), p_object_surface (3,) [m])``: the geom's
+            surface (:func:`reorient.model.surfaces.surface_from_geom`) and where {S_O} sits
+            in {O} (the geom's placement in its body, then {S_O}'s in the geom); new arrays.
+        """
+        m = self.model
+        g = self.object_geom_id
+        obj = surface_from_geom(m, g)
+        R_body_geom = quat_to_matrix(m.geom_quat[g])
+        p_body_geom = np.array(m.geom_pos[g], dtype=np.float64)
+        return obj, R_body_geom @ obj.R_geom_surface, p_body_geom + R_body_geom @ obj.p_geom_surface
+
+    def finger_surface_pose(
+        self, i: int, R_contact_geom_surface: FloatArray, p_contact_geom_surface: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """Where finger i's surface frame {S_F} is in the current state.
+
+        Args:
+            i: finger index 0..n_fingers-1.
+            R_contact_geom_surface, p_contact_geom_surface: shape (3, 3) and (3,) [m], the
+                placement of {S_F} in the contact geom's frame (a
+                :class:`~reorient.model.contact_kinematics.ContactPair`'s).
+
+        Returns:
+            ``(R_base_SF (3, 3), p_base_SF (3,) [m])``.
+        """
+        R_base_contact_geom, p_base_contact_geom = self.contact_geom_pose(i)
+        R_base_SF = R_base_contact_geom @ R_contact_geom_surface
+        p_base_SF = p_base_contact_geom + R_base_contact_geom @ p_contact_geom_surface
+        return R_base_SF, p_base_SF
+
+    def point_in_contact_surface(
+        self, i: int, surface: GeomSurface, point_in_base: ArrayLike
+    ) -> FloatArray:
+        """A point's coordinates in the frame {S_F} of finger i's surface, current state.
+
+        Args:
+            i: finger index 0..n_fingers-1.
+            surface: finger i's surface (:meth:`contact_surface`).
+            point_in_base: shape (3,), the point in the base frame [m].
+
+        Returns:
+            Shape (3,), the point in {S_F} [m].
+        """
+        R_base_contact_geom, p_base_contact_geom = self.contact_geom_pose(i)
+        p = np.asarray(point_in_base, dtype=np.float64)
+        in_geom = R_base_contact_geom.T @ (p - p_base_contact_geom)
+        return surface.R_geom_surface.T @ (in_geom - surface.p_geom_surface)  # type: ignore[no-any-return]
+
+    def finger_surface_at(self, i: int, point_in_base: ArrayLike) -> tuple[float, FloatArray]:
+        """How far a point is off finger i's curved contact surface, and that surface's normal.
+
+        For a curved contact geom (sphere, capsule, ellipsoid, cylinder) in the current state:
+        the distance [m] from the point to the nearest point of the surface, and the unit
+        outward normal there (base frame), the direction the finger pushes along.
+        Box contacts (plates) are checked against their face by the callers.
+        """
+        geom = self.contact_surface(i)
+        local = self.point_in_contact_surface(i, geom, point_in_base)
+        u = geom.surface.project(local)
+        excess = float(np.linalg.norm(local - geom.surface.point(u)))
+        R_base_contact_geom = self.contact_geom_pose(i)[0]
+        return excess, R_base_contact_geom @ geom.R_geom_surface @ geom.surface.frame(u)[:, 2]
 
     def native(self) -> NativeHand:
         """The handle compiled code uses to run engine calls on this model's MjModel/MjData.
@@ -759,26 +898,6 @@ class HandModel:
             )
         return (d.qfrc_inverse - external)[self._hand_dof_adr].copy()
 
-    def finger_surface_at(self, i: int, point_in_base: ArrayLike) -> tuple[float, FloatArray]:
-        """How far a point is off finger i's curved contact surface, and that surface's normal.
-
-        For a curved contact geom (sphere, capsule, ellipsoid, cylinder) in the current state:
-        the distance [m] from the point to the nearest point of the surface, and the unit
-        outward normal there (base frame), the direction the finger pushes along.
-        Box contacts (plates) are checked against their face by the callers.
-        """
-        g = int(self.contact_geom_ids[i])
-        cache = self.__dict__.setdefault("_finger_surfaces", {})
-        if g not in cache:
-            cache[g] = surface_from_geom(self.model, g)
-        geom = cache[g]
-        R_geom, p_geom = self.contact_geom_pose(i)
-        p = np.asarray(point_in_base, dtype=np.float64)
-        local = geom.R_geom_surface.T @ (R_geom.T @ (p - p_geom) - geom.p_geom_surface)
-        u = geom.surface.project(local)
-        excess = float(np.linalg.norm(local - geom.surface.point(u)))
-        return excess, R_geom @ geom.R_geom_surface @ geom.surface.frame(u)[:, 2]
-
     # ------------------------------------------------------------------ initial grasp
     def _curved_contact(self, i: int) -> tuple[FloatArray, FloatArray]:
         """Contact i of a curved contact geom in the current state, from ``mj_geomDistance``.
@@ -790,11 +909,11 @@ class HandModel:
         g = int(self.contact_geom_ids[i])
         fromto = np.zeros(6)
         mujoco.mj_geomDistance(self.model, self.data, g, self.object_geom_id, 1.0, fromto)
-        geom = surface_from_geom(self.model, g)
-        R_geom, p_geom = self.contact_geom_pose(i)
-        local = geom.R_geom_surface.T @ (R_geom.T @ (fromto[0:3] - p_geom) - geom.p_geom_surface)
+        geom = self.contact_surface(i)
+        local = self.point_in_contact_surface(i, geom, fromto[0:3])
         u = geom.surface.project(local)
-        normal = R_geom @ geom.R_geom_surface @ geom.surface.frame(u)[:, 2]
+        R_base_contact_geom = self.contact_geom_pose(i)[0]
+        normal = R_base_contact_geom @ geom.R_geom_surface @ geom.surface.frame(u)[:, 2]
         return fromto[3:6].copy(), normal
 
     def contact_points(self) -> tuple[FloatArray, FloatArray]:
@@ -1003,7 +1122,7 @@ def check_grasp(hand: HandModel, grasp: InitialGrasp, margin: float = 1e-3) -> d
         grasp: the grasp to check.
         margin: clearance [m] below which another pair counts as an unexpected contact.
     """
-    hand.set_state(grasp.q, grasp.R_base_object, grasp.p_base_object)
+    hand.set_configuration(grasp)
     checks: dict[str, float] = {}
     points = np.empty((hand.n_fingers, 3))
     for i in range(hand.n_fingers):
