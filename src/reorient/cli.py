@@ -31,6 +31,7 @@ if TYPE_CHECKING:
 COMMANDS = (
     "run",
     "sample",
+    "hands",
     "grasp",
     "plan",
     "validate",

@@ -43,11 +43,12 @@ import enum
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
 
-from reorient.errors import ModelError
+from reorient.errors import ModelError, ReorientError
 
 _OBJ = mujoco.mjtObj
 _JNT = mujoco.mjtJoint
@@ -725,6 +726,22 @@ class _Reader:
             return None
         return resolved
 
+    def resolve_contacts(
+        self, contacts: Sequence[str] | None, ob: int, og: int, qpos: np.ndarray
+    ) -> tuple[list[tuple[int, str]], str, bool]:
+        """(geom, fingertip rule) per contact, how they were found, and whether they are the
+        grasp file's recorded ones (see :meth:`HandDescription.from_model`)."""
+        if contacts:
+            return [self.resolve_geom(c, ob) for c in contacts], "given", False
+        text = self.custom_text(CUSTOM_CONTACTS)
+        if text and text.replace(",", " ").split():
+            names = text.replace(",", " ").split()
+            return [self.resolve_geom(c, ob) for c in names], "custom", False
+        touching = self.touching(og, ob, qpos)
+        record = self.recorded_contacts(ob, touching)
+        chosen = [(g, "") for g in (touching if record is None else record)]
+        return chosen, "touching", record is not None
+
     # ------------------------------------------------------------------ all
     def describe(
         self,
@@ -741,20 +758,7 @@ class _Reader:
             fallback, fallback_origin = self.recorded_torque_limit(), SOURCE_GRASP_FILE
         ob, oj, og = self.find_object(object_body)
         qpos, key = self.initial_qpos(keyframe)
-        recorded = False
-        if contacts:
-            chosen, how = [self.resolve_geom(c, ob) for c in contacts], "given"
-        else:
-            text = self.custom_text(CUSTOM_CONTACTS)
-            if text and text.replace(",", " ").split():
-                names = text.replace(",", " ").split()
-                chosen, how = [self.resolve_geom(c, ob) for c in names], "custom"
-            else:
-                touching = self.touching(og, ob, qpos)
-                record = self.recorded_contacts(ob, touching)
-                recorded = record is not None
-                chosen = [(g, "") for g in (touching if record is None else record)]
-                how = "touching"
+        chosen, how, recorded = self.resolve_contacts(contacts, ob, og, qpos)
         geoms = [g for g, _ in chosen]
         rules = [rule for _, rule in chosen]
         if len(set(geoms)) != len(geoms):
@@ -823,3 +827,430 @@ class _Reader:
             contacts_from=how,
             contacts_recorded=recorded,
         )
+
+
+# ----------------------------------------------------------------------------- inspection
+
+
+@dataclass(frozen=True)
+class ContactInspection:
+    """One contact as ``reorient hands`` reports it.
+
+    Attributes:
+        geom, geom_id, geom_type, body: the contact geom, its id, MuJoCo type and body.
+        fingertip_rule: how the fingertip rule chose it (empty: named or touching).
+        surface: CONNECT's contact surface for it (e.g. ``"capsule r 12 mm, half-length
+            0 mm"``), empty when unsupported; problem: why it is not a contact surface.
+        joints: the names of its chain's joints, root first.
+        friction: its friction against the object (MuJoCo's rule).
+    """
+
+    geom: str
+    geom_id: int
+    geom_type: str
+    body: str
+    fingertip_rule: str
+    surface: str
+    problem: str
+    joints: tuple[str, ...]
+    friction: float
+
+
+@dataclass(frozen=True)
+class JointInspection:
+    """One joint of ``q``: range, actuator, torque limit (NaN and a problem when none)."""
+
+    name: str
+    kind: str
+    range: tuple[float, float]
+    actuator: str | None
+    actuator_kind: str
+    torque_limit: float
+    torque_limit_source: str
+    problem: str
+
+
+@dataclass(frozen=True)
+class CouplingInspection:
+    """A coupling of joints: a fixed tendon (``length = sum coef_k q_k``) or a joint equality.
+
+    Attributes:
+        kind: ``"fixed tendon"`` or ``"joint equality"``.
+        name: its name (or ``<tendon k>``).
+        joints: the joints it couples, with their coefficients (a joint equality's
+            polynomial ``q1 = c0 + c1 q2 + ...`` lists ``q1`` with 1 and ``q2`` with its c1).
+        effect: what makes it act (``"driven by actuator 'A'"``, ``"limited"``,
+            ``"stiffness"``, ``"active"``), empty when it does nothing (a passive length).
+        on_fingers: it involves a joint of a finger chain.
+    """
+
+    kind: str
+    name: str
+    joints: tuple[tuple[str, float], ...]
+    effect: str
+    on_fingers: bool
+
+
+@dataclass(frozen=True)
+class ActuatorInspection:
+    """One actuator: what it drives and its force range (None when unlimited)."""
+
+    name: str
+    kind: str
+    target: str
+    gain: float
+    forcerange: tuple[float, float] | None
+    ctrlrange: tuple[float, float] | None
+
+
+@dataclass(frozen=True)
+class ModelInspection:
+    """What ``reorient`` will use in a model and what stops it (:func:`inspect_model`).
+
+    Attributes:
+        source: how the model is named.
+        object_body, object_geom, object_geom_type: the object (empty when not found).
+        initial_state: the keyframe the initial state comes from, or ``"qpos0"``.
+        contacts_from: ``"given"``, ``"custom"``, ``"touching"`` or ``"distal"`` (nothing
+            touches yet: the fingertips ``reorient grasp`` would use).
+        contacts, joints, couplings, actuators: see the classes.
+        blockers: what stops planning for this model, each naming the geom, joint or
+            coupling and what would do instead; empty when it can be planned for.
+        notes: what is worth knowing but does not stop it.
+    """
+
+    source: str
+    object_body: str
+    object_geom: str
+    object_geom_type: str
+    initial_state: str
+    contacts_from: str
+    contacts: tuple[ContactInspection, ...]
+    joints: tuple[JointInspection, ...]
+    couplings: tuple[CouplingInspection, ...]
+    actuators: tuple[ActuatorInspection, ...]
+    blockers: tuple[str, ...]
+    notes: tuple[str, ...]
+
+    @property
+    def needs_grasp(self) -> bool:
+        """Nothing touches the object in the initial state: ``reorient grasp`` comes first."""
+        return self.contacts_from == "distal"
+
+
+#: Object geom types CONNECT plans for (:class:`reorient.model.hand_model.HandModel`).
+PLANNED_OBJECT_TYPES = ("sphere", "ellipsoid")
+
+
+def inspect_model(
+    model: mujoco.MjModel,
+    source: str = "<model>",
+    object_body: str | None = None,
+    contacts: Sequence[str] | None = None,
+    torque_limit: float | None = None,
+    keyframe: str | None = None,
+) -> ModelInspection:
+    """Everything :meth:`HandDescription.from_model` reads, and every reason it, or CONNECT's
+    contact surfaces, would stop, collected instead of raised at the first.
+
+    The contacts are found as the description finds them; when nothing touches the object in
+    the initial state they are the fingertips ``reorient grasp`` would use
+    (:func:`distal_fingertips`, ``contacts_from = "distal"``). Blockers: no object (or one
+    that is not a sphere or ellipsoid), contact geoms that are no supported contact surface
+    (:func:`reorient.model.surfaces.surface_from_geom`), finger chains with joints other than
+    hinges and slides, joints without a torque limit, friction that differs per finger, and
+    couplings (fixed tendons, joint equalities) that act on finger joints: these are not
+    modelled yet (issue 24, item 3).
+
+    Raises:
+        ModelError: only for a bad ``torque_limit``; everything else is a blocker.
+    """
+    return _Inspector(model, source).inspect(object_body, contacts, torque_limit, keyframe)
+
+
+class _Inspector(_Reader):
+    """The reader, collecting what stops it."""
+
+    def inspect(
+        self,
+        object_body: str | None,
+        contacts: Sequence[str] | None,
+        torque_limit: float | None,
+        keyframe: str | None,
+    ) -> ModelInspection:
+        if torque_limit is not None and not (math.isfinite(torque_limit) and torque_limit > 0):
+            raise self.error(f"torque limit must be > 0 N m, got {torque_limit!r}")
+        m = self.m
+        blockers: list[str] = []
+        notes: list[str] = []
+        actuators = tuple(self.actuator(a) for a in range(m.nu))
+
+        def done(**found: Any) -> ModelInspection:
+            fields: dict[str, Any] = {
+                "source": self.source, "object_body": "", "object_geom": "",
+                "object_geom_type": "", "initial_state": "", "contacts_from": "",
+                "contacts": (), "joints": (), "couplings": self.couplings(set()),
+                "actuators": actuators,
+            }  # fmt: skip
+            fields.update(found)
+            return ModelInspection(**fields, blockers=tuple(blockers), notes=tuple(notes))
+
+        try:
+            ob, oj, og = self.find_object(object_body)
+        except ModelError as exc:
+            blockers.append(self.strip(exc))
+            return done()
+        otype = _GEOM_TYPES.get(int(m.geom_type[og]), str(int(m.geom_type[og])))
+        found: dict[str, Any] = {"object_body": self.body_name(ob),
+                                 "object_geom": self.geom_name(og), "object_geom_type": otype}
+        if otype not in PLANNED_OBJECT_TYPES:
+            blockers.append(
+                f"the object geom '{self.geom_name(og)}' is a {otype}: CONNECT plans for a "
+                f"{' or '.join(PLANNED_OBJECT_TYPES)} object"
+            )
+        try:
+            qpos, key = self.initial_qpos(keyframe)
+        except ModelError as exc:
+            blockers.append(self.strip(exc))
+            return done(**found)
+        found["initial_state"] = f"keyframe '{key}'" if key else "qpos0"
+        try:
+            try:
+                chosen, how, recorded = self.resolve_contacts(contacts, ob, og, qpos)
+            except ModelError as exc:
+                if contacts or "no geom touches the object" not in str(exc):
+                    raise
+                notes.append(
+                    f"no geom touches the object at {found['initial_state']}: the contacts are "
+                    "the fingertips `reorient grasp` would synthesize an initial grasp with "
+                    "(then plan from its keyframe)"
+                )
+                fingertips = self.distal_fingertips(ob)
+                chosen = [(c.geom_id, c.rule if c.decided else "") for c in fingertips]
+                how, recorded = "distal", False
+        except ModelError as exc:
+            blockers.append(self.strip(exc))
+            return done(**found)
+        if recorded:
+            notes.append("the contacts are the ones the grasp file records")
+        if how in ("given", "custom"):
+            apart = self.gaps([g for g, _ in chosen], og, qpos)
+            if apart:
+                notes.append(
+                    f"at {found['initial_state']} {apart}: a plan starts from the initial "
+                    "state as it is (`reorient grasp` synthesizes one where they touch)"
+                )
+        found["contacts_from"] = how
+        order: list[int] = []
+        chains: list[list[int]] = []
+        for g, _ in chosen:
+            try:
+                chain = self.chain_joints(int(m.geom_bodyid[g]), g)
+            except ModelError as exc:
+                blockers.append(self.strip(exc))
+                chain = []
+            chains.append(chain)
+            order.extend(j for j in chain if j not in order)
+        contact_rows = []
+        for (g, rule), chain in zip(chosen, chains, strict=True):
+            surface, problem = self.surface(g)
+            if problem:
+                blockers.append(problem)
+            contact_rows.append(ContactInspection(
+                geom=self.geom_name(g), geom_id=g,
+                geom_type=_GEOM_TYPES.get(int(m.geom_type[g]), str(int(m.geom_type[g]))),
+                body=self.body_name(int(m.geom_bodyid[g])), fingertip_rule=rule,
+                surface=surface, problem=problem,
+                joints=tuple(self.joint_name(j) for j in chain),
+                friction=self.pair_friction(g, og),
+            ))  # fmt: skip
+        mus = {c.friction for c in contact_rows}
+        if len(mus) > 1:
+            blockers.append(
+                "contact friction differs per finger ("
+                + ", ".join(f"{c.geom}: {c.friction:g}" for c in contact_rows)
+                + "); CONNECT uses one coefficient today"
+            )
+        fallback, origin = torque_limit, SOURCE_OPTION
+        if fallback is None:
+            try:
+                fallback, origin = self.recorded_torque_limit(), SOURCE_GRASP_FILE
+            except ModelError as exc:
+                blockers.append(self.strip(exc))
+                fallback = None
+        joint_rows = [self.joint_row(j, fallback, origin) for j in order]
+        blockers.extend(self.torque_blockers(joint_rows))
+        couplings = self.couplings(set(order))
+        for c in couplings:
+            if c.on_fingers and c.effect:
+                joints = ", ".join(f"'{name}'" for name, _ in c.joints)
+                blockers.append(
+                    f"joints {joints} are coupled by {c.kind} '{c.name}' ({c.effect}): coupled "
+                    "joints are not modelled yet (CONNECT would move them independently)"
+                )
+        return done(**found, contacts=tuple(contact_rows), joints=tuple(joint_rows),
+                    couplings=couplings)  # fmt: skip
+
+    def gaps(self, geoms: Sequence[int], og: int, qpos: np.ndarray) -> str:
+        """``"'g1' is 12.3 mm from the object, ..."`` for the contacts that do not touch."""
+        d = mujoco.MjData(self.m)
+        d.qpos[:] = qpos
+        mujoco.mj_kinematics(self.m, d)
+        far = []
+        for g in geoms:
+            dist = float(mujoco.mj_geomDistance(self.m, d, g, og, 1.0, None))
+            if dist > TOUCH_TOLERANCE:
+                far.append(f"'{self.geom_name(g)}' is {dist * 1e3:.3g} mm from the object")
+        return ", ".join(far)
+
+    def strip(self, exc: ModelError) -> str:
+        """The message without the ``model SOURCE:`` prefix (the report names the model)."""
+        return str(exc).removeprefix(f"model {self.source}: ")
+
+    def surface(self, g: int) -> tuple[str, str]:
+        from reorient.model.surfaces import surface_from_geom  # surfaces are below names
+
+        box = int(self.m.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_BOX)
+        try:
+            surface_from_geom(self.m, g, "+z" if box else None)
+        except ReorientError as exc:
+            text = str(exc)  # named as this module names geoms, unnamed ones included
+            name = _name(self.m, _OBJ.mjOBJ_GEOM, g)
+            for theirs in (f"geom '{name}' (id {g})", f"geom id {g}"):
+                text = text.replace(theirs, f"geom '{self.geom_name(g)}' (id {g})", 1)
+            return "", text
+        size = self.m.geom_size[g] * 1e3
+        t = _GEOM_TYPES.get(int(self.m.geom_type[g]), "")
+        shape = {
+            "sphere": f"sphere r {size[0]:.3g} mm",
+            "capsule": f"capsule r {size[0]:.3g} mm, half-length {size[1]:.3g} mm",
+            "cylinder": f"cylinder r {size[0]:.3g} mm, half-length {size[1]:.3g} mm",
+            "ellipsoid": f"ellipsoid {size[0]:.3g} x {size[1]:.3g} x {size[2]:.3g} mm",
+            "box": f"box face +z, {2 * size[0]:.3g} x {2 * size[1]:.3g} mm",
+        }
+        return shape.get(t, t), ""
+
+    def joint_row(self, j: int, fallback: float | None, origin: str) -> JointInspection:
+        m = self.m
+        lo, hi = (float(v) for v in m.jnt_range[j])
+        if not m.jnt_limited[j]:
+            lo, hi = -math.inf, math.inf
+        kind = "hinge" if int(m.jnt_type[j]) == int(_JNT.mjJNT_HINGE) else "slide"
+        try:
+            limit, source, aname, _, akind, _ = self.joint_actuation(j, fallback, origin)
+            problem = ""
+        except ModelError as exc:
+            limit, source, problem = math.nan, "", self.strip(exc)
+            _, _, aname, _, akind, _ = self.joint_actuation(j, 1.0, "")
+            tendon = self.tendon_actuators(j)
+            if aname is None and tendon:
+                problem = problem.replace(
+                    "no actuator drives it",
+                    f"no actuator drives it alone ({tendon}, a coupling)",
+                )
+        return JointInspection(self.joint_name(j), kind, (lo, hi), aname, akind.value,
+                               limit, source, problem)  # fmt: skip
+
+    def tendon_actuators(self, j: int) -> str:
+        """``"actuator 'A' drives it through tendon 'T'"`` for the tendon actuators whose
+        fixed tendon includes joint ``j``."""
+        m = self.m
+        parts = []
+        for a in range(m.nu):
+            if int(m.actuator_trntype[a]) != int(mujoco.mjtTrn.mjTRN_TENDON):
+                continue
+            t = int(m.actuator_trnid[a, 0])
+            adr, num = int(m.tendon_adr[t]), int(m.tendon_num[t])
+            if any(int(m.wrap_type[w]) == int(mujoco.mjtWrap.mjWRAP_JOINT)
+                   and int(m.wrap_objid[w]) == j for w in range(adr, adr + num)):  # fmt: skip
+                aname = _name(m, _OBJ.mjOBJ_ACTUATOR, a) or f"<actuator {a}>"
+                tname = _name(m, _OBJ.mjOBJ_TENDON, t) or f"<tendon {t}>"
+                parts.append(f"actuator '{aname}' drives it through tendon '{tname}'")
+        return "; ".join(parts)
+
+    def torque_blockers(self, rows: Sequence[JointInspection]) -> list[str]:
+        """One line per kind of missing torque limit, naming the joints."""
+        groups: dict[str, list[str]] = {}
+        for row in rows:
+            if row.problem:
+                # "no torque limit for joint 'X': WHY; pass ..." -> grouped by WHY.
+                why = row.problem.split(": ", 1)[-1].split("; pass")[0]
+                if row.actuator:
+                    why = why.replace(f"'{row.actuator}' ", "")
+                groups.setdefault(why, []).append(row.name)
+        out = []
+        plural = (("its actuator", "each one's actuator"), ("the joint has", "the joints have"),
+                  ("drives it", "drives them"))  # fmt: skip
+        for why, names in groups.items():
+            which = f"joint '{names[0]}'"
+            if len(names) > 1:
+                which = f"{len(names)} joints ({_listing(names, 6)})"
+                for one, many in plural:
+                    why = why.replace(one, many)
+            out.append(f"no torque limit for {which}: {why}; pass --torque-limit N_M")
+        return out
+
+    def couplings(self, chain_joints: set[int]) -> tuple[CouplingInspection, ...]:
+        m = self.m
+        out = []
+        joint_wrap = int(mujoco.mjtWrap.mjWRAP_JOINT)
+        for t in range(m.ntendon):
+            adr, num = int(m.tendon_adr[t]), int(m.tendon_num[t])
+            wraps = range(adr, adr + num)
+            if not num or any(int(m.wrap_type[w]) != joint_wrap for w in wraps):
+                continue  # a spatial tendon: not a joint coupling
+            joints = tuple((self.joint_name(int(m.wrap_objid[w])), float(m.wrap_prm[w]))
+                           for w in wraps)  # fmt: skip
+            effect = []
+            drivers = [_name(m, _OBJ.mjOBJ_ACTUATOR, a) or f"<actuator {a}>" for a in range(m.nu)
+                       if int(m.actuator_trntype[a]) == int(mujoco.mjtTrn.mjTRN_TENDON)
+                       and int(m.actuator_trnid[a, 0]) == t]  # fmt: skip
+            if drivers:
+                effect.append("driven by actuator " + ", ".join(f"'{d}'" for d in drivers))
+            if m.tendon_limited[t]:
+                effect.append("limited")
+            if float(m.tendon_stiffness[t]) or float(m.tendon_damping[t]):
+                effect.append("spring or damper")
+            on = any(int(m.wrap_objid[w]) in chain_joints for w in wraps)
+            name = _name(m, _OBJ.mjOBJ_TENDON, t) or f"<tendon {t}>"
+            out.append(CouplingInspection("fixed tendon", name, joints, ", ".join(effect), on))
+        for e in range(m.neq):
+            if int(m.eq_type[e]) != int(mujoco.mjtEq.mjEQ_JOINT):
+                continue
+            j1, j2 = int(m.eq_obj1id[e]), int(m.eq_obj2id[e])
+            joints = ((self.joint_name(j1), 1.0),) + (
+                ((self.joint_name(j2), float(m.eq_data[e, 1])),) if j2 >= 0 else ()
+            )
+            on = j1 in chain_joints or j2 in chain_joints
+            name = _name(m, _OBJ.mjOBJ_EQUALITY, e) or f"<equality {e}>"
+            active = "active" if m.eq_active0[e] else ""
+            out.append(CouplingInspection("joint equality", name, joints, active, on))
+        return tuple(out)
+
+    def actuator(self, a: int) -> ActuatorInspection:
+        m = self.m
+        trn = int(m.actuator_trntype[a])
+        target_id = int(m.actuator_trnid[a, 0])
+        if trn in _JOINT_TRANSMISSIONS:
+            target = f"joint '{self.joint_name(target_id)}'"
+        elif trn == int(mujoco.mjtTrn.mjTRN_TENDON):
+            target = f"tendon '{_name(m, _OBJ.mjOBJ_TENDON, target_id) or target_id}'"
+        else:
+            target = mujoco.mjtTrn(trn).name.removeprefix("mjTRN_").lower()
+        gain = int(m.actuator_gaintype[a])
+        bias = int(m.actuator_biastype[a])
+        fixed = int(mujoco.mjtGain.mjGAIN_FIXED)
+        kind = "general"
+        if gain == fixed and bias == int(mujoco.mjtBias.mjBIAS_NONE):
+            kind = "motor"
+        elif (gain == fixed and bias == int(mujoco.mjtBias.mjBIAS_AFFINE)
+              and float(m.actuator_biasprm[a, 1]) == -float(m.actuator_gainprm[a, 0])):  # fmt: skip
+            kind = "position"
+        force = (tuple(float(v) for v in m.actuator_forcerange[a])
+                 if m.actuator_forcelimited[a] else None)  # fmt: skip
+        ctrl = (tuple(float(v) for v in m.actuator_ctrlrange[a])
+                if m.actuator_ctrllimited[a] else None)  # fmt: skip
+        return ActuatorInspection(
+            _name(m, _OBJ.mjOBJ_ACTUATOR, a) or f"<actuator {a}>", kind, target,
+            float(m.actuator_gainprm[a, 0]), force, ctrl,  # type: ignore[arg-type]
+        )  # fmt: skip
