@@ -26,7 +26,7 @@ from reorient.model.contact_kinematics import (
     surface_placements,
 )
 from reorient.model.hand_model import HandModel, InitialGrasp
-from reorient.model.renamed import warn_renamed
+from reorient.model.renamed import renamed_function
 from reorient.model.surfaces import PLANE, Surface
 
 FloatArray = NDArray[np.float64]
@@ -118,14 +118,8 @@ def contact_pairs(
     return tuple(pairs)
 
 
-def plate_contact_pairs(
-    hand: HandModel,
-    modes: tuple[ContactMode, ...] | None = None,
-    grasp: InitialGrasp | None = None,
-) -> tuple[ContactPair, ...]:
-    """Deprecated alias of :func:`contact_pairs` (the 0.1 name)."""
-    warn_renamed("plate_contact_pairs", "contact_pairs")
-    return contact_pairs(hand, modes, grasp)
+#: The 0.1 name (reorient.model.renamed), for one release.
+plate_contact_pairs = renamed_function("plate_contact_pairs", contact_pairs)
 
 
 def initial_eta_guess(

@@ -53,7 +53,7 @@ from reorient.model.layouts import (
     S_OBJECT_END,
     S_OBJECT_PLACEMENT,
 )
-from reorient.model.renamed import warn_renamed
+from reorient.model.renamed import renamed_property
 from reorient.model.surfaces import (
     PLANE,
     Surface,
@@ -119,17 +119,9 @@ class ContactPair:
         """Rows this contact adds to eq. (6): 3 rolling, 1 sliding."""
         return 3 if self.mode is ContactMode.ROLLING else 1
 
-    @property
-    def R_plate_surface(self) -> FloatArray:
-        """Deprecated alias of :attr:`R_contact_geom_surface` (the 0.1 name)."""
-        warn_renamed("ContactPair.R_plate_surface", "R_contact_geom_surface")
-        return self.R_contact_geom_surface
-
-    @property
-    def p_plate_surface(self) -> FloatArray:
-        """Deprecated alias of :attr:`p_contact_geom_surface` (the 0.1 name)."""
-        warn_renamed("ContactPair.p_plate_surface", "p_contact_geom_surface")
-        return self.p_contact_geom_surface
+    # The 0.1 names (reorient.model.renamed), for one release.
+    R_plate_surface = renamed_property("ContactPair", "R_plate_surface", "R_contact_geom_surface")
+    p_plate_surface = renamed_property("ContactPair", "p_plate_surface", "p_contact_geom_surface")
 
 
 @dataclass(frozen=True)

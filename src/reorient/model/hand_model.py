@@ -50,7 +50,7 @@ from reorient.model import geom_bounds
 from reorient.model.hand_description import HandDescription, geom_label
 from reorient.model.model_io import ModelSource, compile_model, load_mjcf
 from reorient.model.mujoco_native import NativeHand
-from reorient.model.renamed import warn_renamed
+from reorient.model.renamed import renamed_function, renamed_property
 from reorient.model.surfaces import GeomSurface, surface_from_geom
 from reorient.so3 import quat_to_matrix
 
@@ -968,39 +968,14 @@ class HandModel:
         )
 
     # The 0.1 names ("plate" for any contact geom; reorient.model.renamed), for one release.
-    @property
-    def plate_geom_names(self) -> tuple[str, ...]:
-        """Deprecated alias of :attr:`contact_geom_names`."""
-        warn_renamed("HandModel.plate_geom_names", "contact_geom_names")
-        return self.contact_geom_names
-
-    @property
-    def plate_geom_ids(self) -> IntArray:
-        """Deprecated alias of :attr:`contact_geom_ids`."""
-        warn_renamed("HandModel.plate_geom_ids", "contact_geom_ids")
-        return self.contact_geom_ids
-
-    @property
-    def plate_body_ids(self) -> IntArray:
-        """Deprecated alias of :attr:`contact_body_ids`."""
-        warn_renamed("HandModel.plate_body_ids", "contact_body_ids")
-        return self.contact_body_ids
-
-    @property
-    def plate_half_size(self) -> FloatArray:
-        """Deprecated alias of :attr:`contact_box_half_size`."""
-        warn_renamed("HandModel.plate_half_size", "contact_box_half_size")
-        return self.contact_box_half_size
-
-    def plate_pose(self, i: int) -> tuple[FloatArray, FloatArray]:
-        """Deprecated alias of :meth:`contact_geom_pose`."""
-        warn_renamed("HandModel.plate_pose", "contact_geom_pose")
-        return self.contact_geom_pose(i)
-
-    def plate_object_distance(self, i: int) -> float:
-        """Deprecated alias of :meth:`contact_object_distance`."""
-        warn_renamed("HandModel.plate_object_distance", "contact_object_distance")
-        return self.contact_object_distance(i)
+    plate_geom_names = renamed_property("HandModel", "plate_geom_names", "contact_geom_names")
+    plate_geom_ids = renamed_property("HandModel", "plate_geom_ids", "contact_geom_ids")
+    plate_body_ids = renamed_property("HandModel", "plate_body_ids", "contact_body_ids")
+    plate_half_size = renamed_property("HandModel", "plate_half_size", "contact_box_half_size")
+    plate_pose = renamed_function("HandModel.plate_pose", contact_geom_pose)
+    plate_object_distance = renamed_function(
+        "HandModel.plate_object_distance", contact_object_distance
+    )
 
 
 @dataclass(frozen=True)
@@ -1036,11 +1011,9 @@ class InitialGrasp:
             arr.setflags(write=False)
             object.__setattr__(self, f.name, arr)
 
-    @property
-    def contact_points_in_plate(self) -> FloatArray:
-        """Deprecated alias of :attr:`contact_points_in_contact_geom`."""
-        warn_renamed("InitialGrasp.contact_points_in_plate", "contact_points_in_contact_geom")
-        return self.contact_points_in_contact_geom
+    contact_points_in_plate = renamed_property(
+        "InitialGrasp", "contact_points_in_plate", "contact_points_in_contact_geom"
+    )
 
 
 def contact_point_on_face(hand: HandModel, i: int) -> FloatArray:
@@ -1068,16 +1041,9 @@ def contact_face_gap(hand: HandModel, i: int) -> float:
     return float(normal @ (centre - face)) - hand.object_radius
 
 
-def contact_point_on_plate(hand: HandModel, i: int) -> FloatArray:
-    """Deprecated alias of :func:`contact_point_on_face`."""
-    warn_renamed("contact_point_on_plate", "contact_point_on_face")
-    return contact_point_on_face(hand, i)
-
-
-def plate_face_gap(hand: HandModel, i: int) -> float:
-    """Deprecated alias of :func:`contact_face_gap`."""
-    warn_renamed("plate_face_gap", "contact_face_gap")
-    return contact_face_gap(hand, i)
+#: The 0.1 names (reorient.model.renamed), for one release.
+contact_point_on_plate = renamed_function("contact_point_on_plate", contact_point_on_face)
+plate_face_gap = renamed_function("plate_face_gap", contact_face_gap)
 
 
 def contact_jacobian(hand: HandModel, points_in_base: ArrayLike) -> FloatArray:

@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 from reorient import so3
 from reorient.media.report._common import FINGER_COLORMAP, FINGER_COLOURS
 from reorient.model.hand_model import HandModel
-from reorient.model.renamed import warn_renamed
+from reorient.model.renamed import renamed_function
 from reorient.plans.plan_file import PlanFile
 from reorient.plans.validation import CheckResult, surface_distance, validate_plan_file
 
@@ -271,22 +271,10 @@ def contact_face_corners(plan: PlanFile, hand: HandModel) -> dict[int, FloatArra
 
 
 # ============================================================================ 0.1 names
-def plate_indices(plan: PlanFile, hand: HandModel) -> list[int]:
-    """Deprecated alias of :func:`contact_finger_indices` (the 0.1 name)."""
-    warn_renamed("plate_indices", "contact_finger_indices")
-    return contact_finger_indices(plan, hand)
-
-
-def contact_points_in_plates(plan: PlanFile, hand: HandModel) -> FloatArray:
-    """Deprecated alias of :func:`contact_points_in_fingers` (the 0.1 name)."""
-    warn_renamed("contact_points_in_plates", "contact_points_in_fingers")
-    return contact_points_in_fingers(plan, hand)
-
-
-def plate_faces(plan: PlanFile, hand: HandModel) -> dict[int, FloatArray]:
-    """Deprecated alias of :func:`contact_face_corners` (the 0.1 name)."""
-    warn_renamed("plate_faces", "contact_face_corners")
-    return contact_face_corners(plan, hand)
+# (reorient.model.renamed), for one release.
+plate_indices = renamed_function("plate_indices", contact_finger_indices)
+contact_points_in_plates = renamed_function("contact_points_in_plates", contact_points_in_fingers)
+plate_faces = renamed_function("plate_faces", contact_face_corners)
 
 
 # ============================================================================ checks
