@@ -252,12 +252,17 @@ def test_workers_exit_when_their_parent_is_killed(tmp_path: Path) -> None:
         from executor_tasks import task
         from reorient.studies.executor import execute
 
+        def is_worker(p):
+            try:  # a process of the machine may end between listdir and open
+                parent = open(f"/proc/{{p}}/stat").read().split(")")[-1].split()[1]
+                return (parent == str(os.getpid())
+                        and b"spawn_main" in open(f"/proc/{{p}}/cmdline", "rb").read())
+            except OSError:
+                return False
+
         def progress(done, total):
             if done == 1:
-                kids = [p for p in os.listdir("/proc") if p.isdigit()
-                        and open(f"/proc/{{p}}/stat").read().split(")")[-1].split()[1]
-                        == str(os.getpid())
-                        and b"spawn_main" in open(f"/proc/{{p}}/cmdline", "rb").read()]
+                kids = [p for p in os.listdir("/proc") if p.isdigit() and is_worker(p)]
                 open({str(pids_file)!r}, "w").write(" ".join(kids))
                 os.kill(os.getpid(), 9)
 
