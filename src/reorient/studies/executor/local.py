@@ -218,6 +218,8 @@ def run_processes(
                     record(attempts.outcome(finished, status, payload, elapsed))
                 elif died:
                     task = w.task
+                    # The pipe closes before the process is reaped: wait for its exit code.
+                    w.process.join(timeout=5.0)
                     code = w.process.exitcode
                     if task is not None:
                         reason = f"worker died (exit code {code})"
