@@ -18,9 +18,12 @@ import pytest
 from numba import njit
 
 from model_paths import ALLEGRO_SCENE
+from reorient import so3
 from reorient.connect import clearance
+from reorient.connect import kinematic_kernel as kk
 from reorient.connect.kinematic_kernel import hermite, hermite_deviation, hermite_range_excess
 from reorient.connect.segments import ConnectSettings
+from reorient.connect.trajectory import ObjectTrajectory
 from reorient.model.configuration import Configuration
 from reorient.model.hand_model import HandModel
 from reorient.model.mujoco_native import mj_geomDistance, mj_kinematics
@@ -928,3 +931,124 @@ def test_the_proof_never_claims_clear_where_dense_sampling_finds_contact() -> No
     assert totals.samples > 0
     assert (totals.by_swept + totals.by_distance) / totals.pairs > 0.5
     assert totals.by_distance > 0 and totals.all_cleared > 0
+
+
+# ------------------------------------------- the whole between-sample check against sampling
+#: The deepest contact [m] the comparison of the whole between-sample check may miss: finer
+#: than MISS_TOL, so that grazes shallower than the motion between sub-samples are seen.
+FINE_MISS_TOL = 2e-5
+
+
+def between_check(
+    case: ProofCase, step: HermiteInterval, margin: float, resolution: float,
+    kernel: Any = kk,
+) -> tuple[int, np.ndarray]:  # fmt: skip
+    """``kernel.between_samples`` on one step of a case with a free object, called as the
+    kinematic pass calls it (MuJoCo at the step's end, the start's geometry as a snapshot).
+
+    The object's path: eq. (13) from the step's start pose to its end pose over a segment
+    of 1 s, the step its span ``(t_a, t_b)``; the joints' velocities are scaled to that
+    span, so that the interpolant is the step's (``h v`` is what it reads).
+    """
+    m, d = case.model, case.data
+    pose = step.pose
+    R_A = so3.quat_to_matrix(pose[6:10])
+    R_B = R_A @ so3.exp_map(pose[10:13] * pose[13])
+    traj = ObjectTrajectory.between(R_A, pose[0:3], R_B, pose[3:6], 1.0)
+    t, h = float(pose[14]), float(pose[15] - pose[14])
+    v0, v1 = step.v0 * (step.h / h), step.v1 * (step.h / h)
+    args = (d.qpos, case.base_qpos, case.hand_qpos, step.q0, step.v0, step.q1, step.v1, step.h,
+            case.object_qpos, pose)  # fmt: skip
+    _set_qpos(*args, 0.0)
+    mujoco.mj_kinematics(m, d)
+    start = [a.copy() for a in (d.geom_xpos, d.geom_xmat, d.xanchor, d.xaxis)]
+    _set_qpos(*args, 1.0)
+    mujoco.mj_kinematics(m, d)
+    nq, n_pairs = len(case.joint_ids), len(case.pairs)
+    result = np.zeros(3)
+    code = kernel.between_samples(
+        np.uint64(m._address), np.uint64(d._address), d.qpos, case.hand_qpos,
+        case.object_qpos, np.zeros(4), d.geom_xmat, d.geom_xpos,
+        m.geom_rbound.astype(np.float64), clearance.swept_spheres(m),
+        clearance.motion_levers(m, case.joint_ids, case.object_body), d.xanchor, d.xaxis,
+        case.joint_ids, case.hinge, case.pairs, case.lo, case.hi, traj.packed(), t, h,
+        step.q0, v0, step.q1, v1, resolution, margin, True, result, *start,
+        np.empty((2, nq)), np.empty((2, m.ngeom)), np.empty((2, n_pairs), dtype=np.bool_),
+    )  # fmt: skip
+    return int(code), result
+
+
+@dataclass(frozen=True)
+class BetweenTotals:
+    """Totals of :func:`compare_between_with_sampling` over its steps."""
+
+    steps: int
+    accepted: int
+    violations: int  # accepted, yet sampled closer than the margin
+    deepest: float  # the deepest such [m] (inf: none)
+    collisions: int  # rejected at a distance at or below the margin
+    unresolved: int  # rejected, not proven (a distance above the margin)
+    clear_rejected: int  # rejected, sampled clear of the margin by more than 1e-5 m
+
+
+def compare_between_with_sampling(
+    n_steps: int, rng: np.random.Generator, kernel: Any = kk, per_case: int = 10,
+) -> BetweenTotals:  # fmt: skip
+    """Random cases with a free object, ``per_case`` random steps each: the whole
+    between-sample check against dense sampling of every pair over the whole step."""
+    accepted = violations = collisions = unresolved = clear_rejected = 0
+    deepest = math.inf
+    done = 0
+    case = None
+    while done < n_steps:
+        if case is None or done % per_case == 0:
+            case = random_proof_case(rng)
+            while case.object_qpos < 0 or not len(case.pairs):
+                case = random_proof_case(rng)
+        margin = float(rng.choice([0.0, 0.002]))
+        resolution = float(rng.choice([0.01, 0.05]))
+        step = random_interval(case, rng)
+        code, result = between_check(case, step, margin, resolution, kernel)
+        if code == kk.F_JOINT_RANGE:
+            continue
+        done += 1
+        m, d = case.model, case.data
+        speed = speed_bounds(case, step)
+        v = float(np.max(speed[case.pairs[:, 0]] + speed[case.pairs[:, 1]]))
+        n = max(2, math.ceil(0.5 * v / FINE_MISS_TOL))  # the nearest sample is <= 0.5 / n away
+        least = np.full(len(case.pairs), math.inf)
+        _sampled_least_distances(
+            np.uint64(m._address), np.uint64(d._address), d.qpos, case.base_qpos,
+            case.hand_qpos, step.q0, step.v0, step.q1, step.v1, step.h, case.object_qpos,
+            step.pose, 0.0, 1.0, n, case.pairs, np.ones(len(case.pairs), dtype=bool), least,
+        )  # fmt: skip
+        closest = float(least.min())
+        if code == 0:
+            accepted += 1
+            if closest < margin - DIST_TOL:
+                violations += 1
+                deepest = min(deepest, closest - margin)
+        else:
+            assert code == kk.F_COLLISION, code
+            if result[2] <= margin:
+                collisions += 1
+            else:
+                unresolved += 1
+            clear_rejected += closest > margin + 1e-5
+    return BetweenTotals(done, accepted, violations, deepest, collisions, unresolved,
+                         clear_rejected)  # fmt: skip
+
+
+def test_the_between_sample_check_never_accepts_contact_that_dense_sampling_finds() -> None:
+    """The whole check CONNECT runs between two samples (the half proofs, then the windows
+    about the sub-samples, bisected where needed) on random chains with a free object and
+    random Hermite steps: no accepted step is sampled closer than the margin anywhere in it
+    (sampling misses nothing deeper than FINE_MISS_TOL = 20 um), and no rejected step is
+    sampled clear of the margin by more than 1e-5 m. The check before the windows accepted
+    46 steps of these 150 that sampling finds in contact: 45 whose joints move less than
+    the resolution (not checked between samples at all; up to 18 mm deep, the object moving
+    through a geom) and one graze of 68 um between two clear sub-samples."""
+    totals = compare_between_with_sampling(150, np.random.default_rng(11))
+    assert totals.violations == 0, totals
+    assert totals.accepted > 0 and totals.collisions > 0, totals
+    assert totals.clear_rejected == 0, totals

@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
+import mujoco
 import numpy as np
 import pytest
 from numpy.typing import NDArray
@@ -23,11 +24,13 @@ from scipy.spatial.transform import Rotation
 from reorient import so3
 from reorient.connect import contact_forces as cf
 from reorient.connect import kinematic_kernel as kk
+from reorient.connect.clearance import DISTANCE_ACCURACY
 from reorient.connect.dynamics import required_wrench
 from reorient.connect.local_planner import ConnectResult, ConnectSettings, FailureReason, connect
 from reorient.connect.trajectory import ObjectTrajectory
 from reorient.model.configuration import Configuration, plate_contact_pairs
 from reorient.model.contact_kinematics import ContactMode, ContactPair, ContactSystem
+from reorient.model.geom_bounds import motion_levers, swept_spheres
 from reorient.model.hand_model import HandModel
 from reorient.model.surfaces import Sphere
 from reorient.search.subgoal_planner import Plan
@@ -486,6 +489,135 @@ def test_the_last_sample_is_checked_for_collisions(hand: HandModel, c_init: Conf
         assert 0.63 < between.failure.time < 0.7
     # the last sample is at dT exactly (the Samples docstring), not an ulp short of it
     assert sparse.samples.t[-1] == 0.7 and result.samples.t[-1] == 0.7
+
+
+# ------------------------------------------------------------ collisions between samples
+#: A rod on a hinge about z sweeps a thin pin (the obstacle) at 0.08 m from the axis; the
+#: pin's height sets how close the rod passes. The object is a ball far away (no pair).
+ROD_XML = """
+<mujoco>
+  <worldbody>
+    <geom name="pin" type="sphere" size="0.0001" pos="{x} {y} {z}"/>
+    <body name="arm">
+      <joint name="hinge" type="hinge" axis="0 0 1" range="-1 1"/>
+      <geom name="rod" type="capsule" fromto="0 0 0 0.1 0 0" size="0.0001"/>
+    </body>
+    <body name="object" pos="1 1 1">
+      <freejoint/>
+      <geom name="ball" type="sphere" size="0.01"/>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+#: The step: the hinge turns 0.1 rad at 1 rad/s in 0.1 s (its Hermite interpolant is linear).
+ROD_STEP = (0.0, 1.0, 0.1, 1.0, 0.1)
+ROD_RESOLUTION = ConnectSettings().between_resolution
+
+
+def _rod_subsamples() -> int:
+    """n of :func:`kk.between_samples` for :data:`ROD_STEP`: sub-samples at s = m / n."""
+    q0, v0, q1, v1, h = ROD_STEP
+    return math.ceil(max(abs(q1 - q0), h * abs(v0), h * abs(v1)) / ROD_RESOLUTION)
+
+
+def _rod_model(z: float) -> tuple[mujoco.MjModel, mujoco.MjData]:
+    """The pin midway (in angle) between the two middle sub-samples, at height ``z`` [m]."""
+    n = _rod_subsamples()
+    phi = ROD_STEP[2] * (n // 2 + 0.5) / n
+    xml = ROD_XML.format(x=0.08 * math.cos(phi), y=0.08 * math.sin(phi), z=z)
+    m = mujoco.MjModel.from_xml_string(xml)
+    return m, mujoco.MjData(m)
+
+
+def _rod_distance(m: mujoco.MjModel, d: mujoco.MjData, s: float) -> float:
+    """MuJoCo's distance of rod and pin at fraction s of the step (the bindings' path)."""
+    q0, v0, q1, v1, h = ROD_STEP
+    d.qpos[0] = kk.hermite(q0, v0, q1, v1, h, s)
+    mujoco.mj_kinematics(m, d)
+    return float(mujoco.mj_geomDistance(m, d, m.geom("rod").id, m.geom("pin").id, 1.0, None))
+
+
+def _rod_between(m: mujoco.MjModel, d: mujoco.MjData, margin: float) -> tuple[int, FloatArray]:
+    """:func:`kk.between_samples` on the rod's step, as the kinematic pass calls it."""
+    q0, v0, q1, v1, h = ROD_STEP
+    hinge = m.joint("hinge").id
+    joint_ids = np.array([hinge], dtype=np.int64)
+    obj = m.body("object").id
+    free = int(m.jnt_qposadr[m.body_jntadr[obj]])
+    x_obj = np.array([1.0, 1.0, 1.0])
+    traj = ObjectTrajectory.between(np.eye(3), x_obj, np.eye(3), x_obj, 1.0).packed()
+    d.qpos[free : free + 3] = x_obj
+    d.qpos[free + 3 : free + 7] = (1.0, 0.0, 0.0, 0.0)
+    d.qpos[0] = q0
+    mujoco.mj_kinematics(m, d)
+    start = [a.copy() for a in (d.geom_xpos, d.geom_xmat, d.xanchor, d.xaxis)]
+    d.qpos[0] = q1  # MuJoCo's state at the step's end, as the kernel expects it
+    mujoco.mj_kinematics(m, d)
+    pairs = np.array([[m.geom("rod").id, m.geom("pin").id]], dtype=np.int32)
+    result = np.zeros(3)
+    code = kk.between_samples(
+        np.uint64(m._address), np.uint64(d._address), d.qpos,
+        np.array([m.jnt_qposadr[hinge]], dtype=np.int64), free, np.zeros(4), d.geom_xmat,
+        d.geom_xpos, m.geom_rbound.astype(np.float64), swept_spheres(m),
+        motion_levers(m, joint_ids, obj), d.xanchor, d.xaxis, joint_ids, np.ones(1), pairs,
+        np.array([-1.0]), np.array([1.0]), traj, 0.0, h, np.array([q0]), np.array([v0]),
+        np.array([q1]), np.array([v1]), ROD_RESOLUTION, margin, True, result, *start,
+        np.empty((2, 1)), np.empty((2, m.ngeom)), np.empty((2, 1), dtype=np.bool_),
+    )  # fmt: skip
+    return int(code), result
+
+
+def test_a_graze_between_sub_samples_is_found() -> None:
+    """Regression (the guided plan of HARD_GOALS[0], two plates 59 um into each other between
+    two sub-samples clear by 133 and 121 um): the rod passes through the pin between two
+    sub-samples that are both clear by more than the margin, which the check at sub-samples
+    alone accepted. Each sub-sample must prove its neighbourhood: the check finds the
+    penetration, and dense sampling confirms it at the reported time."""
+    m, d = _rod_model(0.0)
+    n = _rod_subsamples()
+    margin = 0.0
+    # the check at the samples and sub-samples alone (before): every one of them is clear
+    at_subsamples = [_rod_distance(m, d, k / n) for k in range(n + 1)]
+    assert min(at_subsamples) > margin + 1e-4
+    dense = np.array([_rod_distance(m, d, s) for s in np.linspace(0.0, 1.0, 20001)])
+    assert dense.min() < margin - 1e-4  # the rod is 0.2 mm deep in the pin at its worst
+    code, (t, pair, dist) = _rod_between(m, d, margin)
+    assert code == kk.F_COLLISION and pair == 0
+    assert dist <= margin
+    assert _rod_distance(m, d, t / ROD_STEP[4]) == pytest.approx(dist, abs=1e-12)
+    # found at the middle sub-samples' gap, where dense sampling has the rod in the pin
+    assert (n // 2) / n < t / ROD_STEP[4] < (n // 2 + 1) / n
+
+
+@pytest.mark.parametrize(
+    ("z", "proven"), [(0.00025, True), (0.0002 + 0.5 * DISTANCE_ACCURACY, False)]
+)
+def test_a_close_pass_between_sub_samples_is_proven_or_unresolved(z: float, proven: bool) -> None:
+    """The rod passes the pin 50 um clear: proven (the windows about the sub-samples are
+    bisected until each proves its stretch). It passes 0.5 um clear, within the accuracy
+    the proof allows MuJoCo's distance: it cannot be proven, and fails as unresolved (a
+    collision at a distance above the margin), never as clear."""
+    m, d = _rod_model(z)
+    dense = np.array([_rod_distance(m, d, s) for s in np.linspace(0.0, 1.0, 20001)])
+    assert dense.min() == pytest.approx(z - 0.0002, abs=1e-9)
+    code, (t, _, dist) = _rod_between(m, d, 0.0)
+    if proven:
+        assert code == 0
+    else:
+        assert code == kk.F_COLLISION
+        assert 0.0 < dist <= 2.0 * DISTANCE_ACCURACY
+
+
+def test_the_conditions_table_states_the_between_sample_constants() -> None:
+    """Row 7b of the table of conditions (which imports nothing of the kernel) spells out the
+    kernel's caps and the proof's accuracy; they must be the kernel's."""
+    from reorient.connect.checks import condition
+
+    threshold = condition("collision_between").threshold
+    assert f"{kk.MAX_WINDOW_DEPTH} halvings" in threshold
+    assert f"{kk.MAX_WINDOW_REFINEMENTS} added windows" in threshold
+    assert f"at most {kk.MAX_SUBSAMPLES} per step" in threshold
+    assert f"{DISTANCE_ACCURACY:.0e}".replace("e-06", "e-6") in threshold
 
 
 # -------------------------------------------------------------- contact force sequence

@@ -175,10 +175,19 @@ CONDITIONS: tuple[Condition, ...] = (
     ),
     Condition(
         "collision_between", "7b", "no other contact between samples", BETWEEN,
-        FailureReason.COLLISION, "mj_geomDistance at sub-samples of each step", "m",
-        "sub-samples no joint moves more than `between_resolution` = {between_resolution} rad "
-        "apart (at most 64 per step)", "between_resolution", 7, -1, None, False,
-        "a link can dip into the object between two clear samples (0.42 mm measured)",
+        FailureReason.COLLISION,
+        "mj_geomDistance at sub-samples of each step, less both geoms' motion bounds over the "
+        "stretch each sub-sample stands for (reorient.connect.clearance)", "m",
+        "every instant proven farther apart than `collision_margin`: each sub-sample (no joint "
+        "moves more than `between_resolution` = {between_resolution} rad between two, at most "
+        "64 per step) proves the stretch to its neighbours' midpoints by distance > margin + "
+        "motion + 1e-6 m, else it is narrowed about the sub-sample and the stretches beside it "
+        "are proven from their midpoints, until proven or a pair at distance <= margin is "
+        "found; a pair within 1e-6 m of the margin, or not proven after 16 halvings (or 1024 "
+        "added windows in a step), fails as unresolved", "between_resolution", 7, -1, None,
+        False,
+        "a link can dip into the object between two clear samples (0.42 mm measured), and two "
+        "plates into each other between two clear sub-samples (59 um measured)",
     ),
     Condition(
         "step_resolved", "5b", "the step resolves the motion", BETWEEN,

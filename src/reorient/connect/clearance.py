@@ -47,12 +47,18 @@ Two bounds, both independent of the configuration within the step (their per-mod
   of joint ``j`` from that state over the stretch (the caller's Hermite interpolant) and
   ``dx``, ``dphi`` the object's travel and turn over it.
 
-A pair is clear over a stretch of the step when ``lower bound at one end of it - M_g1 -
-M_g2 > margin + PROOF_SLACK``; ``PROOF_SLACK`` covers the engine's rounding in the narrow
-phase. CONNECT proves each half of a step from its nearer end: first with the swept
-spheres (:func:`unproven_pairs`, a few flops per pair), then, for the pairs they leave,
-with MuJoCo's exact distance at that end (:func:`prove_by_distance`, one narrow phase per
-pair instead of one per sub-sample).
+A pair is clear over a stretch of the step when ``lower bound at one instant of it - M_g1 -
+M_g2 > margin + PROOF_SLACK``, with the motion bounds taken from that instant's state over
+the stretch; ``PROOF_SLACK`` covers the engine's rounding in the narrow phase. CONNECT
+proves each half of a step from its nearer end: first with the swept spheres
+(:func:`unproven_pairs`, a few flops per pair), then, for the pairs they leave, with
+MuJoCo's exact distance at that end (:func:`prove_by_distance`, one narrow phase per pair
+instead of one per sub-sample). The pairs still left are proven window by window
+(:func:`reorient.connect.kinematic_kernel.between_samples`): each sub-sample proves the stretch
+to its neighbours' midpoints (:func:`prove_pair_at_state`, with :data:`DISTANCE_ACCURACY`
+instead of the slack), a window it cannot prove is narrowed about it and the stretches beside
+it proven from their own midpoints, so that a sub-sample's distance above the margin never
+stands for a stretch it does not prove.
 Tested against ``mj_geomDistance`` and against the motion of every geom's points
 (tests/connect/test_clearance.py).
 """
@@ -66,6 +72,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from reorient.connect.checks import VALIDATION_CLEARANCE
 from reorient.model.geom_bounds import (  # noqa: F401 (the tables this module's proof reads)
     OFF_CHAIN,
     joint_extent,
@@ -81,6 +88,19 @@ IntArray = NDArray[np.int64]
 #: skipped: far above the rounding of MuJoCo's narrow phase (about 1e-12 m for the analytic
 #: pairs, 1e-6 m relative for its convex solvers at these sizes).
 PROOF_SLACK = 1e-5
+
+#: Distance [m] a moving pair's proven lower bound over a window must exceed the collision
+#: margin by (:func:`prove_pair_at_state`): the accuracy of ``mj_geomDistance`` (MuJoCo's
+#: convex solver tolerance, ``opt.ccd_tolerance``), which is also the least distance
+#: ``validate`` requires between samples. Unlike :data:`PROOF_SLACK` (which only decides
+#: which pairs need sub-samples), it decides acceptance: a pair whose least distance lies
+#: within it of the margin cannot be proven and fails unresolved.
+DISTANCE_ACCURACY = VALIDATION_CLEARANCE
+
+#: Outcomes of :func:`prove_pair_at_state`.
+PROVEN = 0  #: clear over the whole stretch
+TOUCHING = 1  #: at or below the margin at this instant: a collision
+UNDECIDED = 2  #: clear now, not proven over the stretch (a shorter stretch may be)
 
 _GEOM = mujoco.mjtGeom
 
@@ -132,6 +152,51 @@ def pair_lower_bound(
 
 
 @njit(cache=True)
+def geom_motion_bound(
+    levers: FloatArray, geom_xpos: FloatArray, geom_rbound: FloatArray, xanchor: FloatArray,
+    xaxis: FloatArray, joint_ids: IntArray, hinge: FloatArray, deviation: FloatArray,
+    travel: float, turn: float, g: int,
+) -> float:  # pragma: no cover - compiled  # fmt: skip
+    """The most any point of geom g moves over the stretch [m]: one entry of
+    :func:`motion_bounds` (which documents the bound and the arguments)."""
+    nq = deviation.shape[0]
+    e = 0.0
+    turned = 0.0
+    for k in range(nq):
+        # off the chain, or at rest (and an infinite lever times 0 is no motion)
+        if levers[g, k] < 0.0 or deviation[k] == 0.0:
+            continue
+        e += levers[g, k] * deviation[k]
+        turned += hinge[k] * deviation[k]
+    m = 0.0
+    if not e < math.inf:
+        m = math.inf  # moved by a joint of unbounded reach: never proven clear
+    else:
+        centre = 0.0
+        if e > 0.0:
+            for k in range(nq):
+                if levers[g, k] < 0.0 or deviation[k] == 0.0:
+                    continue
+                rho = 1.0
+                if hinge[k] != 0.0:
+                    j = joint_ids[k]
+                    d0 = geom_xpos[g, 0] - xanchor[j, 0]
+                    d1 = geom_xpos[g, 1] - xanchor[j, 1]
+                    d2 = geom_xpos[g, 2] - xanchor[j, 2]
+                    c0 = d1 * xaxis[j, 2] - d2 * xaxis[j, 1]
+                    c1 = d2 * xaxis[j, 0] - d0 * xaxis[j, 2]
+                    c2 = d0 * xaxis[j, 1] - d1 * xaxis[j, 0]
+                    rho = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+                centre += deviation[k] * (rho + e)
+            centre = min(centre, e)
+        # (e = 0: every joint that moves turns the geom about an axis through its centre)
+        m = centre + turned * geom_rbound[g]
+    if levers[g, nq] != 0.0:
+        m += travel + (levers[g, nq + 1] * turn if turn != 0.0 else 0.0)
+    return m
+
+
+@njit(cache=True)
 def motion_bounds(
     levers: FloatArray, geom_xpos: FloatArray, geom_rbound: FloatArray, xanchor: FloatArray,
     xaxis: FloatArray, joint_ids: IntArray, hinge: FloatArray, deviation: FloatArray,
@@ -148,44 +213,12 @@ def motion_bounds(
     by at most ``sum_hinges delta_j`` times its bounding radius (a geom centred on its hinge
     too). An object geom moves by ``travel + r_g turn`` more. ``deviation`` (nq,): each hand
     joint's largest deviation from that state [rad or m]; ``travel`` [m], ``turn`` [rad]:
-    the object's over the stretch.
+    the object's over the stretch. The state may be any instant of the stretch (the
+    between-sample windows speak from their midpoints), with the deviations from it.
     """
-    nq = deviation.shape[0]
     for g in range(levers.shape[0]):
-        e = 0.0
-        turned = 0.0
-        for k in range(nq):
-            # off the chain, or at rest (and an infinite lever times 0 is no motion)
-            if levers[g, k] < 0.0 or deviation[k] == 0.0:
-                continue
-            e += levers[g, k] * deviation[k]
-            turned += hinge[k] * deviation[k]
-        m = 0.0
-        if not e < math.inf:
-            m = math.inf  # moved by a joint of unbounded reach: never proven clear
-        else:
-            centre = 0.0
-            if e > 0.0:
-                for k in range(nq):
-                    if levers[g, k] < 0.0 or deviation[k] == 0.0:
-                        continue
-                    rho = 1.0
-                    if hinge[k] != 0.0:
-                        j = joint_ids[k]
-                        d0 = geom_xpos[g, 0] - xanchor[j, 0]
-                        d1 = geom_xpos[g, 1] - xanchor[j, 1]
-                        d2 = geom_xpos[g, 2] - xanchor[j, 2]
-                        c0 = d1 * xaxis[j, 2] - d2 * xaxis[j, 1]
-                        c1 = d2 * xaxis[j, 0] - d0 * xaxis[j, 2]
-                        c2 = d0 * xaxis[j, 1] - d1 * xaxis[j, 0]
-                        rho = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
-                    centre += deviation[k] * (rho + e)
-                centre = min(centre, e)
-            # (e = 0: every joint that moves turns the geom about an axis through its centre)
-            m = centre + turned * geom_rbound[g]
-        if levers[g, nq] != 0.0:
-            m += travel + (levers[g, nq + 1] * turn if turn != 0.0 else 0.0)
-        out[g] = m
+        out[g] = geom_motion_bound(levers, geom_xpos, geom_rbound, xanchor, xaxis, joint_ids,
+                                   hinge, deviation, travel, turn, g)  # fmt: skip
 
 
 @njit(cache=True)
@@ -263,3 +296,44 @@ def prove_by_distance(
         else:
             left += 1
     return left
+
+
+@njit(cache=True)
+def proves_clear(distance: float, moved: float, margin: float) -> bool:  # pragma: no cover
+    """Whether a pair at ``distance`` [m] (a lower bound) now, whose points move by at most
+    ``moved`` [m] together over a stretch, stays farther apart than ``margin`` over it:
+    ``distance > margin + moved + DISTANCE_ACCURACY``, or ``distance > margin`` when
+    neither moves (its distance is then constant, as at a sample)."""
+    return distance > margin + (moved + DISTANCE_ACCURACY if moved > 0.0 else 0.0)
+
+
+@njit(cache=True)
+def prove_pair_at_state(
+    model: np.uint64, data: np.uint64, geom_xpos: FloatArray, geom_xmat: FloatArray,
+    swept: FloatArray, g1: int, g2: int, motion: FloatArray, margin: float,
+) -> tuple[int, float]:  # pragma: no cover - compiled  # fmt: skip
+    """Whether geoms g1 and g2 stay clear over a stretch, from MuJoCo's state at one instant.
+
+    ``motion`` (ngeom,): :func:`motion_bounds` over the stretch from this state [m] (only
+    its entries g1 and g2 are read). The pair is proven clear (:func:`proves_clear`) by its
+    lower bound (:func:`pair_lower_bound`), else by ``mj_geomDistance``.
+
+    Returns:
+        ``(PROVEN, bound)``, ``(TOUCHING, d)`` with MuJoCo's distance ``d <= margin`` (a
+        collision now) or ``(UNDECIDED, d)``; the distances in [m] (``bound`` a lower bound,
+        which may be ``mj_geomDistance``'s ``distmax`` for a far pair).
+    """
+    moved = motion[g1] + motion[g2]
+    clear = margin + moved + DISTANCE_ACCURACY  # what proves it, when the pair moves
+    if moved > 0.0 and clear < math.inf:
+        bound = pair_lower_bound(geom_xpos, geom_xmat, swept, g1, g2)
+        if proves_clear(bound, moved, margin):
+            return PROVEN, bound
+    # MuJoCo returns its distmax for a pair farther apart: still above the margin.
+    distmax = (clear if clear < math.inf else max(margin, 0.0)) + 1e-3
+    dist = mj_geomDistance(model, data, g1, g2, distmax, np.uint64(0))
+    if dist <= margin:
+        return TOUCHING, dist
+    if proves_clear(dist, moved, margin):
+        return PROVEN, dist
+    return UNDECIDED, dist

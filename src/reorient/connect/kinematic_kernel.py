@@ -39,7 +39,17 @@ from numba import njit
 from numpy.typing import NDArray
 
 from reorient.connect import checks
-from reorient.connect.clearance import motion_bounds, prove_by_distance, unproven_pairs
+from reorient.connect.clearance import (
+    DISTANCE_ACCURACY,
+    PROVEN,
+    TOUCHING,
+    geom_motion_bound,
+    motion_bounds,
+    prove_by_distance,
+    prove_pair_at_state,
+    proves_clear,
+    unproven_pairs,
+)
 from reorient.model.contact_kinematics import (
     PLANE,
     condition_kernel,
@@ -99,6 +109,12 @@ CURVED_GAP = 1e-12
 
 #: Most sub-samples of one step in the between-sample collision check.
 MAX_SUBSAMPLES = 64
+#: Most halvings of a window about its point, and most generations of the windows left
+#: beside it, in the between-sample collision check (a window 2^-16 of a sub-sample's).
+MAX_WINDOW_DEPTH = 16
+#: Most windows one step may add to its sub-samples' own before its between-sample
+#: collision check fails as unresolved.
+MAX_WINDOW_REFINEMENTS = 1024
 
 
 @njit(cache=True)
@@ -283,6 +299,51 @@ def _time_scaling_span(traj: FloatArray, ta: float, tb: float) -> float:  # prag
 
 
 @njit(cache=True)
+def _window_deviation(
+    traj: FloatArray, t: float, h: float, y0: FloatArray, qd0: FloatArray, y1: FloatArray,
+    qd1: FloatArray, q: FloatArray, a: float, b: float, c: float, deviation: FloatArray,
+) -> float:  # pragma: no cover - compiled  # fmt: skip
+    """``deviation`` (nq,) := each joint's largest deviation from ``q`` (nq,), its value at
+    fraction ``c`` of the step, over the fractions [a, b] around it [rad or m]; returns the
+    most the object's time scaling moves from ``c`` within [a, b] (a fraction of its path)."""
+    for j in range(q.shape[0]):
+        deviation[j] = hermite_deviation(y0[j], qd0[j], y1[j], qd1[j], h, a, b, q[j])
+    return max(_time_scaling_span(traj, t + a * h, t + c * h),
+               _time_scaling_span(traj, t + c * h, t + b * h))  # fmt: skip
+
+
+@njit(cache=True)
+def _narrowed(
+    geom_levers: FloatArray, geom_xpos: FloatArray, geom_rbound: FloatArray,
+    xanchor: FloatArray, xaxis: FloatArray, joint_ids: IntArray, hinge: FloatArray,
+    traj: FloatArray, t: float, h: float, y0: FloatArray, qd0: FloatArray, y1: FloatArray,
+    qd1: FloatArray, q: FloatArray, span: float, angle: float, c: float, half_width: float,
+    g1: int, g2: int, dist: float, margin: float, deviation: FloatArray,
+) -> float:  # pragma: no cover - compiled  # fmt: skip
+    """The widest window ``[c - r, c + r]``, ``r = half_width / 2^i`` (i = 1, ...,
+    :data:`MAX_WINDOW_DEPTH`), over which the pair (g1, g2) at ``dist`` [m] at fraction
+    ``c`` is proven clear from MuJoCo's state there (joints at ``q``); -1 when none is.
+
+    None is when ``dist`` is within ``DISTANCE_ACCURACY`` of the margin: the pair moves
+    (else its whole window was proven), so no window about ``c`` can be proven at all.
+    """
+    if dist <= margin + DISTANCE_ACCURACY:
+        return -1.0
+    r = half_width
+    for _ in range(MAX_WINDOW_DEPTH):
+        r *= 0.5
+        dd = _window_deviation(traj, t, h, y0, qd0, y1, qd1, q, c - r, c + r, c, deviation)
+        moved = (geom_motion_bound(geom_levers, geom_xpos, geom_rbound, xanchor, xaxis,
+                                   joint_ids, hinge, deviation, span * dd, angle * dd, g1)
+                 + geom_motion_bound(geom_levers, geom_xpos, geom_rbound, xanchor, xaxis,
+                                     joint_ids, hinge, deviation, span * dd, angle * dd,
+                                     g2))  # fmt: skip
+        if proves_clear(dist, moved, margin):
+            return r
+    return -1.0
+
+
+@njit(cache=True)
 def between_samples(
     model: np.uint64, data: np.uint64, qpos: FloatArray, hand_qpos: IntArray, object_qpos: int,
     quat: FloatArray, geom_xmat: FloatArray, geom_xpos: FloatArray, geom_rbound: FloatArray,
@@ -299,20 +360,40 @@ def between_samples(
 
     The joints follow the cubic Hermite interpolant of (theta, theta_dot) at both ends (the
     curve ``validate`` integrates), the object eq. (13). Joint ranges: the interpolant's
-    exact extrema (:func:`hermite_range_excess`). Collisions (when ``collisions``): at
-    ``n - 1`` interior sub-samples with ``n = ceil(max_j max(|dq_j|, h |qd_j|) /
-    resolution)`` (at most :data:`MAX_SUBSAMPLES`), so that no joint moves more than
-    ``resolution`` [rad] between two checked states. The pairs :mod:`reorient.connect.clearance`
-    proves clear over a half of the step are not checked at its sub-samples, and no
-    sub-sample of a half is set when it proves all of them: the first half from the start
-    sample's geometry (``start_*``: geom_xpos, geom_xmat, xanchor, xaxis at y0), the second
-    from MuJoCo's state, which must be the step's end y1. ``deviation`` (2, nq),
-    ``motion`` (2, ngeom), ``active`` (2, n_pairs) are scratch. MuJoCo's state is left at a
-    sub-sample: the caller restores it.
+    exact extrema (:func:`hermite_range_excess`). Collisions (when ``collisions``): proven
+    for every instant of the step, by :mod:`reorient.connect.clearance`'s bounds:
+
+    1. Each half of the step is proven from its nearer end for the pairs whose distance
+       there exceeds both geoms' motion over the half: the first half from the start
+       sample's geometry (``start_*``: geom_xpos, geom_xmat, xanchor, xaxis at y0), the
+       second from MuJoCo's state, which must be the step's end y1.
+    2. The pairs a half leaves are proven window by window. The step has ``n - 1``
+       interior sub-samples at ``s = m / n`` with ``n = ceil(max_j max(|dq_j|, h |qd_j|) /
+       resolution)`` (at most :data:`MAX_SUBSAMPLES`, at least 1), so that no joint moves
+       more than ``resolution`` [rad] between two of them; each stands for the window to
+       the midpoints with its neighbours, and two windows at the ends, ``[0, 1 / 2n]`` and
+       ``[1 - 1 / 2n, 1]``, stand for themselves at their midpoints. A pair is proven over a
+       window when its distance at the window's point exceeds the margin plus both geoms'
+       motion bounds over the window from there
+       (:func:`~reorient.connect.clearance.prove_pair_at_state`); a pair at or below the
+       margin there is a collision. A window its point does not prove is narrowed about
+       the point (its half-width halved until the point proves it: no engine call), and
+       each of the two stretches left beside it becomes a window proven the same way from
+       its midpoint, until every stretch is proven or a collision is found. A pair within
+       ``DISTANCE_ACCURACY`` of the margin at a window's point, or not proven after
+       :data:`MAX_WINDOW_DEPTH` halvings or generations of windows, or after
+       :data:`MAX_WINDOW_REFINEMENTS` added windows in the step, fails unresolved (a
+       collision whose distance is above the margin). A sub-sample's distance above the
+       margin therefore never stands for more than it proves: a graze shallower than the
+       motion between sub-samples is found.
+
+    ``deviation`` (2, nq), ``motion`` (2, ngeom), ``active`` (2, n_pairs) are scratch.
+    MuJoCo's state is left at a sub-sample: the caller restores it.
 
     Returns:
         0 when clear, else F_JOINT_RANGE (``result`` = t, joint, angle) or F_COLLISION
-        (``result`` = t, pair, distance).
+        (``result`` = t, pair, distance: at or below the margin for a collision, above it
+        for a pair left unresolved).
     """
     nq = hand_qpos.shape[0]
     for j in range(nq):
@@ -327,16 +408,14 @@ def between_samples(
     travel = 0.0
     for j in range(nq):
         travel = max(travel, abs(y1[j] - y0[j]), h * abs(qd0[j]), h * abs(qd1[j]))
-    n = min(MAX_SUBSAMPLES, int(math.ceil(travel / resolution)))
-    if n < 2:
-        return 0
-    # Each half of the step is proven clear from its nearer end (reorient.connect.clearance): the
-    # first from the start sample's geometry (the caller's snapshot), the second from MuJoCo's
-    # state (the step's end). What can move within a half: the joints' Hermite deviations
-    # from that end, the object's travel and turn (the time scaling is monotone).
+    n = max(1, min(MAX_SUBSAMPLES, int(math.ceil(travel / resolution))))
+    # 1. Each half of the step is proven clear from its nearer end (reorient.connect.clearance):
+    # the first from the start sample's geometry (the caller's snapshot), the second from
+    # MuJoCo's state (the step's end). What can move within a half: the joints' Hermite
+    # deviations from that end, the object's travel and turn (the time scaling is monotone).
     span = 0.0
-    for a in range(3):
-        span += (traj[TRAJ_X_END + a] - traj[TRAJ_X_START + a]) ** 2
+    for i in range(3):
+        span += (traj[TRAJ_X_END + i] - traj[TRAJ_X_START + i]) ** 2
     span = math.sqrt(span)
     angle = abs(traj[TRAJ_ANGLE])
     unproven = np.zeros(2, dtype=np.int64)
@@ -362,26 +441,113 @@ def between_samples(
                                                collision_margin, active[half])  # fmt: skip
     if unproven[0] == 0 and unproven[1] == 0:
         return 0
+    # 2. The pairs left, window by window: n + 1 windows, the interior ones about the
+    # sub-samples m / n, the two at the ends about their midpoints; each window checks the
+    # pairs of the halves it overlaps.
+    n_pairs = checked_pairs.shape[0]
     q = np.empty(nq)
     R = np.empty((3, 3))
     x = np.empty(3)
     V = np.empty(6)
-    for m in range(1, n):
-        s = m / n
-        half = 0 if s <= 0.5 else 1
-        if unproven[half] == 0:
+    window_deviation = np.empty(nq)
+    window_motion = np.empty(geom_levers.shape[0])
+    bounded_at = np.full(geom_levers.shape[0], -1, dtype=np.int64)  # window of each bound
+    undecided = np.empty(n_pairs, dtype=np.int64)
+    undecided_dist = np.empty(n_pairs)
+    stack = np.empty((2 * MAX_WINDOW_DEPTH + 4, 3))
+    added = 0
+    for m in range(n + 1):
+        a = 0.0 if m == 0 else (m - 0.5) / n
+        b = 1.0 if m == n else (m + 0.5) / n
+        c = m / n if 0 < m < n else 0.5 * (a + b)
+        first = unproven[0] > 0 and a < 0.5
+        second = unproven[1] > 0 and b > 0.5
+        if not (first or second):
             continue
         for j in range(nq):
-            q[j] = hermite(y0[j], qd0[j], y1[j], qd1[j], h, s)
-        object_pose(traj, t + s * h, R, x, V)
+            q[j] = hermite(y0[j], qd0[j], y1[j], qd1[j], h, c)
+        object_pose(traj, t + c * h, R, x, V)
         set_pose(model, data, qpos, hand_qpos, object_qpos, quat, q, R, x)  # poses suffice
-        pair, dist = closest_checked_pair(model, data, geom_xpos, geom_rbound, checked_pairs,
-                                          collision_margin, active[half])  # fmt: skip
-        if pair >= 0:
-            result[0] = t + s * h
-            result[1] = pair
-            result[2] = dist
-            return F_COLLISION
+        dd = _window_deviation(traj, t, h, y0, qd0, y1, qd1, q, a, b, c, window_deviation)
+        count = 0
+        for k in range(n_pairs):
+            if not ((first and active[0, k]) or (second and active[1, k])):
+                continue
+            for g in (checked_pairs[k, 0], checked_pairs[k, 1]):  # the geoms' bounds, once
+                if bounded_at[g] != m:
+                    bounded_at[g] = m
+                    window_motion[g] = geom_motion_bound(
+                        geom_levers, geom_xpos, geom_rbound, xanchor, xaxis, joint_ids, hinge,
+                        window_deviation, span * dd, angle * dd, g)  # fmt: skip
+            status, dist = prove_pair_at_state(model, data, geom_xpos, geom_xmat, geom_swept,
+                                               checked_pairs[k, 0], checked_pairs[k, 1],
+                                               window_motion, collision_margin)  # fmt: skip
+            if status == TOUCHING:
+                result[0] = t + c * h
+                result[1] = k
+                result[2] = dist
+                return F_COLLISION
+            if status != PROVEN:
+                undecided[count] = k
+                undecided_dist[count] = dist
+                count += 1
+        # Each pair left undecided: the window narrowed about c (MuJoCo's state is c's for
+        # all of them), then the stretches beside it, depth first, the earlier one first.
+        for i in range(count):
+            k = undecided[i]
+            g1, g2 = checked_pairs[k, 0], checked_pairs[k, 1]
+            r = _narrowed(geom_levers, geom_xpos, geom_rbound, xanchor, xaxis, joint_ids, hinge,
+                          traj, t, h, y0, qd0, y1, qd1, q, span, angle, c, 0.5 * (b - a), g1,
+                          g2, undecided_dist[i], collision_margin, window_deviation)  # fmt: skip
+            if r < 0.0:
+                result[0] = t + c * h
+                result[1] = k
+                result[2] = undecided_dist[i]
+                return F_COLLISION
+            undecided_dist[i] = r
+        for i in range(count):
+            k = undecided[i]
+            g1, g2 = checked_pairs[k, 0], checked_pairs[k, 1]
+            r = undecided_dist[i]
+            stack[0, 0], stack[0, 1], stack[0, 2] = c + r, b, 1.0
+            stack[1, 0], stack[1, 1], stack[1, 2] = a, c - r, 1.0
+            top = 2
+            while top > 0:
+                top -= 1
+                wa, wb, depth = stack[top, 0], stack[top, 1], stack[top, 2]
+                wc = 0.5 * (wa + wb)
+                for j in range(nq):
+                    q[j] = hermite(y0[j], qd0[j], y1[j], qd1[j], h, wc)
+                object_pose(traj, t + wc * h, R, x, V)
+                set_pose(model, data, qpos, hand_qpos, object_qpos, quat, q, R, x)
+                dd = _window_deviation(traj, t, h, y0, qd0, y1, qd1, q, wa, wb, wc,
+                                       window_deviation)  # fmt: skip
+                for g in (g1, g2):
+                    bounded_at[g] = -1
+                    window_motion[g] = geom_motion_bound(
+                        geom_levers, geom_xpos, geom_rbound, xanchor, xaxis, joint_ids, hinge,
+                        window_deviation, span * dd, angle * dd, g)  # fmt: skip
+                status, dist = prove_pair_at_state(model, data, geom_xpos, geom_xmat,
+                                                   geom_swept, g1, g2, window_motion,
+                                                   collision_margin)  # fmt: skip
+                added += 1
+                if status == PROVEN:
+                    continue
+                r = -1.0
+                if (status != TOUCHING and depth < MAX_WINDOW_DEPTH
+                        and added < MAX_WINDOW_REFINEMENTS):  # fmt: skip
+                    r = _narrowed(geom_levers, geom_xpos, geom_rbound, xanchor, xaxis,
+                                  joint_ids, hinge, traj, t, h, y0, qd0, y1, qd1, q, span,
+                                  angle, wc, 0.5 * (wb - wa), g1, g2, dist, collision_margin,
+                                  window_deviation)  # fmt: skip
+                if r < 0.0:  # a collision (at or below the margin) or unresolved
+                    result[0] = t + wc * h
+                    result[1] = k
+                    result[2] = dist
+                    return F_COLLISION
+                stack[top, 0], stack[top, 1], stack[top, 2] = wc + r, wb, depth + 1.0
+                stack[top + 1, 0], stack[top + 1, 1], stack[top + 1, 2] = wa, wc - r, depth + 1.0
+                top += 2
     return 0
 
 

@@ -93,8 +93,14 @@ def connect(
     return dynamic_pass(hand, result, trajectory, settings)
 
 
-def _failure_from_kernel(hand: HandModel, code: FloatArray, eta: FloatArray) -> Failure:
-    """The Failure for the kernel's (code, t, a, b); ``eta`` the state at the failing sample."""
+def _failure_from_kernel(
+    hand: HandModel, code: FloatArray, eta: FloatArray, collision_margin: float
+) -> Failure:
+    """The Failure for the kernel's (code, t, a, b); ``eta`` the state at the failing sample.
+
+    A collision farther apart than ``collision_margin`` [m] is a pair the between-sample
+    check could not prove clear (:func:`reorient.connect.kinematic_kernel.between_samples`).
+    """
     reason = checks.reason_of_code(int(code[0]))
     t, a, b = float(code[1]), float(code[2]), float(code[3])
     if reason is FailureReason.JOINT_RANGE:
@@ -116,6 +122,8 @@ def _failure_from_kernel(hand: HandModel, code: FloatArray, eta: FloatArray) -> 
     else:
         g1, g2 = hand.checked_geom_pairs[int(a)]
         detail = f"{g1} and {g2} at distance {b:.4g} m"
+        if b > collision_margin:
+            detail += " (not proven clear between samples: unresolved)"
     return Failure(reason, t, detail)
 
 
@@ -233,7 +241,7 @@ def kinematic_pass(
         column = metrics[:, c.metric_column]
         worst[str(c.worst)] = float(column.max() if c.worst_is_max else column.min())
     if status == kk.FAILED:
-        failure = _failure_from_kernel(hand, code, samples.eta[-1])
+        failure = _failure_from_kernel(hand, code, samples.eta[-1], s.collision_margin)
         return ConnectResult(False, failure, samples, None, worst, int(io[3]))
     R_end, x_end = trajectory.pose(s.segment_time)
     end = Configuration(R_end, x_end, samples.q[-1].copy(), samples.eta[-1].copy(), contacts)

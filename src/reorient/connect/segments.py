@@ -73,12 +73,14 @@ class ConnectSettings:
             bounds applies.
         between_samples: check joint ranges and collisions between consecutive samples
             too: the joint ranges on the exact extrema of the cubic Hermite interpolant of
-            (theta, theta_dot), collisions at sub-samples no joint moves more than
-            ``between_resolution`` [rad] apart (``validate`` and ``simulate`` follow the
-            same interpolant). On the paper's task (seeds 0-5) the plans are the same bit
-            for bit with and without; only the reasons some rejected candidates fail
-            under change (docs/connect.md).
-        between_resolution: see ``between_samples`` [rad].
+            (theta, theta_dot), collisions at every instant, each sub-sample (no joint moves
+            more than ``between_resolution`` [rad] between two) proving the stretch to its
+            neighbours by the geoms' motion bounds, narrowed where it cannot (``validate``
+            and ``simulate`` follow the same interpolant). On the paper's task (seeds 0-5)
+            the plans are the same bit for bit with and without; only the reasons some
+            rejected candidates fail under change (docs/connect.md).
+        between_resolution: see ``between_samples`` [rad]; the spacing of the sub-samples,
+            not a limit on what is proven between them.
         tangency_tolerance: largest normal gap [m] of a curved fingertip's contact after the
             drift correction (iterated to convergence; a plate's is exact to first order and
             not checked), so that every sample lies on both surfaces to what ``validate``
