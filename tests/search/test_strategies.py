@@ -235,20 +235,7 @@ def test_guided_tree_is_a_tree_of_valid_segments_within_the_step_limits(
         )
 
 
-#: The first goal's guided plan fails validate's between-sample collision check (issue 22):
-#: f1_plate and f2_plate at -4.77e-5 m at t = 24.7553 s, between two of CONNECT's clear
-#: sub-samples (CONNECT's check between samples samples; validate's proves). Marked until
-#: CONNECT's between-sample check proves the stretch between its sub-samples too.
-_GRAZE = pytest.mark.xfail(
-    reason="CONNECT's between-sample sub-samples miss a 48 um graze that validate finds",
-    strict=False,
-)
-
-
-@pytest.mark.parametrize(
-    ("axis", "angle"),
-    [pytest.param(*HARD_GOALS[0], marks=_GRAZE), *HARD_GOALS[1:]],
-)
+@pytest.mark.parametrize(("axis", "angle"), HARD_GOALS)
 def test_guided_finds_plans_where_the_paper_strategy_does_not(
     hand: HandModel, axis: tuple[float, float, float], angle: float
 ) -> None:
