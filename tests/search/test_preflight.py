@@ -235,7 +235,10 @@ def test_connect_agrees_with_the_rule() -> None:
     assert penetrating[1].startswith("palm and body:f")
     for joint in (TILT, ABDUCTION):
         clear = _first_collision(four_finger_hand(joint, 5e-7))
-        assert clear is None or not clear[1].startswith("palm and"), clear
+        # Never a collision on the palm. Since CONNECT proves every instant between samples
+        # to 1e-6 m (clearance.DISTANCE_ACCURACY), a pair 0.5 um off may be unresolved.
+        on_palm = clear is not None and clear[1].startswith("palm and")
+        assert not on_palm or "unresolved" in clear[1], clear
 
 
 def test_the_message_names_unnamed_bodies_and_counts_the_rest() -> None:
