@@ -115,8 +115,8 @@ def test_reach_figure_is_a_png(small_rows: list[dict[str, object]], tmp_path: Pa
 
 def test_found_within_a_smaller_limit_is_the_run_at_that_limit() -> None:
     """The success profile read from one run equals the runs at the smaller limits: a
-    larger limit only lets the same search go on (axes 0-3 at 45 deg, seed 0: plans found
-    at 215, 205, 96 and 583 candidates)."""
+    larger limit only lets the same search go on (axes 0-3 at 45 deg, seed 0: all four found
+    within 500 candidates since CONNECT proves every instant between samples)."""
     items = make_items([45.0], 4, 1, ["guided"], "haar", 600)
     large = run_reach(items, jobs=1)
     small = run_reach(make_items([45.0], 4, 1, ["guided"], "haar", 210), jobs=1)
@@ -130,7 +130,7 @@ def test_found_within_a_smaller_limit_is_the_run_at_that_limit() -> None:
             assert not (a["success"] and a["candidates"] <= 210)
     summary = summarize_reach(large)[0]
     assert budget_ladder(600) == (100, 250, 500, 600)
-    assert summary["found_within"] == [[100, 1], [250, 3], [500, 3], [600, 4]]
+    assert summary["found_within"] == [[100, 1], [250, 3], [500, 4], [600, 4]]
     table = format_budget_table([summary])
     assert "found within" in table and "75.0 %" in table
     with pytest.raises(ReorientError, match="above a row's own candidate limit"):
