@@ -369,6 +369,11 @@ def _listing(names: Sequence[str], limit: int = 12) -> str:
 class _Reader:
     """Reads one model; every method raises :class:`ModelError` naming what exists."""
 
+    def check_torque_limit(self, torque_limit: float | None) -> None:
+        """Refuse a given torque limit that is not a finite positive number [N m]."""
+        if torque_limit is not None and not (math.isfinite(torque_limit) and torque_limit > 0):
+            raise self.error(f"torque limit must be > 0 N m, got {torque_limit!r}")
+
     def __init__(self, model: mujoco.MjModel, source: str) -> None:
         self.m = model
         self.source = source
@@ -750,8 +755,7 @@ class _Reader:
         torque_limit: float | None,
         keyframe: str | None,
     ) -> HandDescription:
-        if torque_limit is not None and not (math.isfinite(torque_limit) and torque_limit > 0):
-            raise self.error(f"torque limit must be > 0 N m, got {torque_limit!r}")
+        self.check_torque_limit(torque_limit)
         m = self.m
         fallback, fallback_origin = torque_limit, SOURCE_OPTION
         if fallback is None:
@@ -978,8 +982,7 @@ class _Inspector(_Reader):
         torque_limit: float | None,
         keyframe: str | None,
     ) -> ModelInspection:
-        if torque_limit is not None and not (math.isfinite(torque_limit) and torque_limit > 0):
-            raise self.error(f"torque limit must be > 0 N m, got {torque_limit!r}")
+        self.check_torque_limit(torque_limit)
         m = self.m
         blockers: list[str] = []
         notes: list[str] = []
